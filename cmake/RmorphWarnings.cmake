@@ -1,0 +1,17 @@
+# rmorph_options: one INTERFACE target carrying the project's compile settings, linked PRIVATE by every
+# rmorph target. No global flags (STYLE.md).
+add_library(rmorph_options INTERFACE)
+target_compile_features(rmorph_options INTERFACE cxx_std_20)
+target_compile_options(rmorph_options INTERFACE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wno-unknown-pragmas>)
+if(EMSCRIPTEN)
+  # Eigen 3.4 does not vectorise for wasm itself; clang's auto-vectoriser does with SIMD128
+  # (TOOLCHAIN.md: s̄ + Cα 4.3 ms with it, 19.7 ms without).
+  target_compile_options(rmorph_options INTERFACE -msimd128)
+  target_link_options(rmorph_options INTERFACE -msimd128)
+endif()
+if(RMORPH_SANITIZE AND NOT EMSCRIPTEN)
+  target_compile_options(rmorph_options INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                                                  -fno-sanitize-recover=undefined)
+  target_link_options(rmorph_options INTERFACE -fsanitize=address,undefined)
+endif()

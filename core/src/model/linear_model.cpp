@@ -1,0 +1,229 @@
+// PCA and regularized inference of the paper's sec. 3: eq. 5 (the model), eq. 6 (inference from complete
+// data), eq. 7 (effective degrees of freedom), eq. 8 (inference from the observed part) and eq. 9 (σ² on
+// held-out data). PCA via SVD, Y = UWVᵀ, C = UW; PPCA after Tipping & Bishop, "Probabilistic principal
+// component analysis", J. R. Statist. Soc. B 61(3), 1999. Ridge effective degrees of freedom after
+// Hastie, Tibshirani & Friedman, "The Elements of Statistical Learning", sec. 3.4.1.
+#include "rmorph/model/linear_model.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace rmorph::model {
+
+Status LinearModel::check() const {
+  const Eigen::Index d = mean.size();
+  if (basis.rows() != d) {
+    return invalid_argument("basis has " + std::to_string(basis.rows()) + " rows but the mean has " +
+                            std::to_string(d));
+  }
+  if (w.size() != basis.cols()) {
+    return invalid_argument("basis has " + std::to_string(basis.cols()) + " columns but there are " +
+                            std::to_string(w.size()) + " singular values");
+  }
+  for (Eigen::Index i = 0; i < w.size(); ++i) {
+    if (!std::isfinite(w[i]) || w[i] < 0.0) return invalid_argument("singular value " + std::to_string(i) + " is not a finite non-negative number");
+    if (i > 0 && w[i] > w[i - 1] * (1.0 + 1e-6)) return invalid_argument("singular values are not in descending order at " + std::to_string(i));
+  }
+  if (!std::isfinite(sigma2) || sigma2 < 0.0) return invalid_argument("sigma2 must be a finite number >= 0");
+  if (!mean.allFinite() || !basis.allFinite()) return invalid_argument("mean or basis has a non-finite entry");
+  return ok_status();
+}
+
+namespace {
+
+/// Keeps the leading components (singular values `s` of the centred, scaled data, descending) allowed by
+/// the options.
+Eigen::Index kept_components(const VectorXd& s, Eigen::Index available, const PcaOptions& options) {
+  Eigen::Index k = std::min<Eigen::Index>(available, s.size());
+  if (options.max_components >= 0) k = std::min<Eigen::Index>(k, options.max_components);
+  const double floor = s.size() > 0 ? options.relative_tolerance * s[0] * s[0] : 0.0;
+  while (k > 0 && !(s[k - 1] * s[k - 1] > floor)) --k;
+  return k;
+}
+
+}  // namespace
+
+StatusOr<LinearModel> build_pca(const MatrixXf& examples, const PcaOptions& options) {
+  const Eigen::Index d = examples.rows();
+  const Eigen::Index m = examples.cols();
+  if (m < 2) return invalid_argument("PCA needs at least 2 examples, got " + std::to_string(m));
+  if (d == 0) return invalid_argument("PCA examples have dimension 0");
+  if (!examples.allFinite()) return invalid_argument("PCA examples contain a non-finite value");
+
+  LinearModel model;
+  const VectorXd mean = examples.cast<double>().rowwise().mean();
+  model.mean = mean.cast<float>();
+  // Y / sqrt(m − 1), so that wᵢ² are sample variances (see the header).
+  const MatrixXd y = (examples.cast<double>().colwise() - mean) / std::sqrt(static_cast<double>(m - 1));
+  const Eigen::Index rank_bound = std::min(d, m - 1);  // centring removes one dimension
+
+  if (m <= d / 4) {
+    // Gram route: YᵀY = V W² Vᵀ (m×m), then C = UW = Y V.
+    Eigen::SelfAdjointEigenSolver<MatrixXd> eig(y.transpose() * y);
+    if (eig.info() != Eigen::Success) return internal_error("PCA: eigen-decomposition of the Gram matrix failed");
+    const VectorXd lambda = eig.eigenvalues().reverse().cwiseMax(0.0);
+    const MatrixXd v = eig.eigenvectors().rowwise().reverse();
+    const VectorXd s = lambda.cwiseSqrt();
+    const Eigen::Index k = kept_components(s, rank_bound, options);
+    model.w = s.head(k);
+    model.basis = (y * v.leftCols(k)).cast<float>();
+  } else {
+    Eigen::BDCSVD<MatrixXd> svd(y, Eigen::ComputeThinU);
+    const VectorXd s = svd.singularValues();
+    const Eigen::Index k = kept_components(s, rank_bound, options);
+    model.w = s.head(k);
+    model.basis = (svd.matrixU().leftCols(k) * s.head(k).asDiagonal()).cast<float>();
+  }
+  return model;
+}
+
+VectorXd coefficients(const LinearModel& model, const VectorXf& x, double sigma2) {
+  assert(x.size() == model.dim() && sigma2 >= 0.0);
+  const VectorXd proj = model.basis.cast<double>().transpose() * (x - model.mean).cast<double>();  // Cᵀ(x − x̄)
+  VectorXd alpha(model.components());
+  for (Eigen::Index i = 0; i < alpha.size(); ++i) {
+    const double denom = model.w[i] * model.w[i] + sigma2;  // eq. 6: (W² + σ²I)⁻¹ W Uᵀ(x − x̄)
+    alpha[i] = denom > 0.0 ? proj[i] / denom : 0.0;
+  }
+  return alpha;
+}
+
+VectorXf synthesize(const LinearModel& model, const VectorXd& alpha) {
+  assert(alpha.size() <= model.components());
+  const Eigen::Index k = std::min<Eigen::Index>(alpha.size(), model.components());
+  VectorXf out = model.mean;
+  if (k > 0) out.noalias() += model.basis.leftCols(k) * alpha.head(k).cast<float>();
+  return out;
+}
+
+VectorXf reconstruct(const LinearModel& model, const VectorXf& x, double sigma2) {
+  return synthesize(model, coefficients(model, x, sigma2));
+}
+
+double degrees_of_freedom(const LinearModel& model, double sigma2) {
+  double df = 0.0;  // eq. 7
+  for (Eigen::Index i = 0; i < model.w.size(); ++i) {
+    const double w2 = model.w[i] * model.w[i];
+    if (w2 > 0.0) df += w2 / (w2 + sigma2);
+  }
+  return df;
+}
+
+double variance_sum(const LinearModel& model) { return model.w.squaredNorm(); }
+
+StatusOr<PartialInference> PartialInference::create(const LinearModel& model, const MaskX& observed,
+                                                    const VectorXf& x) {
+  const Eigen::Index d = model.dim();
+  if (observed.size() != d || x.size() != d) {
+    return invalid_argument("partial inference: expected " + std::to_string(d) + " coordinates and flags, got " +
+                            std::to_string(x.size()) + " and " + std::to_string(observed.size()));
+  }
+  const Eigen::Index k = model.components();
+  MatrixXd gram = MatrixXd::Zero(k, k);  // C'ᵀC'
+  VectorXd ctd = VectorXd::Zero(k);      // C'ᵀ(x' − x̄')
+  PartialInference p;
+  // Accumulate over observed rows in blocks, so C' is never copied whole.
+  constexpr Eigen::Index kBlock = 1024;
+  MatrixXd rows(kBlock, k);
+  VectorXd diff(kBlock);
+  Eigen::Index filled = 0;
+  auto flush = [&]() {
+    if (filled == 0) return;
+    gram.selfadjointView<Eigen::Lower>().rankUpdate(rows.topRows(filled).transpose());
+    ctd.noalias() += rows.topRows(filled).transpose() * diff.head(filled);
+    filled = 0;
+  };
+  for (Eigen::Index r = 0; r < d; ++r) {
+    if (observed[r] == 0) continue;
+    rows.row(filled) = model.basis.row(r).cast<double>();
+    diff[filled] = static_cast<double>(x[r]) - static_cast<double>(model.mean[r]);
+    if (!std::isfinite(diff[filled])) {
+      return invalid_argument("partial inference: observed coordinate " + std::to_string(r) + " is not finite");
+    }
+    p.data_norm2_ += diff[filled] * diff[filled];
+    ++p.observed_count_;
+    if (++filled == kBlock) flush();
+  }
+  flush();
+  if (p.observed_count_ == 0) return invalid_argument("partial inference: no coordinate is observed");
+  gram = gram.selfadjointView<Eigen::Lower>();
+
+  Eigen::SelfAdjointEigenSolver<MatrixXd> eig(gram);  // C'ᵀC' = V'W'²V'ᵀ
+  if (eig.info() != Eigen::Success) return internal_error("partial inference: eigen-decomposition failed");
+  p.eigenvalues_ = eig.eigenvalues().reverse().cwiseMax(0.0);
+  p.eigenvectors_ = eig.eigenvectors().rowwise().reverse();
+  p.projection_ = p.eigenvectors_.transpose() * ctd;  // V'ᵀC'ᵀ(x' − x̄') = W'U'ᵀ(x' − x̄')
+  return p;
+}
+
+namespace {
+/// 1 / (λᵢ + σ²) with the σ² = 0 pseudo-inverse cut-off of the header (relative 1e-12).
+VectorXd shrink(const VectorXd& lambda, double sigma2) {
+  VectorXd out(lambda.size());
+  const double cut = lambda.size() > 0 ? 1e-12 * lambda[0] : 0.0;
+  for (Eigen::Index i = 0; i < lambda.size(); ++i) {
+    const double denom = lambda[i] + sigma2;
+    out[i] = (lambda[i] > cut || sigma2 > 0.0) && denom > 0.0 ? 1.0 / denom : 0.0;
+  }
+  return out;
+}
+}  // namespace
+
+VectorXd PartialInference::coefficients(double sigma2) const {
+  // eq. 8: α̂ = V' (W'² + σ²I)⁻¹ W'U'ᵀ(x' − x̄')
+  return eigenvectors_ * shrink(eigenvalues_, sigma2).cwiseProduct(projection_);
+}
+
+MatrixXd PartialInference::posterior_covariance(double sigma2) const {
+  return sigma2 * eigenvectors_ * shrink(eigenvalues_, sigma2).asDiagonal() * eigenvectors_.transpose();
+}
+
+double PartialInference::degrees_of_freedom(double sigma2) const {
+  double df = 0.0;
+  const VectorXd inv = shrink(eigenvalues_, sigma2);
+  for (Eigen::Index i = 0; i < eigenvalues_.size(); ++i) df += eigenvalues_[i] * inv[i];
+  return df;
+}
+
+double PartialInference::observed_residual2(double sigma2) const {
+  // In the V' basis, with p = W'U'ᵀd and γ = p/(λ + σ²):  ‖d − C'α‖² = ‖d‖² − 2 γ·p + Σ λ γ².
+  const VectorXd gamma = shrink(eigenvalues_, sigma2).cwiseProduct(projection_);
+  const double r2 = data_norm2_ - 2.0 * gamma.dot(projection_) + gamma.cwiseProduct(gamma).dot(eigenvalues_);
+  return std::max(r2, 0.0);
+}
+
+StatusOr<double> estimate_sigma2_heldout(const LinearModel& model, const MatrixXf& test) {
+  if (test.rows() != model.dim()) {
+    return invalid_argument("held-out examples have dimension " + std::to_string(test.rows()) + ", the model " +
+                            std::to_string(model.dim()));
+  }
+  if (test.cols() == 0) return invalid_argument("no held-out example to estimate sigma2 on");
+  if (!test.allFinite()) return invalid_argument("held-out examples contain a non-finite value");
+  const MatrixXd z = test.cast<double>().colwise() - model.mean.cast<double>();
+  const MatrixXd proj = model.basis.cast<double>().transpose() * z;  // k×t, Cᵀz
+  const double ztz = z.squaredNorm();                                   // tr(ZZᵀ)
+  const double denom = static_cast<double>(z.rows()) * static_cast<double>(z.cols());
+  VectorXd w2 = model.w.array().square();
+  // ẑ = C(CᵀC + σ²)⁻¹Cᵀz, so tr(ẐZᵀ) = Σᵢ ‖(Cᵀz)ᵢ‖² / (wᵢ² + σ²) (C's columns are orthogonal).
+  VectorXd proj2 = proj.rowwise().squaredNorm();
+  auto step = [&](double s2) {
+    double fit = 0.0;
+    for (Eigen::Index i = 0; i < w2.size(); ++i) {
+      if (w2[i] + s2 > 0.0) fit += proj2[i] / (w2[i] + s2);
+    }
+    return std::max(ztz - fit, 0.0) / denom;
+  };
+  double s2 = step(0.0);
+  for (int it = 0; it < 200; ++it) {
+    const double next = step(s2);
+    const bool done = std::abs(next - s2) <= 1e-9 * std::max(next, 1e-300);
+    s2 = next;
+    if (done) break;
+  }
+  return s2;
+}
+
+}  // namespace rmorph::model

@@ -1,0 +1,129 @@
+// The morphable model of eq. 10, M(α, β) = (K, s̄ + C_s α, t̄ + C_t β): building it from complete examples
+// in correspondence (plain PCA per attribute), instances, and regularized reconstruction of a partial
+// example (eq. 6 complete, eq. 8 with missing vertices).
+#include "rmorph/model/morphable_model.hpp"
+
+#include <cmath>
+#include <string>
+
+namespace rmorph::model {
+
+VectorXf flatten(const Matrix3Xf& m) { return Eigen::Map<const VectorXf>(m.data(), m.size()); }
+
+Matrix3Xf unflatten(const VectorXf& v) {
+  assert(v.size() % 3 == 0);
+  return Eigen::Map<const Matrix3Xf>(v.data(), 3, v.size() / 3);
+}
+
+MaskX coordinate_mask(const MaskX& valid, Eigen::Index num_vertices) {
+  MaskX out(3 * num_vertices);
+  for (Eigen::Index i = 0; i < num_vertices; ++i) {
+    const std::uint8_t f = valid.size() == 0 ? 1 : (valid[i] != 0 ? 1 : 0);
+    out.segment<3>(3 * i).setConstant(f);
+  }
+  return out;
+}
+
+Status MorphableModel::check() const {
+  RMORPH_RETURN_IF_ERROR(shape.check().with_context("shape model"));
+  if (shape.dim() == 0 || shape.dim() % 3 != 0) {
+    return invalid_argument("shape model dimension " + std::to_string(shape.dim()) + " is not 3 × vertices");
+  }
+  if (has_texture()) {
+    RMORPH_RETURN_IF_ERROR(texture.check().with_context("texture model"));
+    if (texture.dim() != shape.dim()) {
+      return invalid_argument("texture model has " + std::to_string(texture.dim() / 3) + " vertices, shape " +
+                              std::to_string(shape.dim() / 3));
+    }
+  } else if (texture.components() != 0) {
+    return invalid_argument("texture model has components but no mean");
+  }
+  mesh::Mesh m;
+  m.positions = unflatten(shape.mean);
+  m.triangles = triangles;
+  return mesh::validate(m).with_context("mean shape");
+}
+
+StatusOr<MorphableModel> build_model(const std::vector<mesh::Mesh>& examples, const BuildOptions& options) {
+  const auto m = static_cast<Eigen::Index>(examples.size());
+  if (m < 2) return invalid_argument("a model needs at least 2 examples, got " + std::to_string(m));
+  const Eigen::Index n = examples.front().num_vertices();
+  bool textured = true;
+  for (Eigen::Index j = 0; j < m; ++j) {
+    const mesh::Mesh& e = examples[static_cast<std::size_t>(j)];
+    const std::string which = "example " + std::to_string(j);
+    if (e.num_vertices() != n) {
+      return invalid_argument(which + " has " + std::to_string(e.num_vertices()) + " vertices, expected " +
+                              std::to_string(n));
+    }
+    if (e.num_valid() != n) {
+      return invalid_argument(which + " has " + std::to_string(n - e.num_valid()) +
+                              " missing vertices; building from incomplete examples needs the EM model");
+    }
+    RMORPH_RETURN_IF_ERROR(mesh::validate(e).with_context(which));
+    textured = textured && e.has_colors();
+  }
+  MatrixXf shapes(3 * n, m);
+  MatrixXf textures(textured ? 3 * n : 0, textured ? m : 0);
+  for (Eigen::Index j = 0; j < m; ++j) {
+    shapes.col(j) = flatten(examples[static_cast<std::size_t>(j)].positions);
+    if (textured) textures.col(j) = flatten(examples[static_cast<std::size_t>(j)].colors);
+  }
+  MorphableModel model;
+  RMORPH_ASSIGN_OR_RETURN(model.shape, build_pca(shapes, options.pca));
+  if (textured) {
+    RMORPH_ASSIGN_OR_RETURN(model.texture, build_pca(textures, options.pca));
+  }
+  model.triangles = examples.front().triangles;
+  model.num_examples = static_cast<int>(m);
+  return model;
+}
+
+mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const VectorXd& beta) {
+  mesh::Mesh out;
+  out.positions = unflatten(synthesize(model.shape, alpha));
+  if (model.has_texture()) out.colors = unflatten(synthesize(model.texture, beta));
+  out.triangles = model.triangles;
+  return out;
+}
+
+mesh::Mesh mean_mesh(const MorphableModel& model) { return instance(model, VectorXd(), VectorXd()); }
+
+StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const mesh::Mesh& example) {
+  const Eigen::Index n = model.num_vertices();
+  if (example.num_vertices() != n) {
+    return invalid_argument("the example has " + std::to_string(example.num_vertices()) +
+                            " vertices but the model has " + std::to_string(n));
+  }
+  if (example.has_mask() && example.valid.size() != n) return invalid_argument("the example's mask has the wrong size");
+  if (example.num_valid() == 0) return invalid_argument("the example has no observed vertex");
+  const MaskX mask = coordinate_mask(example.valid, n);
+  Reconstructor r;
+  r.model_ = &model;
+  RMORPH_ASSIGN_OR_RETURN(r.shape_, PartialInference::create(model.shape, mask, flatten(example.positions)));
+  if (model.has_texture() && example.has_colors() && example.colors.cols() == n) {
+    RMORPH_ASSIGN_OR_RETURN(r.texture_, PartialInference::create(model.texture, mask, flatten(example.colors)));
+  }
+  return r;
+}
+
+mesh::Mesh Reconstructor::at(double sigma2_shape, double sigma2_texture) const {
+  assert(sigma2_shape >= 0.0 && sigma2_texture >= 0.0);
+  // With every coordinate observed, PartialInference is exactly eq. 6 (tested), so one path serves both.
+  const VectorXd beta = texture_ ? texture_->coefficients(sigma2_texture) : VectorXd();
+  return instance(*model_, shape_.coefficients(sigma2_shape), beta);
+}
+
+double Reconstructor::observed_rms(double sigma2_shape) const {
+  const double vertices = static_cast<double>(shape_.observed_count()) / 3.0;
+  return std::sqrt(shape_.observed_residual2(sigma2_shape) / vertices);
+}
+
+StatusOr<mesh::Mesh> reconstruct(const MorphableModel& model, const mesh::Mesh& example, double sigma2_shape,
+                                 double sigma2_texture) {
+  if (!(sigma2_shape >= 0.0) || !(sigma2_texture >= 0.0)) return invalid_argument("sigma2 must be >= 0");
+  RMORPH_ASSIGN_OR_RETURN(const Reconstructor r, Reconstructor::create(model, example));
+  return r.at(sigma2_shape, sigma2_texture);
+}
+
+}  // namespace rmorph::model
