@@ -1,0 +1,26 @@
+# rmorph_core: the algorithms, Eigen only. rmorph_io: file formats (tinygltf; Draco natively).
+add_library(rmorph_core STATIC
+  src/common/status.cpp
+  src/mesh/mesh.cpp
+  src/model/linear_model.cpp
+  src/model/morphable_model.cpp
+  src/synth/simple_face.cpp
+)
+add_library(rmorph::core ALIAS rmorph_core)
+target_include_directories(rmorph_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
+target_link_libraries(rmorph_core PUBLIC rmorph::eigen PRIVATE rmorph_options)
+target_compile_features(rmorph_core PUBLIC cxx_std_20)
+
+add_library(rmorph_io STATIC
+  src/io/file.cpp
+  src/io/ply.cpp
+  src/io/model_file.cpp
+  src/io/tinygltf_impl.cpp
+)
+add_library(rmorph::io ALIAS rmorph_io)
+target_link_libraries(rmorph_io PUBLIC rmorph_core PRIVATE rmorph::tinygltf rmorph::json rmorph_options)
+if(NOT EMSCRIPTEN)
+  # Natively tinygltf decodes KHR_draco_mesh_compression through Draco (Debian's libdraco-dev).
+  target_link_libraries(rmorph_io PRIVATE draco::draco)
+  target_compile_definitions(rmorph_io PRIVATE TINYGLTF_ENABLE_DRACO RMORPH_HAVE_DRACO=1)
+endif()

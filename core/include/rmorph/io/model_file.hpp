@@ -1,0 +1,73 @@
+// The rmorph model file (DESIGN.md §5) and GLB export of a mesh.
+//
+// A model is one binary glTF 2.0 (.glb) that any viewer opens:
+//  - one buffer (the GLB binary chunk), one bufferView per accessor (4-byte aligned, targets set), one
+//    scene with one node referencing one mesh; asset.generator "rmorph";
+//  - one mesh, one triangle primitive; base attributes POSITION (s̄, metres, with min/max) and COLOR_0
+//    (t̄, linear RGB, float VEC3) when textured; indices uint32; no NORMAL (viewers compute normals);
+//  - morph targets: first the k_s shape components (POSITION deltas = columns of C_s, metres, with
+//    min/max), then the k_t texture components (COLOR_0 deltas = columns of C_t). So the morph weights
+//    are α then β, each ~N(0, 1); `mesh.weights` is k_s + k_t zeros (absent when there is no target) and
+//    `mesh.extras.targetNames` names them ("shape_0", …, "texture_0", …);
+//  - when textured, every target carries both attributes: a shape target's COLOR_0 and a texture
+//    target's POSITION are one shared accessor without bufferView, which glTF 2.0 §3.6.2 defines as all
+//    zeros (it costs no bytes). glTF and gltf-validator accept targets with different attribute sets,
+//    but three.js's GLTFLoader (r187) substitutes the *base* attribute for a missing one while treating
+//    targets as relative, so β would also scale the positions and α add the mean colour;
+//  - statistics in `asset.extras.rmorph` (and nowhere else), a JSON object:
+//      { "format": "rmorph-model", "version": 1,
+//        "unit": "m" | "cm" | "mm",        // the unit the model was learnt in; the file is in metres
+//        "vertices": n, "triangles": f, "examples": m, "generator": "...",
+//        "shape":   { "components": k_s, "sigma2": σ²_s, "w": [w_i …] },   // σ² and wᵢ in the model's unit
+//        "texture": { "components": k_t, "sigma2": σ²_t, "w": [w_i …] } }  // k_t = 0, σ² 0, w [] untextured
+//    Positions and the shape basis are multiplied by meters_per_unit(unit) on writing and divided on
+//    reading (bit-exact for "m"); σ² and wᵢ are stored unconverted (doubles, shortest round-trip form).
+//    A reader refuses a glTF without it ("not an rmorph model") and a version newer than it knows.
+// Readers accept GLB and glTF JSON (buffers embedded as data URIs; no external files), float or
+// normalised-integer attributes, sparse and bufferView-less accessors, and natively Draco-compressed
+// base attributes (KHR_draco_mesh_compression, which the Emscripten build refuses as kUnsupported).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "rmorph/common/status.hpp"
+#include "rmorph/mesh/mesh.hpp"
+#include "rmorph/model/morphable_model.hpp"
+
+namespace rmorph::io {
+
+/// The newest model file version this build reads and the one it writes.
+inline constexpr int kModelFileVersion = 1;
+
+/// Metres per unit for "m", "cm", "mm"; 0 for anything else.
+double meters_per_unit(const std::string& unit);
+
+/// Serialises a model to GLB bytes. Errors: kInvalidArgument when `model.check()` fails or the unit is
+/// unknown.
+StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& model);
+/// Parses a model from GLB bytes; `name` is used in messages. Errors: kInvalidData for a file that is not
+/// GLB or not valid glTF, "not an rmorph model" when `asset.extras.rmorph` is absent, sizes that
+/// disagree; kUnsupported for a newer version.
+/// Every message starts with "NAME: ", e.g. "NAME: empty file", "NAME: truncated GLB: …",
+/// "NAME: model file version 7 is newer than this rmorph reads (1)". Also kInvalidData for missing or
+/// negative statistics, non-finite values, indices out of range and a model failing `check()`;
+/// kUnsupported for required glTF extensions it lacks (Draco under Emscripten). Never throws.
+StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> bytes, const std::string& name);
+
+Status write_model(const std::string& path, const model::MorphableModel& model);  ///< atomic
+StatusOr<model::MorphableModel> read_model(const std::string& path);
+
+/// A mesh as a plain GLB (POSITION, NORMAL, COLOR_0 when coloured, uint32 indices); positions are scaled
+/// by `meters_per_unit` so the file is in metres. Missing vertices are kept (the topology is unchanged)
+/// but triangles touching them are dropped. The mesh must pass `mesh::validate`.
+/// Details glTF forces: a vertex whose normal is zero gets (0, 0, 1) (normals must be unit length); a
+/// missing vertex with a non-finite position takes the first observed vertex's (accessors must be
+/// finite); colours are clamped to [0, 1]; with no triangle left the primitive is a point list.
+/// Errors: mesh::validate's (kInvalidData), kInvalidArgument for meters_per_unit not finite and > 0.
+StatusOr<std::vector<std::uint8_t>> mesh_to_glb(const mesh::Mesh& mesh, double meters_per_unit = 1.0);
+Status write_mesh_glb(const std::string& path, const mesh::Mesh& mesh, double meters_per_unit = 1.0);
+
+}  // namespace rmorph::io

@@ -1,0 +1,30 @@
+# One Catch2 suite (tests/<module>/test_*.cpp mirroring core/), built natively and to wasm. Natively each
+# test case is a CTest test; under Emscripten the whole suite runs under node (NODERAWFS gives it the real
+# file system, so the same data files and temporary files work).
+set(RMORPH_TEST_SOURCES
+  catch_main.cpp
+  common/test_status.cpp
+  mesh/test_mesh.cpp
+  model/test_linear_model.cpp
+  model/test_morphable_model.cpp
+  io/test_file.cpp
+  io/test_ply.cpp
+  io/test_model_file.cpp
+  synth/test_simple_face.cpp
+)
+add_executable(rmorph_tests ${RMORPH_TEST_SOURCES})
+target_link_libraries(rmorph_tests PRIVATE rmorph::io rmorph::core rmorph::catch2 rmorph_options)
+target_include_directories(rmorph_tests PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+target_compile_definitions(rmorph_tests PRIVATE
+  RMORPH_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+  RMORPH_TEST_TMP_DIR="${CMAKE_CURRENT_BINARY_DIR}/tmp")
+file(MAKE_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/tmp")
+
+if(EMSCRIPTEN)
+  target_link_options(rmorph_tests PRIVATE -sNODERAWFS=1 -sALLOW_MEMORY_GROWTH=1 -sEXIT_RUNTIME=1
+                                           -sENVIRONMENT=node -fexceptions)
+  target_compile_options(rmorph_tests PRIVATE -fexceptions)
+  add_test(NAME rmorph_tests_wasm COMMAND rmorph_tests)
+else()
+  catch_discover_tests(rmorph_tests TEST_PREFIX "native: ")
+endif()
