@@ -1,0 +1,28 @@
+# The rmorph command line (native only) and the command that makes the embedded default model.
+add_executable(rmorph cli/main.cpp cli/terminal_progress.cpp)
+target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
+
+# The default model and the held-out partial example the page opens with, made by the project's own code
+# at build time (DESIGN.md: the page needs no input). `web/` takes them from here.
+set(RMORPH_DEFAULT_MODEL "${CMAKE_BINARY_DIR}/assets/default_model.glb")
+set(RMORPH_DEFAULT_EXAMPLE "${CMAKE_BINARY_DIR}/assets/default_example.ply")
+add_custom_command(
+  OUTPUT "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}"
+  COMMAND "${CMAKE_COMMAND}" -E make_directory "${CMAKE_BINARY_DIR}/assets"
+  COMMAND rmorph default-model --out "${RMORPH_DEFAULT_MODEL}" --example "${RMORPH_DEFAULT_EXAMPLE}"
+  DEPENDS rmorph
+  COMMENT "Making the default model"
+  VERBATIM)
+add_custom_target(rmorph_default_model ALL DEPENDS "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}")
+
+if(RMORPH_BUILD_TESTS)
+  add_subdirectory(cli/tests)
+endif()
+
+# Benchmarks (Google Benchmark): ratios against a baseline measured in the same process.
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  add_executable(rmorph_bench bench/bench_reconstruct.cpp)
+  target_link_libraries(rmorph_bench PRIVATE rmorph::core benchmark::benchmark rmorph_options)
+  set_target_properties(rmorph_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+endif()

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# The rmorph CLI contract (DESIGN.md §6): bad arguments exit 2 with the usage, bad files exit 1 with one
+# line naming the problem, --json is machine-readable. Usage: cli_contract.sh RMORPH MODEL EXAMPLE WORKDIR
+set -u
+rmorph=$1 model=$2 example=$3 work=$4
+rm -rf "$work" && mkdir -p "$work"
+failures=0
+fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
+
+# expect CODE LINES-ON-STDERR PATTERN -- command...   (LINES: exact count, or '-' for any)
+expect() {
+  local code=$1 lines=$2 pattern=$3; shift 4
+  "$@" >"$work/out" 2>"$work/err"; local got=$?
+  [ "$got" = "$code" ] || fail "$* exited $got, expected $code; stderr: $(cat "$work/err")"
+  if [ "$lines" != "-" ]; then
+    local n; n=$(wc -l <"$work/err")
+    [ "$n" = "$lines" ] || fail "$*: $n lines on stderr, expected $lines: $(cat "$work/err")"
+  fi
+  grep -q -- "$pattern" "$work/err" "$work/out" || fail "$*: output lacks '$pattern': $(cat "$work/err")"
+}
+
+expect 2 - "Usage" -- "$rmorph"
+expect 2 - "Usage" -- "$rmorph" frobnicate
+expect 2 - "MODEL" -- "$rmorph" info
+expect 2 - "Usage" -- "$rmorph" info "$model" --bogus
+expect 2 - "Usage" -- "$rmorph" default-model
+expect 2 - "Usage" -- "$rmorph" default-model --out "$work/x.glb" --examples 1
+expect 0 - "Usage" -- "$rmorph" --help
+
+: >"$work/empty.glb"
+expect 1 1 "empty.glb: empty file" -- "$rmorph" info "$work/empty.glb"
+expect 1 1 "nope.glb: cannot open" -- "$rmorph" info "$work/nope.glb"
+head -c 1000 "$model" >"$work/truncated.glb"
+expect 1 1 "truncated.glb" -- "$rmorph" info "$work/truncated.glb"
+cp "$example" "$work/scan.ply"
+expect 1 1 "scan.ply" -- "$rmorph" info "$work/scan.ply"
+printf 'glTF garbage that is not a model at all.......' >"$work/garbage.glb"
+expect 1 1 "garbage.glb" -- "$rmorph" info "$work/garbage.glb"
+
+expect 0 - "vertices" -- "$rmorph" info "$model"
+"$rmorph" info "$model" --json >"$work/info.json" 2>/dev/null || fail "info --json failed"
+for key in vertices triangles shape_components texture_components sigma2_shape sigma2_texture df_shape \
+           df_texture variance_sum_shape unit; do
+  grep -q "\"$key\"" "$work/info.json" || fail "info --json lacks $key"
+done
+node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
+  if (!(j.vertices > 1000 && j.shape_components >= 2 && j.df_shape > 0 && j.df_shape < j.shape_components &&
+        j.sigma2_shape > 0 && j.unit === "m")) { console.error(JSON.stringify(j)); process.exit(1); }' \
+  "$work/info.json" || fail "info --json values are implausible"
+
+# A failed write never replaces a good file: an unwritable output directory leaves nothing behind.
+expect 1 1 "cannot write" -- "$rmorph" default-model --out "$work/no/such/dir/m.glb" --examples 3 --heldout 0
+
+[ "$failures" = 0 ] && echo "cli contract: all checks passed"
+exit "$failures"
