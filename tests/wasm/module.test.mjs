@@ -1,0 +1,143 @@
+// Node tests of the built wasm module (build/wasm-release/wasm/rmorph_node.js) through the JS layer
+// (wasm/rmorph.js), and of the GLB files rmorph writes: Khronos glTF validator with zero errors, and
+// three.js GLTFLoader reading the model's morph targets.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { readFileSync } from 'node:fs';
+import { createRequire } from 'node:module';
+import { dirname, join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import validator from 'gltf-validator';
+import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
+
+import { createRmorph } from '../../wasm/rmorph.js';
+
+const root = join(dirname(fileURLToPath(import.meta.url)), '..', '..');
+const wasmDir = process.env.RMORPH_WASM_BUILD ?? join(root, 'build', 'wasm-release', 'wasm');
+const assets = process.env.RMORPH_ASSETS ?? join(root, 'build', 'native-release', 'assets');
+const require = createRequire(import.meta.url);
+const factory = require(join(wasmDir, 'rmorph_node.js'));
+// TOOLCHAIN.md trap 5: pass the binary ourselves so the 3.1.6 runtime does not fetch() a file path.
+const rm = await createRmorph(factory, { wasmBinary: readFileSync(join(wasmDir, 'rmorph_node.wasm')) });
+
+const modelBytes = new Uint8Array(readFileSync(join(assets, 'default_model.glb')));
+const exampleBytes = new Uint8Array(readFileSync(join(assets, 'default_example.ply')));
+
+async function validate(bytes) {
+  const report = await validator.validateBytes(bytes);
+  const errors = report.issues.messages.filter((m) => m.severity === 0);
+  assert.equal(report.issues.numErrors, 0, JSON.stringify(errors.slice(0, 5)));
+  return report;
+}
+
+function maxAbsDiff(a, b) {
+  let d = 0;
+  for (let i = 0; i < a.length; i++) d = Math.max(d, Math.abs(a[i] - b[i]));
+  return d;
+}
+
+test('the default model loads with plausible statistics', () => {
+  const model = rm.loadModel(modelBytes, 'default_model.glb');
+  const { info } = model;
+  assert.ok(info.vertices > 1000);
+  assert.equal(info.unit, 'm');
+  assert.ok(info.shapeComponents >= 10);
+  assert.ok(info.sigma2Shape > 0);
+  assert.equal(info.shapeStddev.length, info.shapeComponents);
+  assert.ok(Math.abs(model.df(0) - info.shapeComponents) < 1e-9, 'df(0) = k (eq. 7)');
+  let previous = model.df(0);
+  for (let s2 = info.sigma2Shape * 1e-4; s2 < info.sigma2Shape * 1e4; s2 *= 3) {
+    const df = model.df(s2);
+    assert.ok(df < previous, `df must decrease: df(${s2}) = ${df} >= ${previous}`);
+    previous = df;
+  }
+  const mean = model.mean();
+  assert.equal(mean.positions.length, 3 * info.vertices);
+  assert.equal(mean.colors.length, 3 * info.vertices);
+  assert.equal(mean.triangles.length, 3 * info.triangles);
+  model.delete();
+  assert.throws(() => model.mean(), /deleted/);
+});
+
+test('a partial example is reconstructed; σ² trades fit for regularity', () => {
+  const model = rm.loadModel(modelBytes, 'default_model.glb');
+  const example = rm.readPly(exampleBytes, 'default_example.ply');
+  assert.equal(example.positions.length, 3 * model.info.vertices);
+  const missing = example.valid.reduce((n, v) => n + (v === 0 ? 1 : 0), 0);
+  assert.ok(missing > model.info.vertices / 10, `the example has a hole (${missing} missing)`);
+  model.setExample(example);
+  const s2 = model.info.sigma2Shape;
+  const atModel = model.reconstruct(s2);
+  const plain = model.reconstruct(0);
+  const heavy = model.reconstruct(s2 * 1e14);
+  assert.equal(atModel.valid, null, 'every reconstructed vertex is valid');
+  assert.ok(maxAbsDiff(atModel.positions, plain.positions) > 1e-6, 'σ² changes the reconstruction');
+  assert.ok(maxAbsDiff(heavy.positions, model.mean().positions) < 1e-5, 'σ² → ∞ gives the mean');
+  assert.ok(model.observedRms(0) < model.observedRms(s2));
+  assert.ok(model.observedRms(s2) < model.observedRms(s2 * 1e4));
+  // The observed part is reproduced to within a few σ (σ² is per coordinate; RMS is per vertex).
+  assert.ok(model.observedRms(s2) < 5 * Math.sqrt(3 * s2), `observed RMS ${model.observedRms(s2)}`);
+  model.delete();
+});
+
+test('bad input throws Errors that say what and where', () => {
+  assert.throws(() => rm.loadModel(new Uint8Array(0), 'empty.glb'), /empty\.glb: .*empty/);
+  assert.throws(() => rm.loadModel(exampleBytes, 'scan.ply'), /scan\.ply/);
+  assert.throws(() => rm.loadModel(modelBytes.slice(0, 2000), 'cut.glb'), /cut\.glb/);
+  assert.throws(() => rm.loadModel('not bytes'), TypeError);
+
+  const truncated = exampleBytes.slice(0, Math.floor(exampleBytes.length / 2));
+  assert.throws(() => rm.readPly(truncated, 'half.ply'), /half\.ply: .*truncated/i);
+  assert.throws(() => rm.readPly(new Uint8Array(0), 'none.ply'), /none\.ply/);
+  const nan = new TextEncoder().encode(
+    'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n' +
+    'element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n');
+  assert.throws(() => rm.readPly(nan, 'nan.ply'), /nan\.ply: vertex 1 has a NaN coordinate/);
+  const oob = new TextEncoder().encode(
+    'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n' +
+    'element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n');
+  assert.throws(() => rm.readPly(oob, 'oob.ply'), /oob\.ply: .*7/);
+
+  const model = rm.loadModel(modelBytes);
+  assert.throws(() => model.reconstruct(1), /no example is set/);
+  const triangle = new TextEncoder().encode(
+    'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n' +
+    'element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n');
+  const small = rm.readPly(triangle, 'tri.ply');
+  assert.throws(() => model.setExample(small), /3 vertices but the model has/);
+  model.setExample(rm.readPly(exampleBytes));
+  assert.throws(() => model.reconstruct(-1), RangeError);
+  assert.throws(() => model.reconstruct(Number.NaN), RangeError);
+  // A plain mesh GLB is not a model.
+  const meshGlb = model.exportGlb(model.mean());
+  assert.throws(() => rm.loadModel(meshGlb, 'mesh.glb'), /mesh\.glb: not an rmorph model/);
+  model.delete();
+});
+
+test('GLBs pass the Khronos validator; three.js loads the model with its morph targets', async () => {
+  const model = rm.loadModel(modelBytes);
+  model.setExample(rm.readPly(exampleBytes));
+  const exported = model.exportGlb(model.reconstruct(model.info.sigma2Shape));
+  assert.deepEqual([...exported.slice(0, 4)], [0x67, 0x6c, 0x54, 0x46], 'GLB magic');
+  await validate(exported);
+  await validate(modelBytes);
+  const roundTrip = model.modelGlb();
+  await validate(roundTrip);
+  const again = rm.loadModel(roundTrip, 'again.glb');
+  assert.equal(again.info.shapeComponents, model.info.shapeComponents);
+  assert.equal(again.info.sigma2Shape, model.info.sigma2Shape);
+
+  const buffer = modelBytes.buffer.slice(modelBytes.byteOffset, modelBytes.byteOffset + modelBytes.byteLength);
+  const gltf = await new Promise((resolve, reject) => new GLTFLoader().parse(buffer, '', resolve, reject));
+  let mesh = null;
+  gltf.scene.traverse((o) => { if (o.isMesh) mesh = o; });
+  assert.ok(mesh, 'the scene has a mesh');
+  const morph = mesh.geometry.morphAttributes;
+  const { shapeComponents, textureComponents, vertices } = model.info;
+  assert.equal(mesh.geometry.attributes.position.count, vertices);
+  assert.equal(morph.position.length, shapeComponents + textureComponents);
+  assert.ok(morph.color, 'texture components are COLOR_0 morph targets');
+  assert.equal(mesh.morphTargetInfluences.length, shapeComponents + textureComponents);
+  model.delete();
+  again.delete();
+});

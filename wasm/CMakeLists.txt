@@ -1,0 +1,19 @@
+# The wasm module in two flavours (TOOLCHAIN.md trap 6: -sEXPORT_ES6 is broken under node in 3.1.6):
+#  rmorph_node: -sMODULARIZE CommonJS factory for node tests (tests/wasm/);
+#  rmorph_web:  ES module (export default factory) for the page's worker, -sENVIRONMENT=web,worker.
+set(RMORPH_WASM_SOURCES bindings.cpp conversions.cpp model_handle.cpp)
+set(RMORPH_WASM_LINK --bind -sALLOW_MEMORY_GROWTH=1 -sMODULARIZE=1 -sEXPORT_NAME=createRmorphModule
+                     -sFILESYSTEM=0 -sINITIAL_MEMORY=64MB)
+
+add_executable(rmorph_node ${RMORPH_WASM_SOURCES})
+target_link_libraries(rmorph_node PRIVATE rmorph::io rmorph::core rmorph_options)
+target_link_options(rmorph_node PRIVATE ${RMORPH_WASM_LINK} -sENVIRONMENT=node)
+
+add_executable(rmorph_web ${RMORPH_WASM_SOURCES})
+target_link_libraries(rmorph_web PRIVATE rmorph::io rmorph::core rmorph_options)
+target_link_options(rmorph_web PRIVATE ${RMORPH_WASM_LINK} -sEXPORT_ES6=1 -sENVIRONMENT=web,worker)
+
+# The repository's package.json says "type": "module"; the node flavours (rmorph_node.js and the test
+# suite's rmorph_tests.js) are CommonJS, so the build tree declares itself CommonJS.
+file(WRITE "${CMAKE_BINARY_DIR}/package.json" "{ \"type\": \"commonjs\" }\n")
+

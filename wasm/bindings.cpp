@@ -1,0 +1,21 @@
+// The embind table of rmorph's wasm module: names only. Conversions live in conversions.cpp, state in
+// model_handle.cpp, the API's shape in rmorph.js, its types in rmorph.d.ts.
+#include <emscripten/bind.h>
+
+#include "model_handle.hpp"
+
+EMSCRIPTEN_BINDINGS(rmorph) {
+  using rmorph::wasm::ModelHandle;
+  emscripten::class_<ModelHandle>("ModelHandle")
+      .constructor<>()
+      .function("load", &ModelHandle::load)
+      .function("info", &ModelHandle::info)
+      .function("mean", &ModelHandle::mean)
+      .function("df", &ModelHandle::df)
+      .function("setExample", &ModelHandle::set_example)
+      .function("reconstruct", &ModelHandle::reconstruct)
+      .function("observedRms", &ModelHandle::observed_rms)
+      .function("exportGlb", &ModelHandle::export_glb)
+      .function("modelGlb", &ModelHandle::model_glb);
+  emscripten::function("readPly", &rmorph::wasm::read_ply);
+}

@@ -1,0 +1,71 @@
+// Types of rmorph's JavaScript API (wasm/rmorph.js over the embind module). Every method that can fail on
+// user data throws a real `Error` whose message names the file and the problem.
+
+/** A triangle mesh crossing the JS boundary: flat, GL-ready arrays (copies, owned by JS). */
+export interface MeshData {
+  /** 3·n positions, x y z per vertex, in the model's unit (see ModelInfo.unit). */
+  positions: Float32Array;
+  /** 3·n linear RGB in [0, 1], or null when the mesh has no colour. */
+  colors: Float32Array | null;
+  /** 3·f vertex indices, counter-clockwise seen from outside. */
+  triangles: Uint32Array;
+  /** n flags, 1 observed / 0 missing, or null when every vertex is observed. */
+  valid: Uint8Array | null;
+}
+
+export interface ModelInfo {
+  vertices: number;
+  triangles: number;
+  shapeComponents: number;
+  textureComponents: number;
+  /** σ² of the shape model (eq. 5), in unit². */
+  sigma2Shape: number;
+  /** σ² of the texture model, linear RGB². */
+  sigma2Texture: number;
+  /** Length unit of the model ("m", "cm", "mm"). */
+  unit: string;
+  examples: number;
+  generator: string;
+  /** Standard deviations wᵢ of the shape components (wᵢ² = variance along axis i), unit. */
+  shapeStddev: Float64Array;
+}
+
+export interface Model {
+  readonly info: ModelInfo;
+  /** The mean face s̄, t̄ (all vertices valid). */
+  mean(): MeshData;
+  /** Effective degrees of freedom of the shape model, eq. 7: Σ wᵢ²/(wᵢ² + σ²). σ² ≥ 0. */
+  df(sigma2: number): number;
+  /**
+   * Sets the example to reconstruct: a mesh in the model's topology (n vertices) whose `valid` marks the
+   * observed vertices. Factorises eq. 8 once; reconstruct() then costs O(k²) + O(nk) per call.
+   * Throws on a wrong vertex count, NaN at an observed vertex, or no observed vertex.
+   */
+  setExample(example: MeshData): void;
+  /**
+   * The regularized reconstruction of the current example (eq. 6 / eq. 8) at σ²_shape (and σ²_texture,
+   * default the model's), every vertex valid. Throws if no example is set or σ² < 0.
+   */
+  reconstruct(sigma2Shape: number, sigma2Texture?: number): MeshData;
+  /** RMS distance (model unit) between the example and its reconstruction over the observed vertices. */
+  observedRms(sigma2Shape: number): number;
+  /** The mesh as a GLB (POSITION, NORMAL, COLOR_0; metres), e.g. the current reconstruction. */
+  exportGlb(mesh: MeshData): Uint8Array;
+  /** The model itself as an rmorph model GLB. */
+  modelGlb(): Uint8Array;
+  /** Frees the wasm memory; the object is unusable afterwards. */
+  delete(): void;
+}
+
+export interface Rmorph {
+  /** Parses an rmorph model GLB. Throws e.g. "model.glb: not an rmorph model (no asset.extras.rmorph)". */
+  loadModel(bytes: Uint8Array, name?: string): Model;
+  /** Parses a PLY (ascii or binary) into a mesh, `valid` from a `uchar valid` property. */
+  readPly(bytes: Uint8Array, name?: string): MeshData;
+}
+
+/**
+ * Instantiates the module. `factory` is the Emscripten factory (the default export of rmorph_web.js in
+ * the page, or require('rmorph_node.js') in node); `moduleArgs` is passed to it (e.g. { wasmBinary }).
+ */
+export function createRmorph(factory: (args?: object) => Promise<unknown>, moduleArgs?: object): Promise<Rmorph>;

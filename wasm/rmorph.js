@@ -1,0 +1,79 @@
+// rmorph's JavaScript API over the embind module (types: rmorph.d.ts). It gives the API its shape and
+// turns every failed Status ({ error }) into a thrown Error with the message; it holds no algorithm.
+
+function unwrap(result) {
+  if (result !== null && typeof result === 'object' && typeof result.error === 'string') {
+    throw new Error(result.error);
+  }
+  return result;
+}
+
+function checkBytes(bytes, what) {
+  if (!(bytes instanceof Uint8Array)) throw new TypeError(`${what}: expected a Uint8Array`);
+}
+
+function checkSigma2(value, what) {
+  if (typeof value !== 'number' || !Number.isFinite(value) || value < 0) {
+    throw new RangeError(`${what} must be a finite number >= 0, got ${value}`);
+  }
+}
+
+class Model {
+  #handle;
+  #info;
+
+  constructor(handle) {
+    this.#handle = handle;
+    this.#info = Object.freeze(unwrap(handle.info()));
+  }
+
+  #live() {
+    if (this.#handle === null) throw new Error('this model has been deleted');
+    return this.#handle;
+  }
+
+  get info() { return this.#info; }
+  mean() { return this.#live().mean(); }
+  df(sigma2) {
+    checkSigma2(sigma2, 'sigma2');
+    return this.#live().df(sigma2);
+  }
+  setExample(example) { unwrap(this.#live().setExample(example)); }
+  reconstruct(sigma2Shape, sigma2Texture = this.#info.sigma2Texture) {
+    checkSigma2(sigma2Shape, 'sigma2Shape');
+    checkSigma2(sigma2Texture, 'sigma2Texture');
+    return unwrap(this.#live().reconstruct(sigma2Shape, sigma2Texture));
+  }
+  observedRms(sigma2Shape) {
+    checkSigma2(sigma2Shape, 'sigma2Shape');
+    return unwrap(this.#live().observedRms(sigma2Shape));
+  }
+  exportGlb(mesh) { return unwrap(this.#live().exportGlb(mesh)); }
+  modelGlb() { return unwrap(this.#live().modelGlb()); }
+  delete() {
+    if (this.#handle !== null) this.#handle.delete();
+    this.#handle = null;
+  }
+}
+
+export async function createRmorph(factory, moduleArgs = {}) {
+  if (typeof factory !== 'function') throw new TypeError('createRmorph: expected the Emscripten module factory');
+  const module = await factory(moduleArgs);
+  return Object.freeze({
+    loadModel(bytes, name = 'model.glb') {
+      checkBytes(bytes, 'loadModel');
+      const handle = new module.ModelHandle();
+      try {
+        unwrap(handle.load(bytes, name));
+      } catch (error) {
+        handle.delete();
+        throw error;
+      }
+      return new Model(handle);
+    },
+    readPly(bytes, name = 'scan.ply') {
+      checkBytes(bytes, 'readPly');
+      return unwrap(module.readPly(bytes, name));
+    },
+  });
+}
