@@ -1,0 +1,269 @@
+// The three.js view: one WebGL canvas showing up to three panels ("mean", "example", "reconstruction"),
+// side by side (scissored viewports sharing one camera and one OrbitControls, so the faces turn together)
+// or one at a time. Frames are glTF's: +Y up, +Z out of the face, model unit (metres by default).
+// Vertex colours are linear RGB (three.js's working space); the renderer writes sRGB. Renders on demand.
+
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+export const PANELS = Object.freeze(['mean', 'example', 'reconstruction']);
+export const PANEL_TITLES = Object.freeze({ mean: 'Mean face', example: 'Partial example', reconstruction: 'Reconstruction' });
+
+const BACKGROUND = 0x22262e;
+const FOV_DEG = 30;
+
+export class Viewer {
+  /**
+   * @param {HTMLElement} container an element the canvas fills (its size is followed)
+   * @param {{ onMessage?: (text: string) => void }} options onMessage: when the 3D view is unavailable
+   */
+  constructor(container, { onMessage = () => {} } = {}) {
+    this.container = container;
+    this.view = 'all';
+    this.frames = 0;
+    /** @type {Record<string, THREE.Mesh | null>} */
+    this.meshes = { mean: null, example: null, reconstruction: null };
+    this.labels = {};
+    for (const panel of PANELS) {
+      const label = document.createElement('div');
+      label.className = 'panel-label';
+      label.dataset.panel = panel;
+      label.textContent = PANEL_TITLES[panel];
+      this.labels[panel] = label;
+    }
+    this.labelLayer = document.createElement('div');
+    this.labelLayer.className = 'panel-labels';
+    this.labelLayer.append(...PANELS.map((p) => this.labels[p]));
+    container.append(this.labelLayer);
+
+    this.renderer = null;
+    try {
+      this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: false });
+    } catch (e) {
+      this.unavailable = `3D view unavailable: WebGL could not start (${e?.message ?? e})`;
+    }
+    if (!this.renderer) {
+      const note = document.createElement('p');
+      note.className = 'viewer-unavailable';
+      note.textContent = this.unavailable;
+      container.append(note);
+      onMessage(this.unavailable);
+      return;
+    }
+    this.unavailable = null;
+    const r = this.renderer;
+    r.outputColorSpace = THREE.SRGBColorSpace;
+    r.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    r.setClearColor(BACKGROUND, 1);
+    r.domElement.dataset.testid = 'canvas';
+    r.domElement.setAttribute('aria-label', 'Faces in 3D: drag to turn, scroll to zoom, right-drag or arrow keys to pan');
+    r.domElement.tabIndex = 0;
+    r.domElement.setAttribute('role', 'img');
+    container.prepend(r.domElement);
+
+    this.scene = new THREE.Scene();
+    this.camera = new THREE.PerspectiveCamera(FOV_DEG, 1, 0.001, 100);
+    this.scene.add(this.camera);
+    // A key light that follows the camera (shape reads from every angle), a fill, and a sky/ground ambient.
+    const key = new THREE.DirectionalLight(0xfff6ee, 2.6);
+    key.position.set(-0.9, 0.9, 0.8);
+    this.camera.add(key);
+    this.camera.add(key.target); // target at the camera's origin → light along the camera's view direction
+    key.target.position.set(0, 0, -1);
+    const fill = new THREE.DirectionalLight(0xeef2ff, 0.45);
+    fill.position.set(1, -0.1, 0.5);
+    this.camera.add(fill);
+    this.camera.add(fill.target);
+    fill.target.position.set(0, 0, -1);
+    this.scene.add(new THREE.HemisphereLight(0xf2f4ff, 0x3a3028, 0.7));
+
+    this.controls = new OrbitControls(this.camera, r.domElement);
+    this.controls.enableDamping = false;
+    this.controls.listenToKeyEvents(r.domElement); // arrow keys pan while the canvas has focus
+    this.controls.addEventListener('change', () => this.requestRender());
+    this.home = { target: new THREE.Vector3(), position: new THREE.Vector3(0, 0, 0.6) };
+    this.resetView();
+
+    this.resizeObserver = new ResizeObserver(() => this.#resize());
+    this.resizeObserver.observe(container);
+    this.#resize();
+  }
+
+  get available() {
+    return this.renderer !== null;
+  }
+
+  /**
+   * Shows a mesh in a panel (replacing what was there), or clears the panel with null.
+   * @param {string} panel one of PANELS
+   * @param {{ positions: Float32Array, colors: Float32Array | null, triangles: Uint32Array } | null} mesh
+   */
+  setMesh(panel, mesh) {
+    const old = this.meshes[panel];
+    if (old) {
+      this.scene?.remove(old);
+      old.geometry.dispose();
+      old.material.dispose();
+      this.meshes[panel] = null;
+    }
+    this.labels[panel].classList.toggle('empty', !mesh);
+    if (!mesh || !this.renderer) {
+      this.requestRender();
+      return;
+    }
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute('position', new THREE.BufferAttribute(mesh.positions, 3));
+    if (mesh.colors) geometry.setAttribute('color', new THREE.BufferAttribute(mesh.colors, 3));
+    geometry.setIndex(new THREE.BufferAttribute(mesh.triangles, 1));
+    geometry.computeVertexNormals();
+    geometry.computeBoundingSphere();
+    const material = new THREE.MeshStandardMaterial({
+      vertexColors: Boolean(mesh.colors),
+      color: mesh.colors ? 0xffffff : 0xb8b0a8,
+      roughness: 0.62,
+      metalness: 0,
+      side: THREE.DoubleSide, // the partial example is open: its inside shows through the hole
+    });
+    const m = new THREE.Mesh(geometry, material);
+    m.name = panel;
+    m.visible = false;
+    this.scene.add(m);
+    this.meshes[panel] = m;
+    this.requestRender();
+  }
+
+  /**
+   * Updates a panel's positions (and colours) in place: the same vertex count as shown, same triangles.
+   * Falls back to nothing when the panel is empty or the count differs (the caller then uses setMesh).
+   * @returns {boolean} whether it was updated
+   */
+  updateVertices(panel, positions, colors = null) {
+    const m = this.meshes[panel];
+    if (!m) return false;
+    const pos = m.geometry.getAttribute('position');
+    if (pos.array.length !== positions.length) return false;
+    pos.array.set(positions);
+    pos.needsUpdate = true;
+    const col = m.geometry.getAttribute('color');
+    if (colors && col && col.array.length === colors.length) {
+      col.array.set(colors);
+      col.needsUpdate = true;
+    }
+    m.geometry.computeVertexNormals();
+    m.geometry.computeBoundingSphere();
+    this.requestRender();
+    return true;
+  }
+
+  /** A copy of a panel's current positions, or null. */
+  positionsOf(panel) {
+    const m = this.meshes[panel];
+    return m ? Float32Array.from(m.geometry.getAttribute('position').array) : null;
+  }
+
+  /** 'all' (side by side) or one of PANELS. */
+  setView(view) {
+    if (view !== 'all' && !PANELS.includes(view)) throw new Error(`unknown view ${view}`);
+    this.view = view;
+    this.labelLayer.dataset.view = view;
+    for (const p of PANELS) this.labels[p].hidden = view !== 'all' && view !== p;
+    this.#resize();
+  }
+
+  /**
+   * Frames the camera on a mesh (the mean by default): looking at the centre of its bounding box from the
+   * front, turned 25° to the face's right and raised 8° so the profile of nose, brows and chin reads,
+   * far enough that the box fits the panel with a margin. Becomes the "Reset view" pose.
+   */
+  frame(panel = 'mean') {
+    const m = this.meshes[panel] ?? PANELS.map((p) => this.meshes[p]).find(Boolean);
+    if (!m || !this.renderer) return;
+    const box = new THREE.Box3().setFromBufferAttribute(m.geometry.getAttribute('position'));
+    const centre = box.getCenter(new THREE.Vector3());
+    const size = box.getSize(new THREE.Vector3());
+    const aspect = this.#panelAspect();
+    const halfFov = THREE.MathUtils.degToRad(FOV_DEG / 2);
+    const fitH = (size.y / 2) / Math.tan(halfFov);
+    const fitW = (size.x / 2) / (Math.tan(halfFov) * aspect);
+    const distance = 1.25 * Math.max(fitH, fitW) + size.z / 2;
+    this.home.target.copy(centre);
+    const yaw = THREE.MathUtils.degToRad(25);
+    const pitch = THREE.MathUtils.degToRad(8);
+    this.home.position.set(
+      centre.x + distance * Math.sin(yaw) * Math.cos(pitch),
+      centre.y + distance * Math.sin(pitch),
+      centre.z + distance * Math.cos(yaw) * Math.cos(pitch));
+    const radius = Math.max(size.x, size.y, size.z);
+    this.camera.near = Math.max(radius * 0.01, distance - radius * 4, 1e-4);
+    this.camera.far = distance + radius * 10;
+    this.controls.minDistance = radius * 0.3;
+    this.controls.maxDistance = distance * 8;
+    this.resetView();
+  }
+
+  /** Back to the framed pose. */
+  resetView() {
+    if (!this.renderer) return;
+    this.camera.position.copy(this.home.position);
+    this.camera.up.set(0, 1, 0);
+    this.controls.target.copy(this.home.target);
+    this.camera.lookAt(this.home.target);
+    this.camera.updateProjectionMatrix();
+    this.controls.update();
+    this.requestRender();
+  }
+
+  requestRender() {
+    if (!this.renderer || this.renderPending) return;
+    this.renderPending = true;
+    requestAnimationFrame(() => {
+      this.renderPending = false;
+      this.render();
+    });
+  }
+
+  /** Draws now. */
+  render() {
+    if (!this.renderer) return;
+    const r = this.renderer;
+    const size = r.getSize(new THREE.Vector2());
+    const shown = this.#shownPanels();
+    r.setScissorTest(true);
+    r.setViewport(0, 0, size.x, size.y);
+    r.setScissor(0, 0, size.x, size.y);
+    r.clear();
+    const w = size.x / shown.length;
+    this.camera.aspect = w / Math.max(1, size.y);
+    this.camera.updateProjectionMatrix();
+    shown.forEach((panel, i) => {
+      const m = this.meshes[panel];
+      if (!m) return;
+      const x = Math.round(i * w), width = Math.round((i + 1) * w) - x;
+      r.setViewport(x, 0, width, size.y);
+      r.setScissor(x, 0, width, size.y);
+      for (const p of PANELS) if (this.meshes[p]) this.meshes[p].visible = p === panel;
+      r.render(this.scene, this.camera);
+    });
+    r.setScissorTest(false);
+    this.frames += 1;
+  }
+
+  #shownPanels() {
+    return this.view === 'all' ? PANELS : [this.view];
+  }
+
+  #panelAspect() {
+    const rect = this.container.getBoundingClientRect();
+    return Math.max(1, rect.width) / this.#shownPanels().length / Math.max(1, rect.height);
+  }
+
+  #resize() {
+    if (!this.renderer) return;
+    const rect = this.container.getBoundingClientRect();
+    const w = Math.max(1, Math.floor(rect.width)), h = Math.max(1, Math.floor(rect.height));
+    this.renderer.setSize(w, h, false);
+    this.renderer.domElement.style.width = '100%';
+    this.renderer.domElement.style.height = '100%';
+    this.render();
+  }
+}
