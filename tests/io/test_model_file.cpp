@@ -144,8 +144,8 @@ void bounds3(const float* v, std::size_t count, double lo[3], double hi[3]) {
 
 template <typename A, typename B>
 bool bit_equal(const A& a, const B& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() &&
-         (a.size() == 0 || std::memcmp(a.data(), b.data(), sizeof(typename A::Scalar) * static_cast<std::size_t>(a.size())) == 0);
+  const std::size_t bytes = sizeof(typename A::Scalar) * static_cast<std::size_t>(a.size());
+  return a.rows() == b.rows() && a.cols() == b.cols() && (bytes == 0 || std::memcmp(a.data(), b.data(), bytes) == 0);
 }
 
 /// A g×g grid sheet with a bump, in `unit` (the same physical size whatever the unit), and random
@@ -228,7 +228,9 @@ void expect_refused(const Bytes& bytes, StatusCode code, const std::string& part
   CHECK(r.status().message().find(part) != std::string::npos);
 }
 
-int position_accessor(const json& doc) { return doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"].get<int>(); }
+int position_accessor(const json& doc) {
+  return doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"].get<int>();
+}
 
 }  // namespace
 
@@ -695,7 +697,11 @@ TEST_CASE("model_from_glb refuses malformed input with a message naming the file
   }
   SECTION("a repeated vertex in a triangle fails mesh validation") {
     const int ind = g.doc["meshes"][0]["primitives"][0]["indices"].get<int>();
-    expect_refused(edited(good, [&](json& d, Bytes& bin) { put_u32(bin, data_offset(d, ind) + 4, get_u32(bin, data_offset(d, ind))); }),
+    expect_refused(edited(good,
+                          [&](json& d, Bytes& bin) {
+                            const std::size_t at = data_offset(d, ind);
+                            put_u32(bin, at + 4, get_u32(bin, at));
+                          }),
                    StatusCode::kInvalidData, "degenerate");
   }
   SECTION("structures tinygltf 2.7 would crash on") {
@@ -796,6 +802,8 @@ TEST_CASE("write_model and read_model go through files", "[model_file]") {
   REQUIRE(io::write_file_atomic(out_dir() + "/text.glb", std::string("{\"asset\":{\"version\":\"2.0\"}}")).ok());
   const auto plain = io::read_model(out_dir() + "/text.glb");
   CHECK(plain.status().message() == "text.glb: not an rmorph model (no asset.extras.rmorph)");
+  std::filesystem::remove(path);  // only model.glb and mesh.glb stay for the validator
+  std::filesystem::remove(out_dir() + "/text.glb");
 }
 
 TEST_CASE("write_model leaves an existing file intact when the model is invalid", "[model_file]") {
@@ -813,6 +821,7 @@ TEST_CASE("write_model leaves an existing file intact when the model is invalid"
   REQUIRE(after.ok());
   CHECK(*after == *before);
   CHECK(io::read_model(path).ok());
+  std::filesystem::remove(path);
 }
 
 TEST_CASE("a model and a mesh GLB are left for the glTF validator", "[model_file]") {

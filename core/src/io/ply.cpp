@@ -444,34 +444,30 @@ class BinaryCursor {
   Read end_record() { return Read::kOk; }
   [[nodiscard]] std::string_view bad_token() const { return {}; }
 
-  Read scalar(Type t, double& out) {
-    const std::size_t n = type_size(t);
-    if (remaining() < n) return Read::kEnd;
-    switch (t) {
-      case Type::kInt8: out = load<std::int8_t>(); break;
-      case Type::kUint8: out = load<std::uint8_t>(); break;
-      case Type::kInt16: out = load<std::int16_t>(); break;
-      case Type::kUint16: out = load<std::uint16_t>(); break;
-      case Type::kInt32: out = load<std::int32_t>(); break;
-      case Type::kUint32: out = load<std::uint32_t>(); break;
-      case Type::kFloat32: out = load<float>(); break;
-      case Type::kFloat64: out = load<double>(); break;
-    }
-    p_ += n;
-    return Read::kOk;
-  }
+  Read scalar(Type t, double& out) { return load_as(t, out); }
+  Read integer(Type t, std::int64_t& out) { return load_as(t, out); }
 
-  Read integer(Type t, std::int64_t& out) {
+  /// Reads one value of type `t` into `out`; a float type into an integer `Out` is kBadNumber (excluded
+  /// by the header checks).
+  template <typename Out>
+  Read load_as(Type t, Out& out) {
     const std::size_t n = type_size(t);
     if (remaining() < n) return Read::kEnd;
     switch (t) {
-      case Type::kInt8: out = load<std::int8_t>(); break;
-      case Type::kUint8: out = load<std::uint8_t>(); break;
-      case Type::kInt16: out = load<std::int16_t>(); break;
-      case Type::kUint16: out = load<std::uint16_t>(); break;
-      case Type::kInt32: out = load<std::int32_t>(); break;
-      case Type::kUint32: out = load<std::uint32_t>(); break;
-      default: return Read::kBadNumber;  // excluded by the header checks
+      case Type::kInt8: out = static_cast<Out>(load<std::int8_t>()); break;
+      case Type::kUint8: out = static_cast<Out>(load<std::uint8_t>()); break;
+      case Type::kInt16: out = static_cast<Out>(load<std::int16_t>()); break;
+      case Type::kUint16: out = static_cast<Out>(load<std::uint16_t>()); break;
+      case Type::kInt32: out = static_cast<Out>(load<std::int32_t>()); break;
+      case Type::kUint32: out = static_cast<Out>(load<std::uint32_t>()); break;
+      case Type::kFloat32:
+      case Type::kFloat64:
+        if constexpr (std::is_floating_point_v<Out>) {
+          out = t == Type::kFloat32 ? static_cast<Out>(load<float>()) : static_cast<Out>(load<double>());
+          break;
+        } else {
+          return Read::kBadNumber;
+        }
     }
     p_ += n;
     return Read::kOk;
