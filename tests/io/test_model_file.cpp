@@ -724,6 +724,10 @@ TEST_CASE("model_from_glb refuses malformed input with a message naming the file
     expect_refused(edited(good, [](json& d, Bytes&) { d["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = 12345; }),
                    StatusCode::kInvalidData, "attribute NORMAL refers to accessor 12345");
   }
+  SECTION("external buffers") {
+    expect_refused(edited(good, [](json& d, Bytes&) { d["buffers"][0]["uri"] = "model.bin"; }),
+                   StatusCode::kUnsupported, "buffer 0 refers to the external file \"model.bin\"");
+  }
   SECTION("extensions it cannot honour") {
     expect_refused(edited(good, [](json& d, Bytes&) { d["extensionsRequired"] = json::array({"EXT_meshopt_compression"}); }),
                    StatusCode::kUnsupported, "EXT_meshopt_compression");

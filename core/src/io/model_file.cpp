@@ -16,13 +16,6 @@
 // its recursive extras parser would overflow the stack with). Nothing here throws: under Emscripten
 // 3.1.6 a throw aborts the module. All accessor reads are bounds-checked against the loaded buffers.
 //
-// The tinygltf configuration block must match core/src/io/tinygltf_impl.cpp (see there).
-#define TINYGLTF_NO_STB_IMAGE
-#define TINYGLTF_NO_STB_IMAGE_WRITE
-#define TINYGLTF_NO_EXTERNAL_IMAGE
-#define TINYGLTF_NO_FS
-#define TINYGLTF_NOEXCEPTION
-
 #include "rmorph/io/model_file.hpp"
 
 #include <algorithm>
@@ -39,7 +32,7 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
-#include <tiny_gltf.h>
+#include "tinygltf_config.hpp"
 
 #ifdef RMORPH_HAVE_DRACO
 #include <draco/compression/decode.h>
@@ -296,7 +289,7 @@ class GltfWriter {
     return static_cast<int>(model_.accessors.size() - 1);
   }
 
-  /// A FLOAT VEC3 accessor of zeros with no bufferView (glTF 2.0 §3.6.2.1: "When accessor.bufferView
+  /// A FLOAT VEC3 accessor of zeros with no bufferView (glTF 2.0 §3.6.2, accessors: "When accessor.bufferView
   /// is undefined, the accessor MUST be initialized with zeros"): it costs no bytes in the buffer.
   int add_zero_vec3(Eigen::Index count, bool bounds) {
     tinygltf::Accessor a;
@@ -600,6 +593,10 @@ Status precheck_structure(const json& doc, const Source& src) {
     const auto len = as_int(member(buffers[i], "byteLength"));
     if (!len || *len < 1) return invalid_data(where + ": byteLength must be a positive integer");
     const json* uri = member(buffers[i], "uri");
+    if (uri != nullptr && uri->is_string() && uri->get_ref<const std::string&>().rfind("data:", 0) != 0) {
+      return unsupported(where + " refers to the external file " + describe(*uri) +
+                         "; rmorph reads self-contained files only (GLB, or glTF with data URIs)");
+    }
     const bool in_bin = src.binary && i == 0 && uri == nullptr;
     if (in_bin && (!src.has_bin || static_cast<std::uint64_t>(*len) > src.bin.size())) {
       return invalid_data(where + ": byteLength " + num(*len) + " exceeds the GLB binary chunk (" +
