@@ -1,5 +1,10 @@
 # The rmorph command line (native only) and the command that makes the embedded default model.
-add_executable(rmorph cli/main.cpp cli/terminal_progress.cpp)
+add_executable(rmorph
+  cli/main.cpp
+  cli/terminal_progress.cpp
+  cli/cmd_info.cpp
+  cli/cmd_default_model.cpp
+)
 target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
 
 # The default model and the held-out partial example the page opens with, made by the project's own code

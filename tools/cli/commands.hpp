@@ -1,0 +1,26 @@
+// The rmorph CLI's commands. Each command file adds its subcommand to the app and registers what runs
+// it; main() parses and runs the one chosen. Exit codes (DESIGN.md §6): 0 success, 1 bad input (one line
+// on stderr naming the problem, see fail()), 2 bad arguments (the usage on stderr).
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <vector>
+
+#include "rmorph/common/status.hpp"
+
+namespace rmorph::cli {
+
+struct Command {
+  CLI::App* app;             ///< the subcommand
+  std::function<int()> run;  ///< called when it was parsed; returns the exit code
+};
+using Commands = std::vector<Command>;
+
+/// Prints "rmorph: <message>" on stderr and returns 1.
+int fail(const Status& status);
+
+void add_info(CLI::App& app, Commands& commands);           ///< rmorph info MODEL.glb [--json]
+void add_default_model(CLI::App& app, Commands& commands);  ///< rmorph default-model --out MODEL.glb ...
+
+}  // namespace rmorph::cli
