@@ -1,4 +1,6 @@
-// rmorph info MODEL.glb [--json]: a model's size and statistics (DESIGN.md §6 lists the JSON keys).
+// rmorph info FILE [--json]: a model's size and statistics (DESIGN.md §6 lists the JSON keys), or, for a
+// PLY mesh, its size, observed vertices, colours and bounds.
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -6,15 +8,51 @@
 #include <string>
 
 #include "commands.hpp"
+#include "rmorph/io/file.hpp"
 #include "rmorph/io/model_file.hpp"
+#include "rmorph/io/ply.hpp"
 #include "rmorph/model/linear_model.hpp"
 
 namespace rmorph::cli {
 
 namespace {
 
+int mesh_info(const std::string& path, const mesh::Mesh& m, bool json) {
+  const mesh::Bounds b = mesh::bounds(m);
+  const auto vec = [](const Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); };
+  if (json) {
+    nlohmann::json j;
+    j["file"] = path;
+    j["kind"] = "mesh";
+    j["vertices"] = m.num_vertices();
+    j["triangles"] = m.num_triangles();
+    j["observed"] = m.num_valid();
+    j["colors"] = m.has_colors();
+    j["bounds_min"] = vec(b.lo);
+    j["bounds_max"] = vec(b.hi);
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("%s (mesh)\n", path.c_str());
+  std::printf("  vertices   %lld (%lld observed)\n", static_cast<long long>(m.num_vertices()),
+              static_cast<long long>(m.num_valid()));
+  std::printf("  triangles  %lld\n", static_cast<long long>(m.num_triangles()));
+  std::printf("  colours    %s\n", m.has_colors() ? "yes" : "no");
+  std::printf("  size       %.6g × %.6g × %.6g (file units)\n", b.size().x(), b.size().y(), b.size().z());
+  return 0;
+}
+
 int run_info(const std::string& path, bool json) {
-  auto model = io::read_model(path);
+  auto bytes = io::read_file(path);
+  if (!bytes.ok()) return fail(bytes.status());
+  const std::string name = io::file_name(path);
+  const bool is_ply = bytes->size() >= 3 && std::equal(bytes->begin(), bytes->begin() + 3, "ply");
+  if (is_ply) {
+    auto m = io::read_ply_bytes(*bytes, name);
+    if (!m.ok()) return fail(m.status());
+    return mesh_info(path, *m, json);
+  }
+  auto model = io::model_from_glb(*bytes, name);
   if (!model.ok()) return fail(model.status());
   const auto& m = *model;
   const double df_s = model::degrees_of_freedom(m.shape, m.shape.sigma2);
@@ -22,6 +60,7 @@ int run_info(const std::string& path, bool json) {
   if (json) {
     nlohmann::json j;
     j["file"] = path;
+    j["kind"] = "model";
     j["version"] = io::kModelFileVersion;
     j["vertices"] = m.num_vertices();
     j["triangles"] = m.triangles.cols();
@@ -58,8 +97,8 @@ int run_info(const std::string& path, bool json) {
 void add_info(CLI::App& app, Commands& commands) {
   auto path = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
-  CLI::App* sub = app.add_subcommand("info", "Print a model's size and statistics");
-  sub->add_option("MODEL", *path, "model file (.glb)")->required();
+  CLI::App* sub = app.add_subcommand("info", "Print a model's size and statistics, or a PLY mesh's");
+  sub->add_option("FILE", *path, "model (.glb) or mesh (.ply)")->required();
   sub->add_flag("--json", *json, "machine-readable output");
   commands.push_back({sub, [path, json] { return run_info(*path, *json); }});
 }
