@@ -4,7 +4,13 @@ add_library(rmorph_core STATIC
   src/mesh/mesh.cpp
   src/model/linear_model.cpp
   src/model/morphable_model.cpp
+  src/model/ppca.cpp
+  src/eval/model_metrics.cpp
   src/synth/simple_face.cpp
+  src/synth/face_class.cpp
+  src/synth/scan.cpp
+  src/eval/correspondence.cpp
+  src/eval/surface_distance.cpp
 )
 add_library(rmorph::core ALIAS rmorph_core)
 target_include_directories(rmorph_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
@@ -16,6 +22,7 @@ add_library(rmorph_io STATIC
   src/io/ply.cpp
   src/io/model_file.cpp
   src/io/tinygltf_impl.cpp
+  src/synth/dataset.cpp  # synth's file output: it needs io (PLY, atomic writes)
 )
 add_library(rmorph::io ALIAS rmorph_io)
 target_link_libraries(rmorph_io PUBLIC rmorph_core PRIVATE rmorph::tinygltf rmorph::json rmorph_options)

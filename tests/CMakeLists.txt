@@ -7,17 +7,23 @@ set(RMORPH_TEST_SOURCES
   mesh/test_mesh.cpp
   model/test_linear_model.cpp
   model/test_morphable_model.cpp
+  model/test_ppca.cpp
+  eval/test_model_metrics.cpp
   io/test_file.cpp
   io/test_ply.cpp
   io/test_model_file.cpp
   synth/test_simple_face.cpp
+  synth/test_scan.cpp
+  eval/test_correspondence.cpp
+  eval/test_surface_distance.cpp
 )
 add_executable(rmorph_tests ${RMORPH_TEST_SOURCES})
 target_link_libraries(rmorph_tests PRIVATE rmorph::io rmorph::core rmorph::catch2 rmorph_options)
 target_include_directories(rmorph_tests PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_compile_definitions(rmorph_tests PRIVATE
   RMORPH_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
-  RMORPH_TEST_TMP_DIR="${CMAKE_CURRENT_BINARY_DIR}/tmp")
+  RMORPH_TEST_TMP_DIR="${CMAKE_CURRENT_BINARY_DIR}/tmp"
+  RMORPH_ICT_PATH="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin")
 file(MAKE_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/tmp")
 
 if(EMSCRIPTEN)

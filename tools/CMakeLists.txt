@@ -4,8 +4,12 @@ add_executable(rmorph
   cli/terminal_progress.cpp
   cli/cmd_info.cpp
   cli/cmd_default_model.cpp
+  cli/cmd_synth.cpp
+  cli/cmd_build.cpp
 )
 target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
+target_compile_definitions(rmorph PRIVATE
+  RMORPH_DEFAULT_ICT="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin")
 
 # The default model and the held-out partial example the page opens with, made by the project's own code
 # at build time (DESIGN.md: the page needs no input). `web/` takes them from here.
@@ -28,6 +32,12 @@ endif()
 find_package(benchmark QUIET)
 if(benchmark_FOUND)
   add_executable(rmorph_bench bench/bench_reconstruct.cpp)
+  add_executable(rmorph_bench_model bench/bench_model.cpp)
+  target_link_libraries(rmorph_bench_model PRIVATE rmorph::core benchmark::benchmark rmorph_options)
+  set_target_properties(rmorph_bench_model PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
   target_link_libraries(rmorph_bench PRIVATE rmorph::core benchmark::benchmark rmorph_options)
   set_target_properties(rmorph_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+  add_executable(rmorph_bench_synth bench/bench_synth.cpp)
+  target_link_libraries(rmorph_bench_synth PRIVATE rmorph::io rmorph::core benchmark::benchmark rmorph_options)
+  set_target_properties(rmorph_bench_synth PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 endif()

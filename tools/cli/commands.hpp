@@ -22,5 +22,7 @@ int fail(const Status& status);
 
 void add_info(CLI::App& app, Commands& commands);           ///< rmorph info MODEL.glb [--json]
 void add_default_model(CLI::App& app, Commands& commands);  ///< rmorph default-model --out MODEL.glb ...
+void add_synth(CLI::App& app, Commands& commands);          ///< rmorph synth --out DIR ... (ground-truth scans)
+void add_build(CLI::App& app, Commands& commands);          ///< rmorph build EXAMPLE.ply... --out MODEL.glb
 
 }  // namespace rmorph::cli

@@ -19,6 +19,8 @@ int main(int argc, char** argv) {
   rmorph::cli::Commands commands;
   rmorph::cli::add_info(app, commands);
   rmorph::cli::add_default_model(app, commands);
+  rmorph::cli::add_synth(app, commands);
+  rmorph::cli::add_build(app, commands);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -195,6 +195,25 @@ double PartialInference::observed_residual2(double sigma2) const {
   return std::max(r2, 0.0);
 }
 
+double PartialInference::heldout_term(double sigma2) const {
+  const VectorXd inv = shrink(eigenvalues_, sigma2);
+  return data_norm2_ - projection_.cwiseProduct(projection_).dot(inv);  // z'ᵀz' − z'ᵀẑ' (eq. 9)
+}
+
+VectorXd PartialInference::predictive_variance(const LinearModel& model, double sigma2) const {
+  assert(model.components() == eigenvectors_.rows());
+  // Σ_α = V' diag(σ²/(λᵢ + σ²)) V'ᵀ, so diag(CΣ_αCᵀ) = row norms² of C V' diag(√(σ²/(λ + σ²))).
+  const VectorXd scale = (sigma2 * shrink(eigenvalues_, sigma2)).cwiseSqrt();
+  const MatrixXd f = eigenvectors_ * scale.asDiagonal();
+  VectorXd out(model.dim());
+  constexpr Eigen::Index kRows = 4096;
+  for (Eigen::Index r0 = 0; r0 < model.dim(); r0 += kRows) {
+    const Eigen::Index rows = std::min(kRows, model.dim() - r0);
+    out.segment(r0, rows) = (model.basis.middleRows(r0, rows).cast<double>() * f).rowwise().squaredNorm();
+  }
+  return out;
+}
+
 StatusOr<double> estimate_sigma2_heldout(const LinearModel& model, const MatrixXf& test) {
   if (test.rows() != model.dim()) {
     return invalid_argument("held-out examples have dimension " + std::to_string(test.rows()) + ", the model " +

@@ -119,6 +119,129 @@ double Reconstructor::observed_rms(double sigma2_shape) const {
   return std::sqrt(shape_.observed_residual2(sigma2_shape) / vertices);
 }
 
+VectorXd Reconstructor::vertex_variance(double sigma2_shape) const {
+  const VectorXd per_coordinate = shape_.predictive_variance(model_->shape, sigma2_shape);
+  return Eigen::Map<const Eigen::Matrix3Xd>(per_coordinate.data(), 3, per_coordinate.size() / 3).colwise().sum().transpose();
+}
+
+mesh::Mesh caricature(const MorphableModel& model, const VectorXd& alpha, const VectorXd& beta, double factor) {
+  return instance(model, factor * alpha, factor * beta);  // sec. 4: α·2 caricature, α·(−1) anti-face
+}
+
+mesh::Mesh morph(const MorphableModel& model, const VectorXd& alpha0, const VectorXd& beta0, const VectorXd& alpha1,
+                 const VectorXd& beta1, double t) {
+  auto mix = [t](const VectorXd& x0, const VectorXd& x1) {
+    VectorXd out = VectorXd::Zero(std::max(x0.size(), x1.size()));
+    out.head(x0.size()) += (1.0 - t) * x0;
+    out.head(x1.size()) += t * x1;
+    return out;
+  };
+  return instance(model, mix(alpha0, alpha1), mix(beta0, beta1));
+}
+
+StatusOr<mesh::Mesh> polymorph(const MorphableModel& model, const MatrixXd& alphas, const MatrixXd& betas,
+                               const VectorXd& a, const VectorXd& b) {
+  const Eigen::Index p = alphas.cols();
+  if (alphas.rows() > model.shape.components()) return invalid_argument("polymorph: more shape coefficients than components");
+  if (a.size() != p) return invalid_argument("polymorph: " + std::to_string(p) + " examples but " + std::to_string(a.size()) + " shape weights");
+  if (model.has_texture() && betas.size() != 0) {
+    if (betas.cols() != p || b.size() != p || betas.rows() > model.texture.components()) {
+      return invalid_argument("polymorph: texture coefficients and weights must match the examples");
+    }
+  }
+  for (Eigen::Index i = 0; i < a.size(); ++i)
+    if (!(a[i] >= 0.0 && a[i] <= 1.0)) return invalid_argument("polymorph: shape weight " + std::to_string(i) + " is outside [0, 1]");
+  for (Eigen::Index i = 0; i < b.size(); ++i)
+    if (!(b[i] >= 0.0 && b[i] <= 1.0)) return invalid_argument("polymorph: texture weight " + std::to_string(i) + " is outside [0, 1]");
+  mesh::Mesh out;
+  // eq. 1 = (Σa) s̄ + C Σ aᵢαᵢ
+  VectorXf s = static_cast<float>(a.sum()) * model.shape.mean;
+  if (p > 0) s.noalias() += model.shape.basis.leftCols(alphas.rows()) * (alphas * a).cast<float>();
+  out.positions = unflatten(s);
+  if (model.has_texture()) {
+    const double bsum = betas.size() != 0 ? b.sum() : a.sum();
+    VectorXf t = static_cast<float>(bsum) * model.texture.mean;
+    if (betas.size() != 0 && p > 0) t.noalias() += model.texture.basis.leftCols(betas.rows()) * (betas * b).cast<float>();
+    out.colors = unflatten(t);
+  }
+  out.triangles = model.triangles;
+  return out;
+}
+
+namespace {
+/// splitmix64 + Box–Muller: portable N(0, 1) numbers.
+class Normal {
+ public:
+  explicit Normal(std::uint64_t seed) : state_(seed) {}
+  double operator()() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
+    double u1 = 0.0;
+    do { u1 = uniform(); } while (u1 <= 0.0);
+    const double u2 = uniform();
+    const double r = std::sqrt(-2.0 * std::log(u1));
+    spare_ = r * std::sin(2.0 * 3.14159265358979323846 * u2);
+    has_spare_ = true;
+    return r * std::cos(2.0 * 3.14159265358979323846 * u2);
+  }
+
+ private:
+  double uniform() {
+    std::uint64_t z = (state_ += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    z ^= z >> 31;
+    return static_cast<double>(z >> 11) * 0x1.0p-53;
+  }
+  std::uint64_t state_;
+  bool has_spare_ = false;
+  double spare_ = 0.0;
+};
+}  // namespace
+
+mesh::Mesh sample(const MorphableModel& model, std::uint64_t seed) {
+  Normal normal(seed);
+  VectorXd alpha(model.shape.components());
+  for (Eigen::Index i = 0; i < alpha.size(); ++i) alpha[i] = normal();
+  VectorXd beta(model.texture.components());
+  for (Eigen::Index i = 0; i < beta.size(); ++i) beta[i] = normal();
+  return instance(model, alpha, beta);
+}
+
+StatusOr<ExampleData> example_data(const std::vector<mesh::Mesh>& examples, bool texture) {
+  if (examples.empty()) return invalid_argument("no examples");
+  const Eigen::Index n = examples.front().num_vertices();
+  const auto m = static_cast<Eigen::Index>(examples.size());
+  ExampleData data;
+  data.values.resize(3 * n, m);
+  bool any_missing = false;
+  for (Eigen::Index j = 0; j < m; ++j) {
+    const mesh::Mesh& e = examples[static_cast<std::size_t>(j)];
+    if (e.num_vertices() != n) {
+      return invalid_argument("example " + std::to_string(j) + " has " + std::to_string(e.num_vertices()) +
+                              " vertices, expected " + std::to_string(n));
+    }
+    if (e.has_mask() && e.valid.size() != n) return invalid_argument("example " + std::to_string(j) + ": the valid mask has the wrong size");
+    if (texture && e.colors.cols() != n) return invalid_argument("example " + std::to_string(j) + " has no colours");
+    any_missing = any_missing || e.num_valid() != n;
+  }
+  if (any_missing) data.observed = VertexMask::Ones(n, m);
+  for (Eigen::Index j = 0; j < m; ++j) {
+    const mesh::Mesh& e = examples[static_cast<std::size_t>(j)];
+    data.values.col(j) = flatten(texture ? e.colors : e.positions);
+    for (Eigen::Index v = 0; v < n; ++v) {
+      if (!e.is_valid(v)) {
+        data.observed(v, j) = 0;
+        data.values.col(j).segment<3>(3 * v).setZero();
+      }
+    }
+  }
+  RMORPH_RETURN_IF_ERROR(data.check());
+  return data;
+}
+
 StatusOr<mesh::Mesh> reconstruct(const MorphableModel& model, const mesh::Mesh& example, double sigma2_shape,
                                  double sigma2_texture) {
   if (!(sigma2_shape >= 0.0) || !(sigma2_texture >= 0.0)) return invalid_argument("sigma2 must be >= 0");

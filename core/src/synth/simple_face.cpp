@@ -118,6 +118,10 @@ Vector3d skin_color(double u, double v, const VectorXd& c, const VectorXd& s) {
 
 }  // namespace
 
+Vector3d simple_face_color(double u, double v, const VectorXd& color, const VectorXd& shape) {
+  return skin_color(u, v, color, shape);
+}
+
 mesh::Mesh simple_face(const VectorXd& shape, const VectorXd& color, const SimpleFaceOptions& options, Rng* rng) {
   const int nc = std::max(options.columns, 8);
   const int nr = std::max(options.rows, 8);

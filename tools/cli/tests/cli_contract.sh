@@ -21,7 +21,7 @@ expect() {
 
 expect 2 - "Usage" -- "$rmorph"
 expect 2 - "Usage" -- "$rmorph" frobnicate
-expect 2 - "MODEL" -- "$rmorph" info
+expect 2 - "FILE" -- "$rmorph" info
 expect 2 - "Usage" -- "$rmorph" info "$model" --bogus
 expect 2 - "Usage" -- "$rmorph" default-model
 expect 2 - "Usage" -- "$rmorph" default-model --out "$work/x.glb" --examples 1
@@ -32,8 +32,18 @@ expect 1 1 "empty.glb: empty file" -- "$rmorph" info "$work/empty.glb"
 expect 1 1 "nope.glb: cannot open" -- "$rmorph" info "$work/nope.glb"
 head -c 1000 "$model" >"$work/truncated.glb"
 expect 1 1 "truncated.glb" -- "$rmorph" info "$work/truncated.glb"
+# Meshes: a good PLY is described; a truncated one, a NaN vertex and an index out of range are named.
 cp "$example" "$work/scan.ply"
-expect 1 1 "scan.ply" -- "$rmorph" info "$work/scan.ply"
+expect 0 - "observed" -- "$rmorph" info "$work/scan.ply"
+"$rmorph" info "$work/scan.ply" --json | grep -q '"kind": "mesh"' || fail "info --json on a PLY lacks kind mesh"
+head -c 5000 "$example" >"$work/cut.ply"
+expect 1 1 "cut.ply: truncated" -- "$rmorph" info "$work/cut.ply"
+ply_header='ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n'
+printf "${ply_header}0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n" >"$work/nan.ply"
+expect 1 1 "nan.ply: vertex 1 has a NaN coordinate" -- "$rmorph" info "$work/nan.ply"
+printf "${ply_header}0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n" >"$work/index.ply"
+expect 1 1 "index.ply: .*9" -- "$rmorph" info "$work/index.ply"
+# A PLY renamed .glb is still read as what it is; a GLB that is a mesh, not a model, is refused.
 printf 'glTF garbage that is not a model at all.......' >"$work/garbage.glb"
 expect 1 1 "garbage.glb" -- "$rmorph" info "$work/garbage.glb"
 

@@ -81,6 +81,14 @@ class PartialInference {
   [[nodiscard]] double degrees_of_freedom(double sigma2) const;
   /// Squared residual ‖x' − (x̄' + C'α̂)‖² over the observed coordinates at this σ², in unit², O(k²).
   [[nodiscard]] double observed_residual2(double sigma2) const;
+  /// The eq. 9 summand of this example, z'ᵀ(z' − ẑ'(σ²)) = ‖z'‖² − Σᵢ p_i²/(w'ᵢ² + σ²) with z' = x' − x̄'
+  /// and p = V'ᵀC'ᵀz', in unit², O(k).
+  [[nodiscard]] double heldout_term(double sigma2) const;
+  /// Per-coordinate predictive variance of the reconstruction x̄ + Cα̂ under the posterior of α:
+  /// diag(C Σ_α Cᵀ), Σ_α = posterior_covariance(σ²), d values in unit² (all coordinates, observed or not;
+  /// add σ² for the variance of a new noisy measurement). `model` must be the one this was created from.
+  /// O(d·k²). Zero at σ² = 0.
+  [[nodiscard]] VectorXd predictive_variance(const LinearModel& model, double sigma2) const;
   [[nodiscard]] Eigen::Index observed_count() const { return observed_count_; }
 
  private:

@@ -8,6 +8,7 @@
 
 #include "rmorph/mesh/mesh.hpp"
 #include "rmorph/model/linear_model.hpp"
+#include "rmorph/model/ppca.hpp"
 
 namespace rmorph::model {
 
@@ -65,12 +66,43 @@ class Reconstructor {
   [[nodiscard]] VectorXd shape_coefficients(double sigma2) const { return shape_.coefficients(sigma2); }
   /// RMS distance between the example and its reconstruction over the observed vertices, model unit.
   [[nodiscard]] double observed_rms(double sigma2_shape) const;
+  /// Texture coefficients β̂(σ²) (empty when the example or the model has no colour).
+  [[nodiscard]] VectorXd texture_coefficients(double sigma2) const {
+    return texture_ ? texture_->coefficients(sigma2) : VectorXd();
+  }
+  /// How unsure the completion is: per vertex, the posterior variance of the reconstructed position,
+  /// tr(C_v Σ_α C_vᵀ) over its 3 coordinates (unit²; n values; 0 at σ² = 0). O(n·k²).
+  [[nodiscard]] VectorXd vertex_variance(double sigma2_shape) const;
 
  private:
   const MorphableModel* model_ = nullptr;
   PartialInference shape_;
   std::optional<PartialInference> texture_;
 };
+
+/// Caricature (factor 2) and anti-face (factor −1) of the paper's sec. 4: instance(factor·α, factor·β).
+/// At factor 1 it is the instance of α, β itself.
+mesh::Mesh caricature(const MorphableModel& model, const VectorXd& alpha, const VectorXd& beta, double factor);
+
+/// Morph between two faces given by their coefficients: eq. 1 with a = b = (1 − t, t) written through
+/// eq. 10, i.e. instance((1 − t)α₀ + tα₁, (1 − t)β₀ + tβ₁). t in [0, 1] interpolates; other t extrapolate.
+mesh::Mesh morph(const MorphableModel& model, const VectorXd& alpha0, const VectorXd& beta0, const VectorXd& alpha1,
+                 const VectorXd& beta1, double t);
+
+/// Polymorph (eq. 1 through eq. 10): with Sᵢ = s̄ + C_s αᵢ, Σ aᵢSᵢ = (Σaᵢ) s̄ + C_s Σ aᵢαᵢ, and likewise for
+/// texture with b. `alphas` is k_s×p (one column per example), `betas` k_t×p (or 0×0 without texture),
+/// `a`, `b` p weights in [0, 1] (eq. 1's constraint). Errors (kInvalidArgument): sizes, weights outside
+/// [0, 1].
+StatusOr<mesh::Mesh> polymorph(const MorphableModel& model, const MatrixXd& alphas, const MatrixXd& betas,
+                               const VectorXd& a, const VectorXd& b);
+
+/// A random face of the model: α, β ~ N(0, I) drawn from a seeded portable stream (splitmix64 and
+/// Box–Muller, the same numbers natively and in wasm), eq. 10 without noise.
+mesh::Mesh sample(const MorphableModel& model, std::uint64_t seed);
+/// The n(3)×m examples' shape coordinates (`texture` false) or colours (`texture` true) with their
+/// `valid` masks, for PPCA. Errors (kInvalidArgument) name the example by index: "example 3 has 5120
+/// vertices, expected 4096", "example 2 has no colours".
+StatusOr<ExampleData> example_data(const std::vector<mesh::Mesh>& examples, bool texture);
 
 /// The d = 3n coordinate mask of a per-vertex mask (each vertex flag repeated for x, y, z); all ones when
 /// `valid` is empty.

@@ -50,6 +50,12 @@ class Rng {
 mesh::Mesh simple_face(const VectorXd& shape, const VectorXd& color, const SimpleFaceOptions& options = {},
                        Rng* rng = nullptr);
 
+/// The procedural skin colour of simple_face (linear RGB, each channel in [0, 1]) at arc position
+/// u = φ·0.09 m and height v (metres) of its frame, for colour coefficients `color` and the shape
+/// coefficients `shape` that place the lips, eyes and brows (each ~N(0, 1), zero-padded). Also used to
+/// colour faces of other sources once their features are mapped into this (u, v) frame.
+Vector3d simple_face_color(double u, double v, const VectorXd& color, const VectorXd& shape);
+
 /// A face with coefficients drawn from N(0, 1) by Rng(seed), noise included per the options.
 mesh::Mesh random_simple_face(std::uint64_t seed, const SimpleFaceOptions& options = {});
 

@@ -1,0 +1,139 @@
+// Probabilistic PCA learnt from examples with missing vertices (the paper's sec. 3, eq. 5, "an iterative
+// EM-algorithm can be used to estimate both the generative matrix and the noise σ² [13]"), and the σ²
+// estimators of eq. 9 on held-out examples with missing vertices and by k-fold cross-validation.
+//
+// Data: m examples in reference topology, d = 3n coordinates each, as one d×m float32 matrix (stored once)
+// and an n×m per-vertex mask (a missing vertex removes its three coordinates).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "rmorph/common/eigen.hpp"
+#include "rmorph/common/progress.hpp"
+#include "rmorph/common/status.hpp"
+#include "rmorph/model/linear_model.hpp"
+
+namespace rmorph::model {
+
+/// n×m per-vertex flags (1 observed, 0 missing), one column per example.
+using VertexMask = Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic>;
+
+/// Examples with missing vertices. `values` is d×m (d = 3n, x y z interleaved), float32; entries of missing
+/// vertices are never read. `observed` is n×m, or empty when every vertex is observed.
+struct ExampleData {
+  MatrixXf values;
+  VertexMask observed;
+
+  [[nodiscard]] Eigen::Index dim() const { return values.rows(); }
+  [[nodiscard]] Eigen::Index count() const { return values.cols(); }
+  [[nodiscard]] Eigen::Index num_vertices() const { return values.rows() / 3; }
+  /// True when vertex v of example j is observed.
+  [[nodiscard]] bool is_observed(Eigen::Index v, Eigen::Index j) const {
+    return observed.size() == 0 || observed(v, j) != 0;
+  }
+  /// Fraction of missing vertices over all examples, in [0, 1].
+  [[nodiscard]] double missing_fraction() const;
+  /// The d-vector coordinate mask of example j.
+  [[nodiscard]] MaskX coordinate_mask(Eigen::Index j) const;
+  /// The examples with the given column indices (in that order).
+  [[nodiscard]] ExampleData subset(const std::vector<Eigen::Index>& columns) const;
+  /// Checks shapes (d = 3n, mask n×m or empty), finiteness of observed entries, and that every example
+  /// has at least one observed vertex. Errors (kInvalidArgument) name the example: "example 3 has no
+  /// observed vertex".
+  [[nodiscard]] Status check() const;
+};
+
+struct EmOptions {
+  /// Number of components k; -1 (default) means m − 1. Must be ≤ m − 1.
+  int components = -1;
+  /// At most this many EM iterations (default 500).
+  int max_iterations = 500;
+  /// Converged when the log-likelihood's relative change |ΔL| / |L| is below this (default 1e-7).
+  double tolerance = 1e-7;
+  /// Also converged when both σ² and C change by less than this, relatively (|Δσ²|/σ², the spectrum of CᵀC, and
+  /// ‖Δx̄‖/‖C‖_F; default 1e-6): near the optimum the log-likelihood can keep creeping while the parameters stand still.
+  double parameter_tolerance = 1e-6;
+  /// σ² never falls below `sigma2_floor · (mean observed variance per coordinate)` (default 1e-8). With
+  /// k = m − 1 the likelihood grows without bound as σ² → 0 (the paper: "the estimate of σ² given by the
+  /// EM-algorithm would be zero"); the floor stops that, and EM converges once σ² sits on it.
+  double sigma2_floor = 1e-8;
+};
+
+/// What one EM iteration did.
+struct EmStepReport {
+  int iteration = 0;             ///< 1-based
+  double log_likelihood = 0.0;   ///< of the observed data under the parameters *before* this step (nats)
+  double sigma2 = 0.0;           ///< σ² after this step, unit²
+  double relative_change = 0.0;  ///< |L_t − L_{t−1}| / |L_t| (infinity at the first iteration)
+  double parameter_change = 0.0; ///< max(|Δσ²|/σ², ‖Δspectrum(CᵀC)‖/‖spectrum‖, ‖Δx̄‖/‖C‖_F) of this step
+  bool converged = false;
+};
+
+/// PPCA by EM with missing data: Tipping & Bishop, "Probabilistic principal component analysis", JRSS B
+/// 61(3), 1999, sec. 3.2 and appendix A.5, with the missing-data E-step of Ilin & Raiko, "Practical
+/// approaches to principal component analysis in the presence of missing values", JMLR 11, 2010, sec. 3.
+/// Mean x̄, C and σ² are estimated jointly (the M-step treats [C x̄] as one matrix on the augmented latent
+/// [α; 1]); the missing coordinates are latent too, which makes each step exact EM, so the observed-data
+/// log-likelihood never decreases. Maximum-likelihood normalisation (1/m, not 1/(m − 1)).
+/// Stepped: create(), then step() until a report says converged (or call fit_ppca).
+class PpcaEm {
+ public:
+  /// Holds a pointer to `data`, which must outlive the object. Initialises from PCA of the mean-imputed
+  /// data. Errors: kInvalidArgument from data.check(), m < 2, or k not in [1, m − 1].
+  static StatusOr<PpcaEm> create(const ExampleData& data, const EmOptions& options = {});
+
+  /// One E-step and M-step. Cost per iteration O(d·m·k + Σⱼ |missingⱼ|·k² + m·k³) (the observed-row Gram
+  /// of each example is CᵀC − C_missᵀC_miss when fewer than half its coordinates are missing).
+  EmStepReport step();
+  [[nodiscard]] bool converged() const { return converged_; }
+  [[nodiscard]] int iterations() const { return iteration_; }
+  /// The current parameters as a LinearModel: columns of C rotated to be orthogonal (C = UW), σ² = EM's.
+  [[nodiscard]] LinearModel model() const;
+
+ private:
+  const ExampleData* data_ = nullptr;
+  EmOptions options_;
+  VectorXd offset_;   ///< d: the observed mean per coordinate, subtracted from the data for precision
+  VectorXd mean_;     ///< d: x̄ − offset
+  MatrixXd basis_;    ///< d×k: C
+  double sigma2_ = 0.0;
+  double floor_ = 0.0;
+  double last_ll_ = 0.0;
+  int iteration_ = 0;
+  bool converged_ = false;
+};
+
+struct EmResult {
+  LinearModel model;
+  std::vector<double> log_likelihood;  ///< per iteration (non-decreasing)
+  int iterations = 0;
+  bool converged = false;
+};
+
+/// Runs PpcaEm to convergence or max_iterations. Reports phase "em" (fraction = iteration / max) to
+/// `progress`; checks `cancel` between iterations and returns kCancelled.
+StatusOr<EmResult> fit_ppca(const ExampleData& data, const EmOptions& options = {},
+                            ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
+
+/// Eq. 9 on held-out examples with missing vertices: σ² = Σⱼ z'ⱼᵀ(z'ⱼ − ẑ'ⱼ) / Σⱼ d'ⱼ over the observed
+/// coordinates z' = x' − x̄' of each test example, ẑ' the eq. 8 reconstruction at σ². As in
+/// estimate_sigma2_heldout (whose normalisation this shares: the average over observed coordinates, which
+/// is unbiased under eq. 5), Ẑ depends on σ², so this is the fixed point of that map, iterated from σ² = 0
+/// to relative change 1e-9 (at most 200 iterations). Errors: dimension mismatch, data.check().
+StatusOr<double> estimate_sigma2_heldout(const LinearModel& model, const ExampleData& test);
+
+struct CrossValidationOptions {
+  int folds = 10;   ///< k of k-fold (default 10, the paper's); clamped to m
+  EmOptions em;     ///< how each fold's model is rebuilt (EM; plain PCA when the fold has no missing data
+                    ///< and em.components is -1 or m_train − 1)
+};
+
+/// σ² by k-fold cross-validation: example j goes to fold j mod folds; for each fold the model is rebuilt
+/// from the other folds and eq. 9 (eq. 8 reconstructions) is pooled over all held-out examples:
+/// σ² = Σ_folds Σⱼ z'ⱼᵀ(z'ⱼ − ẑ'ⱼ(σ²)) / Σ d'ⱼ, iterated to its fixed point as above. Reports phase "cv".
+/// Errors: m < 3, data.check(), a fold model failing; kCancelled.
+StatusOr<double> estimate_sigma2_cv(const ExampleData& data, const CrossValidationOptions& options = {},
+                                    ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
+
+}  // namespace rmorph::model

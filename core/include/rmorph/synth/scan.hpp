@@ -1,0 +1,87 @@
+// Simulated scans of a FaceClass with their ground truth (DESIGN.md §8). A scan is a new triangle mesh
+// with its own tessellation: a jittered grid of varying density, rotated at random in the class's
+// cylindrical (φ, h) domain — the grid a cylindrical range scanner delivers — mapped onto the outermost
+// reference surface under each sample, triangulated along the shorter 3D diagonal with an edge-length
+// filter (grazing surfaces break up as in real scanners). Then holes (eyes, nostrils, under the chin,
+// specular dropouts) and artificial boundaries (forehead, sides of the head) remove a given fraction of
+// its vertices, noise moves vertices along the normal (plus outlier spikes), colour noise is added, and a
+// random similarity (rotation, translation, scale, unit) misplaces it.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "rmorph/common/eigen.hpp"
+#include "rmorph/common/status.hpp"
+#include "rmorph/mesh/mesh.hpp"
+#include "rmorph/synth/face_class.hpp"
+
+namespace rmorph::synth {
+
+struct ScanOptions {
+  int min_vertices = 5000;     ///< fewest scan vertices (after holes), drawn uniformly per scan; >= 100
+  int max_vertices = 60000;    ///< most scan vertices; >= min_vertices, <= 2,000,000
+  double missing = 0.2;        ///< fraction of the complete scan's vertices removed by holes and cuts, [0, 0.6]
+  double rotate_deg = 15.0;    ///< largest rotation angle (degrees, about a uniform random axis), [0, 180]
+  double translate_m = 0.05;   ///< largest translation (metres of the face frame, uniform in a ball), >= 0
+  double scale_jitter = 0.03;  ///< scale drawn uniformly in [1 − j, 1 + j], [0, 0.5)
+  double unit_factor = 1000.0; ///< scan units per metre (1000: millimetres, 100: cm, 1: m), > 0
+  double noise_mm = 0.2;       ///< Gaussian noise along the normal, millimetres of the face, >= 0
+  double outlier_fraction = 0.001;  ///< fraction of vertices moved by an outlier spike, [0, 0.1]
+  double outlier_mm = 5.0;     ///< spike length scale (mm): ±U(0.5, 1.5)·outlier_mm along the normal
+  double color_noise = 0.01;   ///< Gaussian noise on each linear RGB channel, [0, 1]
+};
+
+/// Checks ranges; kInvalidArgument naming the option otherwise.
+Status validate(const ScanOptions& options);
+
+struct Scan {
+  mesh::Mesh mesh;  ///< the scan in its own frame and unit: positions, linear RGB colours, CCW triangles
+  /// Per scan vertex the reference surface point it samples: triangle index into the class's reference
+  /// triangles, and barycentric coordinates (3×m, summing to 1) of that triangle's three corners.
+  std::vector<std::int32_t> ref_triangle;
+  Matrix3Xf barycentric;
+  std::vector<std::uint8_t> outlier;  ///< m flags: 1 where an outlier spike moved the vertex
+  VectorXd shape_coefficients;        ///< the true α (kₛ)
+  VectorXd color_coefficients;        ///< the true β (kₜ)
+  /// The true similarity: x_scan = unit_factor · (scale · R · x_face + t), x_face in metres.
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  Vector3d translation = Vector3d::Zero();  ///< t, metres
+  double scale = 1.0;
+  double unit_factor = 1.0;
+  mesh::Mesh face;  ///< the complete true face in reference topology (face frame, metres, no noise)
+  Eigen::Index complete_vertices = 0;  ///< vertices of the scan before holes and cuts
+  double missing_fraction = 0.0;       ///< achieved: 1 − m / complete_vertices
+  double noise_m = 0.0;                ///< noise standard deviation applied, metres of the face
+
+  /// 4×4 matrix of the similarity above (face metres → scan units).
+  [[nodiscard]] Eigen::Matrix4d transform() const;
+};
+
+/// One scan of a face drawn from `face_class` with Rng(seed): the same seed gives the same scan on every
+/// platform. Errors: kInvalidArgument for bad options; kInvalidData when the class samples fewer than
+/// 100 vertices (a degenerate class).
+StatusOr<Scan> make_scan(const FaceClass& face_class, const ScanOptions& options, std::uint64_t seed);
+
+/// The seed of scan `index` of a data set with seed `seed` (a splitmix64 mix of the two).
+std::uint64_t scan_seed(std::uint64_t seed, std::uint64_t index);
+
+/// The true positions of `truth` points on `face` (reference topology): Σₖ bₖ·p(triangle corner k), 3×m.
+Matrix3Xf truth_points(const mesh::Mesh& face, const std::vector<std::int32_t>& ref_triangle,
+                       const Matrix3Xf& barycentric);
+
+/// The per-vertex truth sidecar (`*.truth.bin`), little-endian: magic "RMSYNTH1", uint32 m, then m records
+/// {uint32 reference triangle, float32 b0, b1, b2}, then m uint8 outlier flags.
+std::vector<std::uint8_t> truth_binary(const Scan& scan);
+
+struct ScanTruth {
+  std::vector<std::int32_t> ref_triangle;
+  Matrix3Xf barycentric;
+  std::vector<std::uint8_t> outlier;
+};
+/// Parses `truth_binary` bytes. Errors (kInvalidData, naming `name`): bad magic, truncated or sizes that
+/// do not match, barycentrics not finite.
+StatusOr<ScanTruth> parse_truth_binary(std::span<const std::uint8_t> bytes, const std::string& name);
+
+}  // namespace rmorph::synth

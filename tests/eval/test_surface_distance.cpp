@@ -1,0 +1,55 @@
+// Point-to-triangle distance and the grid index against brute force.
+#include <catch2/catch.hpp>
+
+#include "rmorph/eval/surface_distance.hpp"
+#include "rmorph/synth/simple_face.hpp"
+
+using namespace rmorph;
+
+TEST_CASE("closest point on a triangle: face, edge and vertex regions", "[eval]") {
+  const Vector3d a(0, 0, 0), b(1, 0, 0), c(0, 1, 0);
+  Vector3d w;
+  CHECK((eval::closest_point_on_triangle(Vector3d(0.2, 0.2, 3), a, b, c, &w) - Vector3d(0.2, 0.2, 0)).norm() < 1e-12);
+  CHECK(w.sum() == Approx(1.0));
+  CHECK((eval::closest_point_on_triangle(Vector3d(-1, -1, 0), a, b, c) - a).norm() < 1e-12);
+  CHECK((eval::closest_point_on_triangle(Vector3d(0.5, -2, 1), a, b, c) - Vector3d(0.5, 0, 0)).norm() < 1e-12);
+  CHECK((eval::closest_point_on_triangle(Vector3d(1, 1, 0), a, b, c) - Vector3d(0.5, 0.5, 0)).norm() < 1e-12);
+}
+
+TEST_CASE("the grid index finds the same distance as brute force", "[eval]") {
+  synth::SimpleFaceOptions fo;
+  fo.columns = 24;
+  fo.rows = 24;
+  const mesh::Mesh face = synth::random_simple_face(3, fo);
+  const auto index = eval::SurfaceIndex::build(face);
+  REQUIRE(index.ok());
+  synth::Rng rng(9);
+  for (int q = 0; q < 200; ++q) {
+    const double spread = q < 150 ? 0.12 : 1.0;  // some far away
+    const Vector3d p(spread * (2 * rng.uniform() - 1), spread * (2 * rng.uniform() - 1), spread * (2 * rng.uniform() - 1));
+    double best = 1e30;
+    for (Eigen::Index t = 0; t < face.num_triangles(); ++t) {
+      const auto c = face.triangles.col(t);
+      const Vector3d x = eval::closest_point_on_triangle(p, face.positions.col(c[0]).cast<double>(),
+                                                         face.positions.col(c[1]).cast<double>(),
+                                                         face.positions.col(c[2]).cast<double>());
+      best = std::min(best, (x - p).norm());
+    }
+    CHECK(index->closest(p).distance == Approx(best).margin(1e-12));
+  }
+}
+
+TEST_CASE("surface distance of a mesh to itself is zero, to a shifted copy the shift", "[eval]") {
+  synth::SimpleFaceOptions fo;
+  fo.columns = 20;
+  fo.rows = 20;
+  mesh::Mesh face = synth::random_simple_face(4, fo);
+  const auto same = eval::surface_distance(face, face);
+  REQUIRE(same.ok());
+  CHECK(same->max < 1e-7);
+  mesh::Mesh empty;
+  CHECK(!eval::surface_distance(face, empty).ok());
+  const auto s = eval::summarize({1, 2, 3, 4});
+  CHECK(s.median == Approx(2.5));
+  CHECK(s.max == 4);
+}

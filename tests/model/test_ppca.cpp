@@ -1,0 +1,258 @@
+// PPCA by EM with missing data, σ² by held-out data and cross-validation, predictive variance and the
+// uses of the model (paper sec. 3). Tolerances are stated per check; sizes are small so the suite stays
+// fast under wasm.
+#include <catch2/catch.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <Eigen/QR>
+#include <Eigen/SVD>
+#include <cmath>
+
+#include "rmorph/model/morphable_model.hpp"
+#include "rmorph/model/ppca.hpp"
+#include "rmorph/synth/simple_face.hpp"
+#include "model/ppca_data.hpp"
+
+using namespace rmorph;
+using namespace rmorph::model;
+using namespace rmorph::test;
+
+namespace {
+
+/// Largest principal angle between the column spans of a and b (radians).
+double largest_angle(const MatrixXd& a, const MatrixXd& b) {
+  const MatrixXd qa = Eigen::HouseholderQR<MatrixXd>(a).householderQ() * MatrixXd::Identity(a.rows(), a.cols());
+  const MatrixXd qb = Eigen::HouseholderQR<MatrixXd>(b).householderQ() * MatrixXd::Identity(b.rows(), b.cols());
+  // sin θ_max = ‖(I − QaQaᵀ)Qb‖₂ (accurate for small angles).
+  const MatrixXd r = qb - qa * (qa.transpose() * qb);
+  return std::asin(std::min(1.0, Eigen::JacobiSVD<MatrixXd>(r).singularValues()[0]));
+}
+
+void check_non_decreasing(const std::vector<double>& ll) {
+  for (std::size_t t = 1; t < ll.size(); ++t) {
+    CAPTURE(t, ll[t - 1], ll[t]);
+    CHECK(ll[t] >= ll[t - 1] - 1e-9 * std::abs(ll[t - 1]));
+  }
+}
+
+}  // namespace
+
+TEST_CASE("EM without missing data converges to the PCA subspace and variances", "[model][em]") {
+  const Truth t = make_truth(20, 3, 0.01, 7);
+  const ExampleData data = draw(t, 40, Missing::kNone, 0.0, 8);
+  EmOptions o;
+  o.components = 3;
+  o.tolerance = 1e-14;
+  o.parameter_tolerance = 1e-12;
+  o.max_iterations = 3000;
+  auto em = fit_ppca(data, o);
+  REQUIRE(em.ok());
+  REQUIRE(em->model.check().ok());
+  check_non_decreasing(em->log_likelihood);
+  auto pca = build_pca(data.values);
+  REQUIRE(pca.ok());
+  const double angle = largest_angle(em->model.basis.cast<double>(), pca->basis.leftCols(3).cast<double>());
+  CAPTURE(em->iterations, angle);
+  CHECK(angle < 1e-4);
+  // ML PPCA (Tipping & Bishop eq. 7–8): wᵢ² + σ² are the sample variances with 1/m, and σ² the mean of the
+  // discarded ones over d − k directions.
+  const double m = 40.0;
+  for (Eigen::Index i = 0; i < 3; ++i) {
+    CHECK(em->model.w[i] * em->model.w[i] + em->model.sigma2 ==
+          Approx(pca->w[i] * pca->w[i] * (m - 1) / m).epsilon(1e-4));
+  }
+  const double discarded = pca->w.tail(pca->w.size() - 3).squaredNorm() * (m - 1) / m / (60.0 - 3.0);
+  CHECK(em->model.sigma2 == Approx(discarded).epsilon(1e-4));
+  CHECK((em->model.mean - pca->mean).cwiseAbs().maxCoeff() < 1e-4f);
+}
+
+TEST_CASE("EM recovers a known PPCA with 30 % of vertices missing; held-out and CV σ²", "[model][em][eq9]") {
+  const Truth t = make_truth(60, 4, 0.04, 11, 20.0);
+  for (Missing missing : {Missing::kRandom, Missing::kBlocks}) {
+    CAPTURE(missing == Missing::kRandom ? "random" : "blocks");
+    const ExampleData data = draw(t, 300, missing, 0.3, missing == Missing::kRandom ? 12 : 13);
+    CHECK(data.missing_fraction() == Approx(0.3).margin(0.02));
+    EmOptions o;
+    o.components = 4;
+    o.max_iterations = 100;
+    auto em = fit_ppca(data, o);
+    REQUIRE(em.ok());
+    check_non_decreasing(em->log_likelihood);
+    CAPTURE(em->iterations, em->model.sigma2);
+    CHECK(em->model.sigma2 == Approx(t.sigma2).epsilon(0.05));
+    CHECK(largest_angle(em->model.basis.cast<double>(), t.c) < 0.05);
+
+    // Held-out (eq. 9 with eq. 8 reconstructions): model from 240, test on the other 60.
+    std::vector<Eigen::Index> train, test;
+    for (Eigen::Index j = 0; j < 300; ++j) (j < 240 ? train : test).push_back(j);
+    const ExampleData tr = data.subset(train);
+    auto em_train = fit_ppca(tr, o);
+    REQUIRE(em_train.ok());
+    auto heldout = estimate_sigma2_heldout(em_train->model, data.subset(test));
+    REQUIRE(heldout.ok());
+    CAPTURE(*heldout);
+    CHECK(*heldout == Approx(t.sigma2).epsilon(0.10));
+
+    CrossValidationOptions cv;
+    cv.em = o;
+    cv.em.max_iterations = 60;
+    if (missing == Missing::kBlocks) cv.folds = 5;  // the 10-fold default runs on the random case
+    auto s2cv = estimate_sigma2_cv(data, cv);
+    REQUIRE(s2cv.ok());
+    CAPTURE(*s2cv);
+    CHECK(*s2cv == Approx(t.sigma2).epsilon(0.10));
+  }
+}
+
+TEST_CASE("EM is stepped, honours k = m − 1 by default, cancels, and refuses bad input", "[model][em]") {
+  const Truth t = make_truth(10, 2, 0.01, 3);
+  const ExampleData data = draw(t, 8, Missing::kRandom, 0.2, 4);
+  auto em = PpcaEm::create(data);
+  REQUIRE(em.ok());
+  const EmStepReport r1 = em->step();
+  const EmStepReport r2 = em->step();
+  CHECK(r1.iteration == 1);
+  CHECK(r2.log_likelihood >= r1.log_likelihood);
+  CHECK(em->model().components() == 7);
+  CancelToken cancel;
+  cancel.cancel();
+  CHECK(fit_ppca(data, {}, nullptr, &cancel).status().code() == StatusCode::kCancelled);
+  EmOptions bad;
+  bad.components = 8;
+  CHECK(PpcaEm::create(data, bad).status().code() == StatusCode::kInvalidArgument);
+  ExampleData empty = data;
+  empty.observed.col(2).setZero();
+  CHECK(PpcaEm::create(empty).status().message() == "example 2 has no observed vertex");
+}
+
+TEST_CASE("predictive variance equals the brute-force posterior", "[model][eq8]") {
+  const Truth t = make_truth(12, 5, 0.01, 21);
+  const ExampleData data = draw(t, 30, Missing::kNone, 0.0, 22);
+  auto model = build_pca(data.values);
+  REQUIRE(model.ok());
+  const ExampleData probe = draw(t, 1, Missing::kRandom, 0.4, 23);
+  const MaskX mask = probe.coordinate_mask(0);
+  VectorXf x = probe.values.col(0);
+  for (Eigen::Index i = 0; i < x.size(); ++i)
+    if (mask[i] == 0) x[i] = 0.0f;
+  auto p = PartialInference::create(*model, mask, x);
+  REQUIRE(p.ok());
+  for (double s2 : {0.0, 0.01, 0.5}) {
+    CAPTURE(s2);
+    // Brute force: posterior of α ∝ N(α; 0, I)·N(x'; x̄' + C'α, σ²I): Σ = (I + C'ᵀC'/σ²)⁻¹ = σ²(C'ᵀC' + σ²I)⁻¹.
+    const MatrixXd c = model->basis.cast<double>();
+    MatrixXd co(mask.cast<int>().sum(), c.cols());
+    for (Eigen::Index i = 0, o = 0; i < c.rows(); ++i)
+      if (mask[i] != 0) co.row(o++) = c.row(i);
+    const Eigen::Index k = c.cols();
+    const MatrixXd sigma = s2 > 0 ? MatrixXd(s2 * (co.transpose() * co + s2 * MatrixXd::Identity(k, k)).inverse())
+                                  : MatrixXd::Zero(k, k);
+    const VectorXd brute = (c * sigma * c.transpose()).diagonal();
+    const VectorXd fast = p->predictive_variance(*model, s2);
+    CHECK((fast - brute).cwiseAbs().maxCoeff() <= 1e-9 + 1e-6 * brute.cwiseAbs().maxCoeff());
+    CHECK((p->posterior_covariance(s2) - sigma).cwiseAbs().maxCoeff() <= 1e-9 + 1e-6 * sigma.cwiseAbs().maxCoeff());
+  }
+}
+
+TEST_CASE("uses: caricature, anti-face, morph, polymorph, sampling", "[model][eq10]") {
+  std::vector<mesh::Mesh> faces;
+  synth::SimpleFaceOptions fo{16, 16, 0.0, 0.0};
+  for (std::uint64_t s = 0; s < 6; ++s) faces.push_back(synth::random_simple_face(100 + s, fo));
+  auto model = build_model(faces);
+  REQUIRE(model.ok());
+  auto r = Reconstructor::create(*model, faces[2]);
+  REQUIRE(r.ok());
+  const VectorXd a = r->shape_coefficients(0.0), b = r->texture_coefficients(0.0);
+  const mesh::Mesh same = caricature(*model, a, b, 1.0);
+  const double scale = faces[2].positions.cwiseAbs().maxCoeff();
+  CHECK((same.positions - faces[2].positions).cwiseAbs().maxCoeff() <= 1e-5 * scale);  // factor 1 = the example
+  CHECK((same.colors - faces[2].colors).cwiseAbs().maxCoeff() <= 1e-5);
+  const mesh::Mesh anti = caricature(*model, a, b, -1.0);
+  const Matrix3Xf mean = unflatten(model->shape.mean);
+  CHECK(((anti.positions + same.positions) / 2 - mean).cwiseAbs().maxCoeff() <= 1e-5 * scale);
+  const mesh::Mesh car = caricature(*model, a, b, 2.0);
+  CHECK(((car.positions - mean) - 2 * (same.positions - mean)).cwiseAbs().maxCoeff() <= 1e-5 * scale);
+
+  auto r0 = Reconstructor::create(*model, faces[0]);
+  REQUIRE(r0.ok());
+  const mesh::Mesh m0 = morph(*model, r0->shape_coefficients(0), r0->texture_coefficients(0), a, b, 0.0);
+  const mesh::Mesh m1 = morph(*model, r0->shape_coefficients(0), r0->texture_coefficients(0), a, b, 1.0);
+  CHECK((m0.positions - faces[0].positions).cwiseAbs().maxCoeff() <= 1e-5 * scale);
+  CHECK((m1.positions - faces[2].positions).cwiseAbs().maxCoeff() <= 1e-5 * scale);
+
+  // eq. 1 = eq. 10: Σ aᵢSᵢ over the training examples.
+  MatrixXd alphas(model->shape.components(), 6), betas(model->texture.components(), 6);
+  for (int i = 0; i < 6; ++i) {
+    auto ri = Reconstructor::create(*model, faces[static_cast<std::size_t>(i)]);
+    REQUIRE(ri.ok());
+    alphas.col(i) = ri->shape_coefficients(0);
+    betas.col(i) = ri->texture_coefficients(0);
+  }
+  VectorXd w(6);
+  w << 0.1, 0.2, 0.3, 0.15, 0.05, 0.2;
+  auto poly = polymorph(*model, alphas, betas, w, w);
+  REQUIRE(poly.ok());
+  Matrix3Xf direct = Matrix3Xf::Zero(3, faces[0].num_vertices());
+  for (int i = 0; i < 6; ++i) direct += static_cast<float>(w[i]) * faces[static_cast<std::size_t>(i)].positions;
+  CHECK((poly->positions - direct).cwiseAbs().maxCoeff() <= 1e-5 * scale);
+  VectorXd bad = w;
+  bad[0] = 1.5;
+  CHECK(polymorph(*model, alphas, betas, bad, w).status().code() == StatusCode::kInvalidArgument);
+
+  const mesh::Mesh s1 = sample(*model, 5), s2 = sample(*model, 5), s3 = sample(*model, 6);
+  CHECK(s1.positions == s2.positions);
+  CHECK(s1.positions != s3.positions);
+}
+
+TEST_CASE("regularized model (σ² by CV) completes held-out partial faces better than the plain one, with lower df",
+          "[model][em][eq8]") {
+  // Built on core/synth/simple_face.hpp faces with 2 mm normal noise and holes cut per example (random
+  // vertical bands of 20 % of the columns), standing in for `rmorph synth` scans.
+  synth::SimpleFaceOptions fo{20, 20, 0.002, 0.0};
+  synth::Rng rng(77);
+  std::vector<mesh::Mesh> faces;
+  for (std::uint64_t s = 0; s < 24; ++s) {
+    mesh::Mesh f = synth::random_simple_face(500 + s, fo);
+    f.valid = MaskX::Ones(f.num_vertices());
+    const auto c0 = static_cast<Eigen::Index>(rng.uniform() * 16);
+    for (Eigen::Index v = 0; v < f.num_vertices(); ++v)
+      if (v % 20 >= c0 && v % 20 < c0 + 4) f.valid[v] = 0;
+    faces.push_back(f);
+  }
+  auto data = example_data(faces, false);
+  REQUIRE(data.ok());
+  EmOptions o;
+  o.max_iterations = 60;
+  auto em = fit_ppca(*data, o);
+  REQUIRE(em.ok());
+  check_non_decreasing(em->log_likelihood);
+  CrossValidationOptions cv;
+  cv.em = o;
+  cv.em.max_iterations = 30;
+  auto s2 = estimate_sigma2_cv(*data, cv);
+  REQUIRE(s2.ok());
+  CAPTURE(*s2);
+  CHECK(*s2 > 0.0);
+  MorphableModel mm;
+  mm.shape = em->model;
+  mm.triangles = faces[0].triangles;
+  double err_reg = 0.0, err_plain = 0.0;
+  for (std::uint64_t s = 0; s < 6; ++s) {
+    mesh::Mesh truth = synth::random_simple_face(900 + s, fo);
+    mesh::Mesh partial = truth;
+    partial.valid = synth::demo_hole_mask(truth);
+    auto r = Reconstructor::create(mm, partial);
+    REQUIRE(r.ok());
+    const mesh::Mesh reg = r->at(*s2, 0.0), plain = r->at(0.0, 0.0);
+    for (Eigen::Index v = 0; v < truth.num_vertices(); ++v) {
+      if (partial.valid[v] != 0) continue;
+      err_reg += (reg.positions.col(v) - truth.positions.col(v)).squaredNorm();
+      err_plain += (plain.positions.col(v) - truth.positions.col(v)).squaredNorm();
+    }
+  }
+  const double df_reg = degrees_of_freedom(mm.shape, *s2), df_plain = degrees_of_freedom(mm.shape, 0.0);
+  CAPTURE(err_reg, err_plain, df_reg, df_plain);
+  CHECK(err_reg < err_plain);
+  CHECK(df_reg < df_plain);
+}

@@ -1,0 +1,203 @@
+// rmorph build EXAMPLE.ply... --out MODEL.glb [--sigma2 cv|heldout|X] [--sigma2-texture cv|heldout|X]
+//              [--components K] [--folds N] [--report R.json]
+// A morphable model (paper sec. 3, eq. 10) from examples already in one topology, with missing vertices
+// marked by the PLY `valid` property (DESIGN.md §6): PPCA by EM per attribute (plain PCA when nothing is
+// missing and all m − 1 components are kept), σ² by 10-fold cross-validation, a held-out set (eq. 9) or a
+// given value.
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "rmorph/io/model_file.hpp"
+#include "rmorph/io/ply.hpp"
+#include "rmorph/model/morphable_model.hpp"
+#include "rmorph/model/ppca.hpp"
+#include "terminal_progress.hpp"
+
+namespace rmorph::cli {
+
+namespace {
+
+struct BuildArgs {
+  std::vector<std::string> examples;
+  std::string out;
+  std::string sigma2 = "cv";
+  std::string sigma2_texture = "cv";
+  int components = -1;
+  int folds = 10;
+  std::string report;
+};
+
+/// "cv", "heldout" or a finite number >= 0.
+std::string check_sigma2(const std::string& s) {
+  if (s == "cv" || s == "heldout") return {};
+  try {
+    std::size_t used = 0;
+    const double v = std::stod(s, &used);
+    if (used == s.size() && std::isfinite(v) && v >= 0.0) return {};
+  } catch (...) {
+  }
+  return "expected cv, heldout or a number >= 0, got " + s;
+}
+
+struct Attribute {
+  model::LinearModel model;
+  std::vector<double> log_likelihood;
+  int iterations = 0;
+  bool converged = true;
+  std::string method;
+};
+
+StatusOr<Attribute> learn(const model::ExampleData& data, const BuildArgs& args, const std::string& sigma2,
+                          const char* name, ProgressSink* bar, const CancelToken* cancel) {
+  model::EmOptions em;
+  em.components = args.components;
+  auto build = [&](const model::ExampleData& d, Attribute* a) -> Status {
+    const int m = static_cast<int>(d.count());
+    if (d.missing_fraction() == 0.0 && (em.components < 0 || em.components == m - 1)) {
+      RMORPH_ASSIGN_OR_RETURN(a->model, model::build_pca(d.values));
+      return ok_status();
+    }
+    RMORPH_ASSIGN_OR_RETURN(model::EmResult r, model::fit_ppca(d, em, bar, cancel));
+    a->model = std::move(r.model);
+    a->log_likelihood = std::move(r.log_likelihood);
+    a->iterations = r.iterations;
+    a->converged = r.converged;
+    return ok_status();
+  };
+  Attribute a;
+  a.method = sigma2;
+  if (sigma2 == "heldout") {
+    // The last ⌈m/10⌉ examples are held out; the model written is built from the others.
+    const Eigen::Index m = data.count();
+    const Eigen::Index t = std::max<Eigen::Index>(1, (m + 9) / 10);
+    if (m - t < 2) return invalid_argument(std::string(name) + ": --sigma2 heldout needs at least 3 examples");
+    std::vector<Eigen::Index> train, test;
+    for (Eigen::Index j = 0; j < m; ++j) (j < m - t ? train : test).push_back(j);
+    RMORPH_RETURN_IF_ERROR(build(data.subset(train), &a));
+    RMORPH_ASSIGN_OR_RETURN(a.model.sigma2, model::estimate_sigma2_heldout(a.model, data.subset(test)));
+    return a;
+  }
+  RMORPH_RETURN_IF_ERROR(build(data, &a));
+  if (sigma2 == "cv") {
+    model::CrossValidationOptions cv;
+    cv.folds = args.folds;
+    cv.em = em;
+    RMORPH_ASSIGN_OR_RETURN(a.model.sigma2, model::estimate_sigma2_cv(data, cv, bar, cancel));
+  } else {
+    a.model.sigma2 = std::stod(sigma2);
+  }
+  return a;
+}
+
+nlohmann::json describe(const Attribute& a) {
+  nlohmann::json j;
+  j["sigma2"] = a.model.sigma2;
+  j["sigma2_method"] = a.method;
+  j["components"] = a.model.components();
+  j["df"] = model::degrees_of_freedom(a.model, a.model.sigma2);
+  j["df_plain"] = model::degrees_of_freedom(a.model, 0.0);
+  j["variance_sum"] = model::variance_sum(a.model);
+  std::vector<double> var(static_cast<std::size_t>(a.model.w.size()));
+  for (Eigen::Index i = 0; i < a.model.w.size(); ++i) var[static_cast<std::size_t>(i)] = a.model.w[i] * a.model.w[i];
+  j["variances"] = var;
+  j["em_iterations"] = a.iterations;
+  j["em_converged"] = a.converged;
+  j["log_likelihood"] = a.log_likelihood;
+  return j;
+}
+
+int run_build(const BuildArgs& args) {
+  if (args.examples.size() < 2) {
+    std::fprintf(stderr, "rmorph: build needs at least 2 examples, got %zu\n", args.examples.size());
+    return 2;
+  }
+  const auto m = static_cast<int>(args.examples.size());
+  if (args.components == 0 || args.components > m - 1) {
+    std::fprintf(stderr, "rmorph: --components must be in [1, %d] for %d examples\n", m - 1, m);
+    return 2;
+  }
+  CancelToken cancel;
+  cancel_on_interrupt(&cancel);
+  std::vector<mesh::Mesh> meshes;
+  bool textured = true;
+  {
+    TerminalProgress bar;
+    for (std::size_t i = 0; i < args.examples.size(); ++i) {
+      if (is_cancelled(&cancel)) return fail(cancelled());
+      report_progress(&bar, "reading", static_cast<double>(i) / static_cast<double>(m), args.examples[i]);
+      auto mesh = io::read_ply(args.examples[i]);
+      if (!mesh.ok()) return fail(mesh.status());
+      if (!meshes.empty() && mesh->num_vertices() != meshes.front().num_vertices()) {
+        return fail(invalid_data(args.examples[i] + " has " + std::to_string(mesh->num_vertices()) +
+                                 " vertices, expected " + std::to_string(meshes.front().num_vertices()) + " (as " +
+                                 args.examples.front() + ")"));
+      }
+      if (mesh->num_valid() == 0) return fail(invalid_data(args.examples[i] + " has no valid vertex"));
+      textured = textured && mesh->has_colors();
+      meshes.push_back(std::move(*mesh));
+    }
+  }
+  TerminalProgress bar;
+  model::MorphableModel mm;
+  auto shape_data = model::example_data(meshes, false);
+  if (!shape_data.ok()) return fail(shape_data.status());
+  auto shape = learn(*shape_data, args, args.sigma2, "shape", &bar, &cancel);
+  if (!shape.ok()) return fail(shape.status().with_context("shape"));
+  mm.shape = shape->model;
+  std::optional<Attribute> texture;
+  if (textured) {
+    auto texture_data = model::example_data(meshes, true);
+    if (!texture_data.ok()) return fail(texture_data.status());
+    auto t = learn(*texture_data, args, args.sigma2_texture, "texture", &bar, &cancel);
+    if (!t.ok()) return fail(t.status().with_context("texture"));
+    texture = std::move(*t);
+    mm.texture = texture->model;
+  }
+  bar.finish();
+  mm.triangles = meshes.front().triangles;
+  mm.num_examples = args.sigma2 == "heldout" ? m - std::max(1, (m + 9) / 10) : m;
+  mm.generator = "rmorph build";
+  if (const Status s = mm.check(); !s.ok()) return fail(s);
+  if (const Status s = io::write_model(args.out, mm); !s.ok()) return fail(s);
+  if (!args.report.empty()) {
+    nlohmann::json j;
+    j["examples"] = m;
+    j["vertices"] = mm.num_vertices();
+    j["missing_fraction"] = shape_data->missing_fraction();
+    j["shape"] = describe(*shape);
+    if (texture) j["texture"] = describe(*texture);
+    std::ofstream f(args.report);
+    f << j.dump(2) << "\n";
+    if (!f) return fail(io_error(args.report + ": cannot write the report"));
+  }
+  std::fprintf(stderr, "rmorph: wrote %s (%d examples, %lld shape components, sigma2 %.4g, df %.2f of %.2f)\n",
+               args.out.c_str(), m, static_cast<long long>(mm.shape.components()), mm.shape.sigma2,
+               model::degrees_of_freedom(mm.shape, mm.shape.sigma2), model::degrees_of_freedom(mm.shape, 0.0));
+  return 0;
+}
+
+}  // namespace
+
+void add_build(CLI::App& app, Commands& commands) {
+  auto args = std::make_shared<BuildArgs>();
+  CLI::App* sub = app.add_subcommand("build", "Build a model from examples in one topology (PLY, valid = observed)");
+  sub->add_option("EXAMPLE", args->examples, "examples (.ply), one topology")->required()->expected(-1);
+  sub->add_option("--out", args->out, "output model (.glb)")->required();
+  sub->add_option("--sigma2", args->sigma2, "shape sigma2: cv (10-fold), heldout (last tenth) or a number")
+      ->check(check_sigma2)->capture_default_str();
+  sub->add_option("--sigma2-texture", args->sigma2_texture, "texture sigma2, same choices")
+      ->check(check_sigma2)->capture_default_str();
+  sub->add_option("--components", args->components, "components k (default m - 1)")->check(CLI::Range(1, 100000));
+  sub->add_option("--folds", args->folds, "cross-validation folds")->check(CLI::Range(2, 1000))->capture_default_str();
+  sub->add_option("--report", args->report, "write a JSON report (sigma2, df, variances, log-likelihood)");
+  commands.push_back({sub, [args] { return run_build(*args); }});
+}
+
+}  // namespace rmorph::cli
