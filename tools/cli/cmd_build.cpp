@@ -6,7 +6,6 @@
 // given value.
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <memory>
 #include <optional>
 #include <nlohmann/json.hpp>
@@ -14,6 +13,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "rmorph/io/file.hpp"
 #include "rmorph/io/model_file.hpp"
 #include "rmorph/io/ply.hpp"
 #include "rmorph/model/morphable_model.hpp"
@@ -113,15 +113,14 @@ nlohmann::json describe(const Attribute& a) {
   return j;
 }
 
-int run_build(const BuildArgs& args) {
+int run_build(const BuildArgs& args, const CLI::App& command) {
   if (args.examples.size() < 2) {
-    std::fprintf(stderr, "rmorph: build needs at least 2 examples, got %zu\n", args.examples.size());
-    return 2;
+    return usage_error(command, "build needs at least 2 examples, got " + std::to_string(args.examples.size()));
   }
   const auto m = static_cast<int>(args.examples.size());
   if (args.components == 0 || args.components > m - 1) {
-    std::fprintf(stderr, "rmorph: --components must be in [1, %d] for %d examples\n", m - 1, m);
-    return 2;
+    return usage_error(command, "--components must be in [1, " + std::to_string(m - 1) + "] for " +
+                                    std::to_string(m) + " examples");
   }
   CancelToken cancel;
   cancel_on_interrupt(&cancel);
@@ -173,12 +172,10 @@ int run_build(const BuildArgs& args) {
     j["missing_fraction"] = shape_data->missing_fraction();
     j["shape"] = describe(*shape);
     if (texture) j["texture"] = describe(*texture);
-    std::ofstream f(args.report);
-    f << j.dump(2) << "\n";
-    if (!f) return fail(io_error(args.report + ": cannot write the report"));
+    if (const Status st = io::write_file_atomic(args.report, j.dump(2) + "\n"); !st.ok()) return fail(st);
   }
-  std::fprintf(stderr, "rmorph: wrote %s (%d examples, %lld shape components, sigma2 %.4g, df %.2f of %.2f)\n",
-               args.out.c_str(), m, static_cast<long long>(mm.shape.components()), mm.shape.sigma2,
+  std::fprintf(stderr, "rmorph: wrote %s (%d of %d examples in the model, %lld shape components, sigma2 %.4g, "
+               "df %.2f of %.2f)\n", args.out.c_str(), mm.num_examples, m, static_cast<long long>(mm.shape.components()), mm.shape.sigma2,
                model::degrees_of_freedom(mm.shape, mm.shape.sigma2), model::degrees_of_freedom(mm.shape, 0.0));
   return 0;
 }
@@ -197,7 +194,7 @@ void add_build(CLI::App& app, Commands& commands) {
   sub->add_option("--components", args->components, "components k (default m - 1)")->check(CLI::Range(1, 100000));
   sub->add_option("--folds", args->folds, "cross-validation folds")->check(CLI::Range(2, 1000))->capture_default_str();
   sub->add_option("--report", args->report, "write a JSON report (sigma2, df, variances, log-likelihood)");
-  commands.push_back({sub, [args] { return run_build(*args); }});
+  commands.push_back({sub, [args, sub] { return run_build(*args, *sub); }});
 }
 
 }  // namespace rmorph::cli

@@ -92,13 +92,12 @@ std::vector<std::uint8_t> render(const std::vector<synth::Scan>& scans, int size
   return rgb;
 }
 
-int run_synth(SynthArgs& a) {
+int run_synth(SynthArgs& a, const CLI::App& command) {
   int lo = 0, hi = 0;
   char colon = 0;
   std::istringstream vs(a.vertices);
   if (!(vs >> lo >> colon >> hi) || colon != ':' || !vs.eof()) {
-    std::fprintf(stderr, "rmorph: --vertices: expected MIN:MAX, got '%s'\n", a.vertices.c_str());
-    return 2;
+    return usage_error(command, "--vertices: expected MIN:MAX, got '" + a.vertices + "'");
   }
   a.options.scan.min_vertices = lo;
   a.options.scan.max_vertices = hi;
@@ -106,9 +105,9 @@ int run_synth(SynthArgs& a) {
   {
     synth::ScanOptions check = a.options.scan;
     const auto f = synth::unit_factor(a.options.unit);
-    if (!f.ok()) return std::fprintf(stderr, "rmorph: %s\n", f.status().message().c_str()), 2;
+    if (!f.ok()) return usage_error(command, f.status().message());
     check.unit_factor = *f;
-    if (const Status s = synth::validate(check); !s.ok()) return std::fprintf(stderr, "rmorph: %s\n", s.message().c_str()), 2;
+    if (const Status s = synth::validate(check); !s.ok()) return usage_error(command, s.message());
   }
   std::error_code ec;
   std::filesystem::create_directories(a.out, ec);
@@ -163,7 +162,7 @@ void add_synth(CLI::App& app, Commands& commands) {
   sub->add_option("--unit", o.unit, "scan unit: mm, cm or m")->check(CLI::IsMember({"mm", "cm", "m"}))->capture_default_str();
   sub->add_option("--vertices", a->vertices, "scan vertex count range MIN:MAX")->capture_default_str();
   sub->add_option("--preview", a->preview, "also render the first scans (up to 4) to this PNG");
-  commands.push_back({sub, [a] { return run_synth(*a); }});
+  commands.push_back({sub, [a, sub] { return run_synth(*a, *sub); }});
 }
 
 }  // namespace rmorph::cli

@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <string>
 #include <vector>
 
 #include "rmorph/common/status.hpp"
@@ -17,8 +18,11 @@ struct Command {
 };
 using Commands = std::vector<Command>;
 
-/// Prints "rmorph: <message>" on stderr and returns 1.
+/// Prints "rmorph: <message>" on stderr and returns 1 (bad input).
 int fail(const Status& status);
+/// Bad arguments found after parsing: prints "rmorph: <message>" and the subcommand's usage on stderr and
+/// returns 2, as a parse error does.
+int usage_error(const CLI::App& command, const std::string& message);
 
 void add_info(CLI::App& app, Commands& commands);           ///< rmorph info MODEL.glb [--json]
 void add_default_model(CLI::App& app, Commands& commands);  ///< rmorph default-model --out MODEL.glb ...

@@ -11,6 +11,11 @@ int fail(const Status& status) {
   return 1;
 }
 
+int usage_error(const CLI::App& command, const std::string& message) {
+  std::cerr << "rmorph: " << message << "\n\n" << command.help();
+  return 2;
+}
+
 }  // namespace rmorph::cli
 
 int main(int argc, char** argv) {
@@ -29,10 +34,8 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     // Bad arguments: the error and the usage of the (sub)command, exit 2.
-    std::cerr << "rmorph: " << e.what() << "\n\n";
     const CLI::App* failing = app.get_subcommands().empty() ? &app : app.get_subcommands().front();
-    std::cerr << failing->help();
-    return 2;
+    return rmorph::cli::usage_error(*failing, e.what());
   }
   for (const auto& command : commands) {
     if (command.app->parsed()) return command.run();

@@ -61,5 +61,19 @@ node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"
 # A failed write never replaces a good file: an unwritable output directory leaves nothing behind.
 expect 1 1 "cannot write" -- "$rmorph" default-model --out "$work/no/such/dir/m.glb" --examples 3 --heldout 0
 
+# synth then build: a small data set, a model from its complete faces (one topology), and the errors.
+expect 0 - "wrote 3 scans" -- "$rmorph" synth --out "$work/ds" --count 3 --seed 5 --vertices 4000:5000
+for f in dataset.json reference.ply scan_0000.ply scan_0000.truth.bin scan_0000.truth.json scan_0000.face.ply; do
+  [ -f "$work/ds/$f" ] || fail "synth did not write $f"
+done
+expect 2 - "Usage" -- "$rmorph" synth --out "$work/ds2" --vertices 5:3
+expect 0 - "wrote" -- "$rmorph" build "$work"/ds/scan_000*.face.ply --out "$work/built.glb" --sigma2 0.000001 \
+  --report "$work/build.json"
+grep -q '"shape"' "$work/build.json" || fail "build --report lacks the shape model"
+expect 0 - "vertices" -- "$rmorph" info "$work/built.glb"
+expect 1 1 "scan_0001.ply has" -- "$rmorph" build "$work/ds/scan_0000.ply" "$work/ds/scan_0001.ply" --out "$work/bad.glb"
+[ ! -e "$work/bad.glb" ] || fail "a failed build left an output file"
+expect 2 - "Usage" -- "$rmorph" build "$work/ds/scan_0000.face.ply" --out "$work/one.glb" --sigma2 nonsense
+
 [ "$failures" = 0 ] && echo "cli contract: all checks passed"
 exit "$failures"
