@@ -1,6 +1,6 @@
 // Tests of the rmorph model file (GLB with morph targets and asset.extras.rmorph) and of mesh GLB export.
 // GLBs are inspected by parsing their JSON chunk with nlohmann and reading their BIN chunk by hand, so
-// these tests do not depend on tinygltf. model.glb and mesh.glb are left in tests/tmp/model_file for
+// these tests do not depend on tinygltf. model.glb and mesh.glb are left in tests/tmp/model_file-<pid> for
 // the gltf-validator check of the npm side.
 #include <catch2/catch.hpp>
 
@@ -829,7 +829,7 @@ TEST_CASE("write_model leaves an existing file intact when the model is invalid"
 }
 
 TEST_CASE("a model and a mesh GLB are left for the glTF validator", "[model_file]") {
-  // tests/tmp/model_file/model.glb (textured, 6 shape + 4 texture targets, unit mm) and mesh.glb (its
+  // tests/tmp/model_file-<pid>/model.glb (textured, 6 shape + 4 texture targets, unit mm) and mesh.glb (its
   // mean, coloured, with one missing vertex).
   const model::MorphableModel m = make_model(9, 6, 4, true, "mm", 16);
   REQUIRE(io::write_model(out_dir() + "/model.glb", m).ok());
