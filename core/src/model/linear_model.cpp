@@ -214,6 +214,17 @@ VectorXd PartialInference::predictive_variance(const LinearModel& model, double 
   return out;
 }
 
+double sigma2_fixed_point(const std::function<double(double)>& f) {
+  double s2 = f(0.0);
+  for (int it = 0; it < 200; ++it) {
+    const double next = f(s2);
+    const bool done = std::abs(next - s2) <= 1e-9 * std::max(next, 1e-300);
+    s2 = next;
+    if (done) break;
+  }
+  return s2;
+}
+
 StatusOr<double> estimate_sigma2_heldout(const LinearModel& model, const MatrixXf& test) {
   if (test.rows() != model.dim()) {
     return invalid_argument("held-out examples have dimension " + std::to_string(test.rows()) + ", the model " +
@@ -235,14 +246,7 @@ StatusOr<double> estimate_sigma2_heldout(const LinearModel& model, const MatrixX
     }
     return std::max(ztz - fit, 0.0) / denom;
   };
-  double s2 = step(0.0);
-  for (int it = 0; it < 200; ++it) {
-    const double next = step(s2);
-    const bool done = std::abs(next - s2) <= 1e-9 * std::max(next, 1e-300);
-    s2 = next;
-    if (done) break;
-  }
-  return s2;
+  return sigma2_fixed_point(step);
 }
 
 }  // namespace rmorph::model

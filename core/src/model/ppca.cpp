@@ -329,14 +329,7 @@ double heldout_fixed_point(const std::vector<PartialInference>& parts) {
     for (const auto& p : parts) sum += p.heldout_term(s2);
     return std::max(sum, 0.0) / count;
   };
-  double s2 = map(0.0);
-  for (int it = 0; it < 200; ++it) {
-    const double next = map(s2);
-    const bool done = std::abs(next - s2) <= 1e-9 * std::max(next, 1e-300);
-    s2 = next;
-    if (done) break;
-  }
-  return s2;
+  return sigma2_fixed_point(map);
 }
 
 Status add_parts(const LinearModel& model, const ExampleData& test, std::vector<PartialInference>* parts) {

@@ -9,6 +9,7 @@
 // Shape and texture are two such models, each with its own σ² (DESIGN.md §1).
 #pragma once
 
+#include <functional>
 #include <vector>
 
 #include "rmorph/common/eigen.hpp"
@@ -109,5 +110,9 @@ class PartialInference {
 /// the relative change is below 1e-9 (at most 200 iterations; the map is increasing, so the iterates rise
 /// monotonically to the least fixed point).
 StatusOr<double> estimate_sigma2_heldout(const LinearModel& model, const MatrixXf& test);
+
+/// The fixed point of eq. 9's map σ² ← f(σ²) (f increasing, f ≥ 0), iterated from f(0) until the relative
+/// change is below 1e-9, at most 200 iterations. Shared by every eq. 9 estimator (complete and missing data).
+double sigma2_fixed_point(const std::function<double(double)>& f);
 
 }  // namespace rmorph::model
