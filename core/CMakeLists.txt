@@ -2,6 +2,7 @@
 add_library(rmorph_core STATIC
   src/common/status.cpp
   src/mesh/mesh.cpp
+  src/mesh/surface_index.cpp
   src/model/linear_model.cpp
   src/model/morphable_model.cpp
   src/model/ppca.cpp

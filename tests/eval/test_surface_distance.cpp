@@ -1,4 +1,5 @@
 // Point-to-triangle distance and the grid index against brute force.
+#include <cmath>
 #include <catch2/catch.hpp>
 
 #include "rmorph/eval/surface_distance.hpp"
@@ -9,11 +10,11 @@ using namespace rmorph;
 TEST_CASE("closest point on a triangle: face, edge and vertex regions", "[eval]") {
   const Vector3d a(0, 0, 0), b(1, 0, 0), c(0, 1, 0);
   Vector3d w;
-  CHECK((eval::closest_point_on_triangle(Vector3d(0.2, 0.2, 3), a, b, c, &w) - Vector3d(0.2, 0.2, 0)).norm() < 1e-12);
+  CHECK((mesh::closest_point_on_triangle(Vector3d(0.2, 0.2, 3), a, b, c, &w) - Vector3d(0.2, 0.2, 0)).norm() < 1e-12);
   CHECK(w.sum() == Approx(1.0));
-  CHECK((eval::closest_point_on_triangle(Vector3d(-1, -1, 0), a, b, c) - a).norm() < 1e-12);
-  CHECK((eval::closest_point_on_triangle(Vector3d(0.5, -2, 1), a, b, c) - Vector3d(0.5, 0, 0)).norm() < 1e-12);
-  CHECK((eval::closest_point_on_triangle(Vector3d(1, 1, 0), a, b, c) - Vector3d(0.5, 0.5, 0)).norm() < 1e-12);
+  CHECK((mesh::closest_point_on_triangle(Vector3d(-1, -1, 0), a, b, c) - a).norm() < 1e-12);
+  CHECK((mesh::closest_point_on_triangle(Vector3d(0.5, -2, 1), a, b, c) - Vector3d(0.5, 0, 0)).norm() < 1e-12);
+  CHECK((mesh::closest_point_on_triangle(Vector3d(1, 1, 0), a, b, c) - Vector3d(0.5, 0.5, 0)).norm() < 1e-12);
 }
 
 TEST_CASE("the grid index finds the same distance as brute force", "[eval]") {
@@ -21,7 +22,7 @@ TEST_CASE("the grid index finds the same distance as brute force", "[eval]") {
   fo.columns = 24;
   fo.rows = 24;
   const mesh::Mesh face = synth::random_simple_face(3, fo);
-  const auto index = eval::SurfaceIndex::build(face);
+  const auto index = mesh::SurfaceIndex::build(face);
   REQUIRE(index.ok());
   synth::Rng rng(9);
   for (int q = 0; q < 200; ++q) {
@@ -30,12 +31,19 @@ TEST_CASE("the grid index finds the same distance as brute force", "[eval]") {
     double best = 1e30;
     for (Eigen::Index t = 0; t < face.num_triangles(); ++t) {
       const auto c = face.triangles.col(t);
-      const Vector3d x = eval::closest_point_on_triangle(p, face.positions.col(c[0]).cast<double>(),
+      const Vector3d x = mesh::closest_point_on_triangle(p, face.positions.col(c[0]).cast<double>(),
                                                          face.positions.col(c[1]).cast<double>(),
                                                          face.positions.col(c[2]).cast<double>());
       best = std::min(best, (x - p).norm());
     }
     CHECK(index->closest(p).distance == Approx(best).margin(1e-12));
+    // A radius above the true distance finds the same point; one below it finds nothing.
+    CHECK(index->closest(p, best * 1.01 + 1e-9).distance == Approx(best).margin(1e-12));
+    if (best > 1e-6) {
+      const auto none = index->closest(p, best * 0.99);
+      CHECK(none.triangle == -1);
+      CHECK(std::isinf(none.distance));
+    }
   }
 }
 

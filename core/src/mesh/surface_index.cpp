@@ -1,0 +1,162 @@
+// Point-to-triangle distance: the closest point by Voronoi regions of the triangle (Ericson, "Real-Time
+// Collision Detection", 2005, sec. 5.1.5), accelerated by a uniform grid searched in growing Chebyshev
+// shells until the best distance is below the shell's lower bound.
+#include "rmorph/mesh/surface_index.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+namespace rmorph::mesh {
+
+Vector3d closest_point_on_triangle(const Vector3d& p, const Vector3d& a, const Vector3d& b, const Vector3d& c,
+                                   Vector3d* bary) {
+  auto out = [&](double u, double v, double w) {
+    if (bary != nullptr) *bary = Vector3d(u, v, w);
+    return Vector3d(u * a + v * b + w * c);
+  };
+  const Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0.0 && d2 <= 0.0) return out(1, 0, 0);
+  const Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0.0 && d4 <= d3) return out(0, 1, 0);
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
+    const double v = d1 / (d1 - d3);
+    return out(1 - v, v, 0);
+  }
+  const Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0.0 && d5 <= d6) return out(0, 0, 1);
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
+    const double w = d2 / (d2 - d6);
+    return out(1 - w, 0, w);
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    return out(0, 1 - w, w);
+  }
+  const double den = va + vb + vc;
+  if (!(std::abs(den) > 0.0)) return out(1, 0, 0);  // degenerate triangle: its first corner
+  const double v = vb / den, w = vc / den;
+  return out(1 - v - w, v, w);
+}
+
+StatusOr<SurfaceIndex> SurfaceIndex::build(const mesh::Mesh& mesh) {
+  SurfaceIndex s;
+  s.positions_ = mesh.positions;
+  Vector3d lo = Vector3d::Constant(std::numeric_limits<double>::max()), hi = -lo;
+  double edge = 0.0;
+  for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
+    const Eigen::Vector3i c = mesh.triangles.col(t).cast<int>();
+    bool ok = true;
+    for (int k = 0; k < 3; ++k) {
+      ok = ok && c[k] >= 0 && c[k] < mesh.num_vertices() && mesh.is_valid(c[k]) && mesh.positions.col(c[k]).allFinite();
+    }
+    if (!ok) continue;
+    s.tris_.push_back(c);
+    s.source_.push_back(static_cast<std::int32_t>(t));
+    for (int k = 0; k < 3; ++k) {
+      const Vector3d p = mesh.positions.col(c[k]).cast<double>();
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+    edge += (mesh.positions.col(c[0]) - mesh.positions.col(c[1])).cast<double>().norm();
+  }
+  if (s.tris_.empty()) return invalid_argument("surface distance: the mesh has no triangle with three observed vertices");
+  edge /= static_cast<double>(s.tris_.size());
+  const Vector3d ext = (hi - lo).cwiseMax(1e-12);
+  // Cells of about two mean edges, at most 2^21 cells.
+  double cell = std::max(2.0 * edge, 1e-12);
+  while ((ext / cell).array().ceil().prod() > (1 << 21)) cell *= 1.25;
+  s.cell_ = cell;
+  s.lo_ = lo;
+  s.nx_ = std::max(1, static_cast<int>(std::ceil(ext.x() / cell)));
+  s.ny_ = std::max(1, static_cast<int>(std::ceil(ext.y() / cell)));
+  s.nz_ = std::max(1, static_cast<int>(std::ceil(ext.z() / cell)));
+  const std::size_t ncell = static_cast<std::size_t>(s.nx_) * s.ny_ * s.nz_;
+  std::vector<int> count(ncell + 1, 0);
+  auto cellof = [&](double x, double l, int n) { return std::clamp(static_cast<int>((x - l) / cell), 0, n - 1); };
+  auto each_cell = [&](std::size_t t, auto&& fn) {
+    Vector3d a = Vector3d::Constant(std::numeric_limits<double>::max()), b = -a;
+    for (int k = 0; k < 3; ++k) {
+      const Vector3d p = s.positions_.col(s.tris_[t][k]).cast<double>();
+      a = a.cwiseMin(p);
+      b = b.cwiseMax(p);
+    }
+    for (int z = cellof(a.z(), lo.z(), s.nz_); z <= cellof(b.z(), lo.z(), s.nz_); ++z)
+      for (int y = cellof(a.y(), lo.y(), s.ny_); y <= cellof(b.y(), lo.y(), s.ny_); ++y)
+        for (int x = cellof(a.x(), lo.x(), s.nx_); x <= cellof(b.x(), lo.x(), s.nx_); ++x)
+          fn((static_cast<std::size_t>(z) * s.ny_ + y) * s.nx_ + x);
+  };
+  for (std::size_t t = 0; t < s.tris_.size(); ++t) each_cell(t, [&](std::size_t c) { ++count[c + 1]; });
+  std::partial_sum(count.begin(), count.end(), count.begin());
+  s.start_ = count;
+  s.items_.resize(static_cast<std::size_t>(count.back()));
+  for (std::size_t t = 0; t < s.tris_.size(); ++t) {
+    each_cell(t, [&](std::size_t c) { s.items_[static_cast<std::size_t>(count[c]++)] = static_cast<std::int32_t>(t); });
+  }
+  s.stamp_.assign(s.tris_.size(), 0);
+  return s;
+}
+
+ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const {
+  if (++query_ == 0) {
+    std::fill(stamp_.begin(), stamp_.end(), 0);
+    query_ = 1;
+  }
+  const int cx = std::clamp(static_cast<int>(std::floor((p.x() - lo_.x()) / cell_)), 0, nx_ - 1);
+  const int cy = std::clamp(static_cast<int>(std::floor((p.y() - lo_.y()) / cell_)), 0, ny_ - 1);
+  const int cz = std::clamp(static_cast<int>(std::floor((p.z() - lo_.z()) / cell_)), 0, nz_ - 1);
+  ClosestPoint best;
+  best.distance = std::numeric_limits<double>::infinity();
+  double best2 = best.distance;
+  const int kmax = std::max({nx_, ny_, nz_});
+  for (int k = 0; k <= kmax; ++k) {
+    for (int z = std::max(0, cz - k); z <= std::min(nz_ - 1, cz + k); ++z) {
+      for (int y = std::max(0, cy - k); y <= std::min(ny_ - 1, cy + k); ++y) {
+        const bool yz_inner = std::abs(z - cz) < k && std::abs(y - cy) < k;
+        for (int x = std::max(0, cx - k); x <= std::min(nx_ - 1, cx + k); ++x) {
+          if (yz_inner && std::abs(x - cx) < k) {
+            x = cx + k - 1;  // skip the inside of the shell
+            continue;
+          }
+          const std::size_t c = (static_cast<std::size_t>(z) * ny_ + y) * nx_ + x;
+          for (int i = start_[c]; i < start_[c + 1]; ++i) {
+            const std::int32_t t = items_[static_cast<std::size_t>(i)];
+            if (stamp_[static_cast<std::size_t>(t)] == query_) continue;
+            stamp_[static_cast<std::size_t>(t)] = query_;
+            const Eigen::Vector3i& tri = tris_[static_cast<std::size_t>(t)];
+            Vector3d w;
+            const Vector3d q = closest_point_on_triangle(p, positions_.col(tri[0]).cast<double>(),
+                                                         positions_.col(tri[1]).cast<double>(),
+                                                         positions_.col(tri[2]).cast<double>(), &w);
+            const double d2 = (q - p).squaredNorm();
+            if (d2 < best2) {
+              best2 = d2;
+              best.triangle = source_[static_cast<std::size_t>(t)];
+              best.barycentric = w;
+              best.point = q;
+            }
+          }
+        }
+      }
+    }
+    // Every cell of shell k + 1 is at least k·cell away from p (p lies in, or beyond, cell (cx, cy, cz)).
+    if (best2 < std::numeric_limits<double>::infinity() && std::sqrt(best2) <= k * cell_) break;
+    if (k * cell_ > max_distance) break;
+  }
+  if (best2 > max_distance * max_distance) {
+    best = ClosestPoint{};
+    best.distance = std::numeric_limits<double>::infinity();
+    return best;
+  }
+  best.distance = std::sqrt(best2);
+  return best;
+}
+
+}  // namespace rmorph::mesh
