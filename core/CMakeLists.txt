@@ -3,6 +3,8 @@ add_library(rmorph_core STATIC
   src/common/status.cpp
   src/mesh/mesh.cpp
   src/mesh/surface_index.cpp
+  src/fit/fit.cpp
+  src/fit/completion.cpp
   src/model/linear_model.cpp
   src/model/morphable_model.cpp
   src/model/ppca.cpp

@@ -1,0 +1,180 @@
+// Fitting a morphable model to a scan: the MAP estimate of the paper's sec. 4, step 4, by stochastic
+// Newton descent (Blanz & Vetter 1999, sec. 4; Romdhani & Vetter 2005 for the stochastic subsets).
+//
+// Unknowns: shape coefficients α (k), the rigid pose ρ of the model in the scan's frame (rotation,
+// translation, scale: x_scan = s·R·x_model + t) and texture coefficients β. The energy (DESIGN.md §1)
+//
+//   E = E_data / σ_R² + ‖α‖² + ‖β‖² + Σ (ρ − ρ̄)² / σ_ρ²
+//
+// is minimised with E_data measured in 3D, point-to-plane, on the overlap only: for model vertex i at
+// y_i = s·R·(s̄_i + C_i α) + t, its closest point q_i on the scan and the scan normal n_i there give the
+// residual r_i = n_iᵀ(y_i − q_i). Why 3D and not the paper's cylindrical image difference: a scan arrives
+// in any pose, so its cylindrical image changes with ρ and would have to be re-rasterised per iteration;
+// point-to-plane residuals are exact for any pose, converge fast along the normal, and the overlap is a
+// per-vertex test (no match within the distance gate, a closest point on the scan's boundary or a normal
+// more than 60° off → the vertex does not count). Colour does not move the correspondence here (the flow
+// of core/flow uses it); β is then the eq. 8 inference on the matched vertices' scan colours.
+//
+// Each iteration draws a random subset of model vertices (the stochastic part), finds their matches,
+// weights residuals robustly (Huber on a MAD scale) and takes one Gauss–Newton step on
+// (α_active, ρ) with the prior's exact Hessian. Schedule, coarse to fine: the subset grows
+// geometrically, the number of active components grows from `components_first` to k over the first
+// two thirds of the iterations, and the distance gate shrinks from `max_distance_first` to a multiple of
+// the residuals' robust scale. σ_R² is max(model σ²_shape, current robust residual variance): bad early
+// correspondences weigh little, and at convergence the noise level is the model's own (eq. 5).
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "rmorph/common/eigen.hpp"
+#include "rmorph/common/progress.hpp"
+#include "rmorph/common/status.hpp"
+#include "rmorph/mesh/mesh.hpp"
+#include "rmorph/mesh/surface_index.hpp"
+#include "rmorph/model/morphable_model.hpp"
+
+namespace rmorph::fit {
+
+/// The model-to-scan similarity, x_scan = scale · rotation · x_model + translation.
+struct Pose {
+  double scale = 1.0;
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  Vector3d translation = Vector3d::Zero();  ///< scan units
+
+  [[nodiscard]] Vector3d apply(const Vector3d& x) const { return scale * (rotation * x) + translation; }
+  [[nodiscard]] Vector3d apply_inverse(const Vector3d& y) const {
+    return rotation.transpose() * (y - translation) / scale;
+  }
+  /// 4×4 homogeneous matrix of the similarity.
+  [[nodiscard]] Eigen::Matrix4d matrix() const;
+};
+
+struct FitOptions {
+  int iterations = 40;         ///< Gauss–Newton steps (default 40), >= 1
+  int samples_first = 400;     ///< model vertices drawn at the first iteration (default 400)
+  int samples_last = 6000;     ///< ... at the last (default 6000); geometric in between
+  int components_first = 4;    ///< shape components fitted at first (default 4); all k after 2/3 of the iterations
+  /// Shape components fitted at most; -1 (default) all of the model's.
+  int max_components = -1;
+  /// σ_R² floor in model unit² (0, default: the model's σ²_shape; if that is 0 too, 1e-8 of the total
+  /// variance Σwᵢ²).
+  double sigma2_data = 0.0;
+  /// Distance gate of the first iteration as a fraction of the mean face's bounding-box diagonal
+  /// (default 0.1); it shrinks towards `gate_robust_factor` robust residual scales (default 4), but not
+  /// below 3 σ_R.
+  double max_distance_first = 0.1;
+  double gate_robust_factor = 4.0;
+  double max_normal_angle_deg = 60.0;  ///< model and scan normals further apart do not match (default 60°)
+  double huber_k = 2.0;                ///< Huber threshold in robust scales (default 2)
+  /// Pose prior around the initial pose ρ̄ (σ_ρ): rotation (degrees, default 30), translation of the
+  /// face centre (fraction of the face diagonal, default 0.5), log-scale (default 0.3).
+  double prior_rotation_deg = 30.0;
+  double prior_translation = 0.5;
+  double prior_log_scale = 0.3;
+  bool fit_texture = true;            ///< estimate β from the matched scan colours (default true)
+  std::uint64_t seed = 1;             ///< the random subsets (same seed → same fit)
+  /// Initial pose (model → scan). Absent (default): centroids matched, scale by RMS radius, no rotation
+  /// — a caller with an arbitrary scan should pass the result of a robust alignment (core/align).
+  std::optional<Pose> initial_pose;
+};
+
+/// Checks ranges; kInvalidArgument naming the option.
+Status validate(const FitOptions& options);
+
+/// What one iteration did.
+struct FitStepReport {
+  int iteration = 0;
+  int components = 0;          ///< active shape components
+  int samples = 0;             ///< model vertices drawn
+  int matched = 0;             ///< of them, with a valid match on the scan
+  double rms = 0.0;            ///< RMS point-to-plane residual of the matches before the step, scan units
+  double robust_scale = 0.0;   ///< 1.4826·MAD of the residuals, scan units
+  double gate = 0.0;           ///< distance gate used, scan units
+  double sigma2_data = 0.0;    ///< σ_R² used, model unit²
+  double energy_data = 0.0;    ///< E_data/σ_R², scaled to all model vertices
+  double energy_prior = 0.0;   ///< ‖α‖² + pose prior
+  double step_norm = 0.0;      ///< ‖Δα‖ of this step
+};
+
+/// The outcome of a fit. Meshes are in model topology and the MODEL's frame and unit (map them into the
+/// scan's frame with `to_scan_frame`).
+struct FitResult {
+  VectorXd alpha;               ///< k shape coefficients of the SND approximation (~N(0, 1))
+  VectorXd beta;                ///< texture coefficients (eq. 8 on the matched colours; empty without texture)
+  Pose pose;                    ///< model → scan
+  Pose initial_pose;            ///< ρ̄, where the fit started
+  mesh::Mesh approximation;     ///< instance(α, β): the SND approximation, every vertex valid
+  /// The scan resampled into model topology by the final matches: vertex i is the scan point matched to
+  /// approximation vertex i, mapped into the model frame, with its colour; `valid` 0 where none matched.
+  mesh::Mesh warped;
+  VectorXd distance;            ///< n: |closest distance| of each approximation vertex to the scan (scan units; +inf unmatched)
+  double matched_fraction = 0;  ///< of the model's vertices
+  double observed_rms = 0;      ///< RMS distance approximation → scan over the matched vertices, scan units
+  std::vector<FitStepReport> steps;
+};
+
+/// Stepped form (the page runs one step per message so it can show progress and be cancelled).
+/// Holds pointers to the model and scan, which must outlive it.
+class Fitter {
+ public:
+  /// Errors: kInvalidArgument for bad options, a model without shape components, or a scan with no
+  /// triangles with three valid, finite vertices (the message names the scan as `scan_name`).
+  static StatusOr<Fitter> create(const model::MorphableModel& model, const mesh::Mesh& scan,
+                                 const FitOptions& options = {}, const std::string& scan_name = "scan");
+  /// One Gauss–Newton iteration. kInvalidArgument when done() already, kInvalidData when no model
+  /// vertex matches the scan (the message says the initial pose is probably wrong).
+  StatusOr<FitStepReport> step();
+  [[nodiscard]] bool done() const { return iteration_ >= options_.iterations; }
+  [[nodiscard]] int iteration() const { return iteration_; }
+  [[nodiscard]] double progress() const { return static_cast<double>(iteration_) / options_.iterations; }
+  [[nodiscard]] const VectorXd& alpha() const { return alpha_; }
+  [[nodiscard]] const Pose& pose() const { return pose_; }
+  /// The final dense matching of every model vertex and the outputs (may be called at any time; the
+  /// usual caller calls it once done()). Errors: kInvalidData when nothing matches.
+  [[nodiscard]] StatusOr<FitResult> finish() const;
+
+ private:
+  Fitter() = default;
+  struct Match {
+    bool ok = false;
+    Vector3d point = Vector3d::Zero();   // scan point, scan units
+    Vector3d normal = Vector3d::Zero();  // scan normal there (unit)
+    Vector3d color = Vector3d::Zero();
+    double distance = 0;
+  };
+  [[nodiscard]] Vector3d model_point(Eigen::Index vertex, int components) const;  // model frame
+  [[nodiscard]] Match match(const Vector3d& y, const Vector3d& model_normal, double gate) const;
+
+  const model::MorphableModel* model_ = nullptr;
+  const mesh::Mesh* scan_ = nullptr;
+  FitOptions options_;
+  std::optional<mesh::SurfaceIndex> index_;
+  Matrix3Xf scan_normals_;
+  std::vector<std::uint8_t> boundary_edges_;   // per scan triangle, bit j: edge opposite corner j is on the boundary
+  std::vector<std::uint8_t> boundary_vertex_;  // per scan vertex
+  Matrix3Xf mean_normals_;                     // model frame, of the mean shape
+  Vector3d model_center_ = Vector3d::Zero();   // centroid of the mean shape, model frame
+  double model_diagonal_ = 1.0;                // of the mean shape, model unit
+  double sigma2_floor_ = 0.0;
+  Pose pose_;
+  Pose initial_pose_;
+  VectorXd alpha_;
+  int components_ = 0;
+  int iteration_ = 0;
+  double robust_scale_ = -1.0;  // scan units; < 0 before the first step
+  std::uint64_t rng_state_ = 0;
+  std::vector<FitStepReport> steps_;
+};
+
+/// One-off form: create, step until done (reporting progress, checking `cancel` between steps), finish.
+StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options = {},
+                        const std::string& scan_name = "scan", ProgressSink* progress = nullptr,
+                        const CancelToken* cancel = nullptr);
+
+/// `mesh` (model frame) mapped into the scan's frame by `pose`; normals are not stored, so only positions change.
+mesh::Mesh to_scan_frame(const mesh::Mesh& mesh, const Pose& pose);
+
+}  // namespace rmorph::fit

@@ -1,0 +1,417 @@
+// The MAP fit of a morphable model to a scan by stochastic Newton descent: the paper's sec. 4, step 4,
+// after Blanz & Vetter, "A morphable model for the synthesis of 3D faces" (SIGGRAPH 1999, sec. 4.1:
+// stochastic subsets of points, Newton steps with the prior's Hessian, coarse-to-fine) and Romdhani &
+// Vetter (2005). The data term is point-to-plane (Chen & Medioni 1992) on the overlap only; matches are
+// rejected on the scan's boundary (Turk & Levoy 1994) and by normal compatibility; residuals are weighted
+// by Huber's function on a MAD scale. See fit.hpp for the energy and the schedule.
+#include "rmorph/fit/fit.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <unordered_map>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+
+#include "rmorph/model/linear_model.hpp"
+
+namespace rmorph::fit {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::uint64_t splitmix64(std::uint64_t& state) {
+  std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+Eigen::Matrix3d rotation_exp(const Vector3d& w) {
+  const double angle = w.norm();
+  if (angle < 1e-12) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
+}
+
+Vector3d rotation_log(const Eigen::Matrix3d& r) {
+  const Eigen::AngleAxisd aa(r);
+  return aa.angle() * aa.axis();
+}
+
+double median_abs(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  for (double& x : v) x = std::abs(x);
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+}  // namespace
+
+Eigen::Matrix4d Pose::matrix() const {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m.topLeftCorner<3, 3>() = scale * rotation;
+  m.topRightCorner<3, 1>() = translation;
+  return m;
+}
+
+Status validate(const FitOptions& o) {
+  const auto bad = [](const std::string& what) { return invalid_argument("fit options: " + what); };
+  if (o.iterations < 1) return bad("iterations must be at least 1");
+  if (o.samples_first < 10 || o.samples_last < o.samples_first)
+    return bad("samples_first must be >= 10 and samples_last >= samples_first");
+  if (o.components_first < 0) return bad("components_first must be >= 0");
+  if (!(o.sigma2_data >= 0)) return bad("sigma2_data must be >= 0");
+  if (!(o.max_distance_first > 0)) return bad("max_distance_first must be > 0");
+  if (!(o.gate_robust_factor > 0)) return bad("gate_robust_factor must be > 0");
+  if (!(o.max_normal_angle_deg > 0 && o.max_normal_angle_deg <= 180)) return bad("max_normal_angle_deg must be in (0, 180]");
+  if (!(o.huber_k > 0)) return bad("huber_k must be > 0");
+  if (!(o.prior_rotation_deg > 0 && o.prior_translation > 0 && o.prior_log_scale > 0))
+    return bad("the pose prior's sigmas must be > 0");
+  if (o.initial_pose) {
+    const Pose& p = *o.initial_pose;
+    if (!(p.scale > 0) || !std::isfinite(p.scale) || !p.rotation.allFinite() || !p.translation.allFinite())
+      return bad("initial_pose must have a finite, positive scale and finite rotation and translation");
+  }
+  return ok_status();
+}
+
+StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options,
+                                const std::string& scan_name) {
+  RMORPH_RETURN_IF_ERROR(validate(options));
+  RMORPH_RETURN_IF_ERROR(model.check());
+  if (model.shape.components() == 0) return invalid_argument("fit: the model has no shape components");
+  {
+    mesh::ValidateOptions vo;
+    vo.reject_duplicate_triangles = false;  // harmless for closest points; real scans have them
+    const Status s = mesh::validate(scan, vo);
+    if (!s.ok()) return s.with_context(scan_name);
+  }
+  Fitter f;
+  f.model_ = &model;
+  f.scan_ = &scan;
+  f.options_ = options;
+  auto index = mesh::SurfaceIndex::build(scan);
+  if (!index.ok()) return invalid_argument(scan_name + ": " + index.status().message());
+  f.index_.emplace(std::move(*index));
+  f.scan_normals_ = mesh::vertex_normals(scan);
+
+  // The scan's boundary: edges of exactly one drawable triangle (three valid vertices).
+  const Eigen::Index nv = scan.num_vertices();
+  std::unordered_map<std::uint64_t, int> edge_count;
+  edge_count.reserve(static_cast<std::size_t>(scan.num_triangles()) * 3);
+  const auto key = [nv](Eigen::Index a, Eigen::Index b) {
+    return static_cast<std::uint64_t>(std::min(a, b)) * static_cast<std::uint64_t>(nv) +
+           static_cast<std::uint64_t>(std::max(a, b));
+  };
+  const auto drawable = [&scan](Eigen::Index t) {
+    const auto c = scan.triangles.col(t);
+    return scan.is_valid(c[0]) && scan.is_valid(c[1]) && scan.is_valid(c[2]);
+  };
+  for (Eigen::Index t = 0; t < scan.num_triangles(); ++t) {
+    if (!drawable(t)) continue;
+    const auto c = scan.triangles.col(t);
+    for (int j = 0; j < 3; ++j) ++edge_count[key(c[(j + 1) % 3], c[(j + 2) % 3])];
+  }
+  f.boundary_edges_.assign(static_cast<std::size_t>(scan.num_triangles()), 0);
+  f.boundary_vertex_.assign(static_cast<std::size_t>(nv), 0);
+  for (Eigen::Index t = 0; t < scan.num_triangles(); ++t) {
+    if (!drawable(t)) continue;
+    const auto c = scan.triangles.col(t);
+    for (int j = 0; j < 3; ++j) {
+      const Eigen::Index a = c[(j + 1) % 3], b = c[(j + 2) % 3];
+      if (edge_count[key(a, b)] == 1) {
+        f.boundary_edges_[static_cast<std::size_t>(t)] |= static_cast<std::uint8_t>(1u << j);
+        f.boundary_vertex_[static_cast<std::size_t>(a)] = 1;
+        f.boundary_vertex_[static_cast<std::size_t>(b)] = 1;
+      }
+    }
+  }
+
+  const mesh::Mesh mean = model::mean_mesh(model);
+  f.mean_normals_ = mesh::vertex_normals(mean);
+  f.model_center_ = mean.positions.cast<double>().rowwise().mean();
+  f.model_diagonal_ = mesh::bounds(mean).diagonal();
+  if (!(f.model_diagonal_ > 0)) return invalid_argument("fit: the model's mean shape has zero size");
+
+  f.sigma2_floor_ = options.sigma2_data > 0 ? options.sigma2_data : model.shape.sigma2;
+  if (!(f.sigma2_floor_ > 0)) f.sigma2_floor_ = 1e-8 * std::max(model::variance_sum(model.shape), 1e-30);
+
+  if (options.initial_pose) {
+    f.initial_pose_ = *options.initial_pose;
+  } else {
+    // Centroids matched, scale from the RMS radius about them, no rotation.
+    Vector3d scan_center = Vector3d::Zero();
+    Eigen::Index count = 0;
+    for (Eigen::Index i = 0; i < nv; ++i) {
+      if (!scan.is_valid(i)) continue;
+      scan_center += scan.positions.col(i).cast<double>();
+      ++count;
+    }
+    scan_center /= static_cast<double>(count);
+    double scan_r2 = 0.0;
+    for (Eigen::Index i = 0; i < nv; ++i) {
+      if (scan.is_valid(i)) scan_r2 += (scan.positions.col(i).cast<double>() - scan_center).squaredNorm();
+    }
+    scan_r2 /= static_cast<double>(count);
+    const double model_r2 =
+        (mean.positions.cast<double>().colwise() - f.model_center_).colwise().squaredNorm().mean();
+    f.initial_pose_.scale = std::sqrt(scan_r2 / model_r2);
+    f.initial_pose_.translation = scan_center - f.initial_pose_.scale * f.model_center_;
+  }
+  f.pose_ = f.initial_pose_;
+  const int k_all = static_cast<int>(model.shape.components());
+  const int k_max = options.max_components < 0 ? k_all : std::min(k_all, options.max_components);
+  f.alpha_ = VectorXd::Zero(k_max);
+  f.components_ = std::min(k_max, options.components_first);
+  f.rng_state_ = options.seed;
+  return f;
+}
+
+Vector3d Fitter::model_point(Eigen::Index vertex, int components) const {
+  const auto& s = model_->shape;
+  Vector3d x = s.mean.segment<3>(3 * vertex).cast<double>();
+  if (components > 0) {
+    x += s.basis.block(3 * vertex, 0, 3, components).cast<double>() * alpha_.head(components);
+  }
+  return x;
+}
+
+Fitter::Match Fitter::match(const Vector3d& y, const Vector3d& model_normal, double gate) const {
+  Match m;
+  const mesh::ClosestPoint cp = index_->closest(y, gate);
+  if (cp.triangle < 0) return m;
+  const auto corners = scan_->triangles.col(cp.triangle);
+  const std::uint8_t edges = boundary_edges_[static_cast<std::size_t>(cp.triangle)];
+  constexpr double kOnEdge = 1e-6;
+  for (int j = 0; j < 3; ++j) {
+    if (cp.barycentric[j] < kOnEdge && ((edges >> j) & 1u)) return m;
+    if (cp.barycentric[j] > 1.0 - kOnEdge && boundary_vertex_[static_cast<std::size_t>(corners[j])]) return m;
+  }
+  Vector3d n = Vector3d::Zero();
+  for (int j = 0; j < 3; ++j) n += cp.barycentric[j] * scan_normals_.col(corners[j]).cast<double>();
+  if (n.squaredNorm() < 1e-24) {
+    const Vector3d a = scan_->positions.col(corners[0]).cast<double>();
+    n = (scan_->positions.col(corners[1]).cast<double>() - a).cross(scan_->positions.col(corners[2]).cast<double>() - a);
+    if (n.squaredNorm() < 1e-300) return m;
+  }
+  n.normalize();
+  if (n.dot(model_normal) < std::cos(options_.max_normal_angle_deg * kPi / 180.0)) return m;
+  m.ok = true;
+  m.point = cp.point;
+  m.normal = n;
+  m.distance = cp.distance;
+  if (scan_->has_colors()) {
+    for (int j = 0; j < 3; ++j) m.color += cp.barycentric[j] * scan_->colors.col(corners[j]).cast<double>();
+  }
+  return m;
+}
+
+StatusOr<FitStepReport> Fitter::step() {
+  if (done()) return invalid_argument("fit: all iterations are done");
+  const auto& basis = model_->shape.basis;
+  const Eigen::Index n = model_->num_vertices();
+  const int iters = options_.iterations;
+  const double t = iters > 1 ? static_cast<double>(iteration_) / (iters - 1) : 1.0;
+  const int k_max = static_cast<int>(alpha_.size());
+
+  FitStepReport rep;
+  rep.iteration = iteration_;
+  components_ = std::max(components_, static_cast<int>(std::lround(
+      options_.components_first + (k_max - options_.components_first) * std::min(1.0, 1.5 * t))));
+  components_ = std::min(components_, k_max);
+  const int c = components_;
+  rep.components = c;
+  const double samples =
+      options_.samples_first * std::pow(static_cast<double>(options_.samples_last) / options_.samples_first, t);
+  const Eigen::Index count = std::min<Eigen::Index>(n, static_cast<Eigen::Index>(std::lround(samples)));
+  rep.samples = static_cast<int>(count);
+
+  const double s = pose_.scale;
+  const double gate_first = options_.max_distance_first * model_diagonal_ * s;
+  double gate = gate_first;
+  if (robust_scale_ >= 0) {
+    gate = std::min(gate_first, std::max(options_.gate_robust_factor * robust_scale_, 3.0 * std::sqrt(sigma2_floor_) * s));
+  }
+  rep.gate = gate;
+
+  // The random subset: distinct model vertices (partial Fisher–Yates over 0..n-1).
+  std::vector<Eigen::Index> pick(static_cast<std::size_t>(n));
+  std::iota(pick.begin(), pick.end(), Eigen::Index{0});
+  for (Eigen::Index i = 0; i < count; ++i) {
+    const Eigen::Index j = i + static_cast<Eigen::Index>(splitmix64(rng_state_) % static_cast<std::uint64_t>(n - i));
+    std::swap(pick[static_cast<std::size_t>(i)], pick[static_cast<std::size_t>(j)]);
+  }
+
+  const Vector3d center = pose_.apply(model_center_);
+  const int p = c + 7;  // α (c), ω (3), δt (3), δ log s (1)
+  MatrixXd jac(count, p);
+  VectorXd res(count);
+  Eigen::Index m = 0;
+  for (Eigen::Index i = 0; i < count; ++i) {
+    const Eigen::Index v = pick[static_cast<std::size_t>(i)];
+    const Vector3d x = model_point(v, c);
+    const Vector3d y = pose_.apply(x);
+    const Vector3d nm = pose_.rotation * mean_normals_.col(v).cast<double>();
+    const Match mt = match(y, nm, gate);
+    if (!mt.ok) continue;
+    const Vector3d& nrm = mt.normal;
+    res[m] = nrm.dot(y - mt.point);
+    const Vector3d a = s * (pose_.rotation.transpose() * nrm);  // ∂r/∂x_model
+    if (c > 0) {
+      jac.row(m).head(c) = (a.transpose() * basis.block(3 * v, 0, 3, c).cast<double>());
+    }
+    jac.row(m).segment<3>(c) = (y - center).cross(nrm).transpose();
+    jac.row(m).segment<3>(c + 3) = nrm.transpose();
+    jac(m, c + 6) = nrm.dot(y - center);
+    ++m;
+  }
+  rep.matched = static_cast<int>(m);
+  if (m < 10) {
+    return invalid_data(
+        "fit: fewer than 10 model vertices match the scan (is the scan a face, in a pose near the "
+                  "initial one?)");
+  }
+  std::vector<double> rv(res.data(), res.data() + m);
+  const double scale_r = std::max(1.4826 * median_abs(rv), 1e-12 * model_diagonal_ * s);
+  robust_scale_ = scale_r;
+  rep.robust_scale = scale_r;
+  rep.rms = std::sqrt(res.head(m).squaredNorm() / static_cast<double>(m));
+  const double sigma2_model = std::max(sigma2_floor_, (scale_r / s) * (scale_r / s));  // model unit²
+  rep.sigma2_data = sigma2_model;
+  const double sigma2_scan = sigma2_model * s * s;
+  const double lambda = static_cast<double>(n) / static_cast<double>(count);  // subset → all vertices
+
+  VectorXd wts(m);
+  double edata = 0.0;
+  for (Eigen::Index i = 0; i < m; ++i) {
+    const double ar = std::abs(res[i]);
+    const double kk = options_.huber_k * scale_r;
+    wts[i] = ar <= kk ? 1.0 : kk / ar;
+    edata += ar <= kk ? res[i] * res[i] : kk * (2 * ar - kk);  // Huber ρ, so E decreases with the IRLS step
+  }
+  const double wscale = lambda / sigma2_scan;
+  rep.energy_data = wscale * edata;
+  const auto jm = jac.topRows(m);
+  const MatrixXd wj = wts.asDiagonal() * jm;
+  MatrixXd h = wscale * (jm.transpose() * wj);
+  VectorXd g = wscale * (wj.transpose() * res.head(m));
+
+  // The prior: ‖α‖² (Hessian 2I → I with the data term's ½ convention both sides), and the pose prior.
+  const Vector3d w_cur = rotation_log(pose_.rotation * initial_pose_.rotation.transpose());
+  const double sr = options_.prior_rotation_deg * kPi / 180.0;
+  const double st = options_.prior_translation * model_diagonal_ * initial_pose_.scale;
+  const double ss = options_.prior_log_scale;
+  const Vector3d d_center = center - initial_pose_.apply(model_center_);
+  const double d_logs = std::log(s / initial_pose_.scale);
+  for (int i = 0; i < c; ++i) h(i, i) += 1.0;
+  g.head(c) += alpha_.head(c);
+  for (int i = 0; i < 3; ++i) {
+    h(c + i, c + i) += 1.0 / (sr * sr);
+    h(c + 3 + i, c + 3 + i) += 1.0 / (st * st);
+  }
+  h(c + 6, c + 6) += 1.0 / (ss * ss);
+  g.segment<3>(c) += w_cur / (sr * sr);
+  g.segment<3>(c + 3) += d_center / (st * st);
+  g[c + 6] += d_logs / (ss * ss);
+  rep.energy_prior = alpha_.head(c).squaredNorm() + w_cur.squaredNorm() / (sr * sr) +
+                     d_center.squaredNorm() / (st * st) + d_logs * d_logs / (ss * ss);
+
+  // Gauss–Newton step with a tiny Levenberg damping on the diagonal, for rank-deficient subsets.
+  for (int i = 0; i < p; ++i) h(i, i) *= 1.0 + 1e-9;
+  VectorXd delta = -h.ldlt().solve(g);
+  if (!delta.allFinite()) return internal_error("fit: the Gauss-Newton system is singular");
+  Vector3d dw = delta.segment<3>(c);
+  const double max_rot = 0.2;  // rad per step: the linearisation holds
+  if (dw.norm() > max_rot) dw *= max_rot / dw.norm();
+  const double dls = std::clamp(delta[c + 6], -0.2, 0.2);
+  rep.step_norm = delta.head(c).norm();
+  alpha_.head(c) += delta.head(c);
+  const Eigen::Matrix3d e = rotation_exp(dw);
+  const double es = std::exp(dls);
+  pose_.scale = es * s;
+  pose_.rotation = e * pose_.rotation;
+  pose_.translation = es * (e * (pose_.translation - center)) + center + delta.segment<3>(c + 3);
+  ++iteration_;
+  steps_.push_back(rep);
+  return rep;
+}
+
+StatusOr<FitResult> Fitter::finish() const {
+  const Eigen::Index n = model_->num_vertices();
+  const double s = pose_.scale;
+  const double gate_first = options_.max_distance_first * model_diagonal_ * s;
+  const double gate = robust_scale_ >= 0
+      ? std::min(gate_first, std::max(options_.gate_robust_factor * robust_scale_, 3.0 * std::sqrt(sigma2_floor_) * s))
+      : gate_first;
+  FitResult r;
+  r.alpha = VectorXd::Zero(model_->shape.components());
+  r.alpha.head(alpha_.size()) = alpha_;
+  r.pose = pose_;
+  r.initial_pose = initial_pose_;
+  r.steps = steps_;
+  const int c = static_cast<int>(alpha_.size());
+  r.warped.positions.resize(3, n);
+  r.warped.triangles = model_->triangles;
+  r.warped.valid = MaskX::Zero(n);
+  const bool colors = scan_->has_colors();
+  if (colors) r.warped.colors = Matrix3Xf::Zero(3, n);
+  r.distance = VectorXd::Constant(n, std::numeric_limits<double>::infinity());
+  double sum2 = 0.0;
+  Eigen::Index matched = 0;
+  for (Eigen::Index v = 0; v < n; ++v) {
+    const Vector3d x = model_point(v, c);
+    const Vector3d y = pose_.apply(x);
+    const Match mt = match(y, pose_.rotation * mean_normals_.col(v).cast<double>(), gate);
+    if (!mt.ok) {
+      r.warped.positions.col(v) = x.cast<float>();  // placeholder; the vertex is marked missing
+      continue;
+    }
+    r.warped.positions.col(v) = pose_.apply_inverse(mt.point).cast<float>();
+    if (colors) r.warped.colors.col(v) = mt.color.cast<float>();
+    r.warped.valid[v] = 1;
+    r.distance[v] = mt.distance;
+    sum2 += mt.distance * mt.distance;
+    ++matched;
+  }
+  if (matched == 0) return invalid_data("fit: no model vertex matches the scan");
+  r.matched_fraction = static_cast<double>(matched) / static_cast<double>(n);
+  r.observed_rms = std::sqrt(sum2 / static_cast<double>(matched));
+
+  VectorXd beta;
+  if (model_->has_texture()) {
+    beta = VectorXd::Zero(model_->texture.components());
+    if (options_.fit_texture && colors) {
+      const MaskX mask = model::coordinate_mask(r.warped.valid, n);
+      auto inference = model::PartialInference::create(model_->texture, mask, model::flatten(r.warped.colors));
+      if (inference.ok()) beta = inference->coefficients(model_->texture.sigma2);
+    }
+  }
+  r.beta = beta;
+  r.approximation = model::instance(*model_, r.alpha, r.beta);
+  return r;
+}
+
+StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options,
+                        const std::string& scan_name, ProgressSink* progress, const CancelToken* cancel) {
+  RMORPH_ASSIGN_OR_RETURN(Fitter fitter, Fitter::create(model, scan, options, scan_name));
+  while (!fitter.done()) {
+    if (is_cancelled(cancel)) return cancelled("fit cancelled");
+    RMORPH_ASSIGN_OR_RETURN(const FitStepReport rep, fitter.step());
+    report_progress(progress, "fit", fitter.progress(),
+                    "iteration " + std::to_string(rep.iteration + 1) + ", " + std::to_string(rep.components) +
+                        " components, rms " + std::to_string(rep.rms));
+  }
+  return fitter.finish();
+}
+
+mesh::Mesh to_scan_frame(const mesh::Mesh& mesh, const Pose& pose) {
+  mesh::Mesh out = mesh;
+  for (Eigen::Index i = 0; i < out.num_vertices(); ++i) {
+    out.positions.col(i) = pose.apply(mesh.positions.col(i).cast<double>()).cast<float>();
+  }
+  return out;
+}
+
+}  // namespace rmorph::fit
