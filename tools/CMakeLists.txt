@@ -6,6 +6,7 @@ add_executable(rmorph
   cli/cmd_default_model.cpp
   cli/cmd_synth.cpp
   cli/cmd_build.cpp
+  cli/cmd_fit.cpp
 )
 target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
 target_compile_definitions(rmorph PRIVATE
@@ -41,3 +42,8 @@ if(benchmark_FOUND)
   target_link_libraries(rmorph_bench_synth PRIVATE rmorph::io rmorph::core benchmark::benchmark rmorph_options)
   set_target_properties(rmorph_bench_synth PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 endif()
+
+# Fitting benchmark (issue 6): a plain timing program, also built to wasm (wasm/CMakeLists.txt).
+add_executable(rmorph_bench_fit bench/bench_fit.cpp)
+target_link_libraries(rmorph_bench_fit PRIVATE rmorph::core rmorph_options)
+set_target_properties(rmorph_bench_fit PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")

@@ -17,3 +17,8 @@ target_link_options(rmorph_web PRIVATE ${RMORPH_WASM_LINK} -sEXPORT_ES6=1 -sENVI
 # suite's rmorph_tests.js) are CommonJS, so the build tree declares itself CommonJS.
 file(WRITE "${CMAKE_BINARY_DIR}/package.json" "{ \"type\": \"commonjs\" }\n")
 
+
+# The fitting benchmark under node (issue 6 asks for the wasm figure): the same source as natively.
+add_executable(rmorph_bench_fit_wasm "${PROJECT_SOURCE_DIR}/tools/bench/bench_fit.cpp")
+target_link_libraries(rmorph_bench_fit_wasm PRIVATE rmorph::core rmorph_options)
+target_link_options(rmorph_bench_fit_wasm PRIVATE -sALLOW_MEMORY_GROWTH=1 -sENVIRONMENT=node -sEXIT_RUNTIME=1)

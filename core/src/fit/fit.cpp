@@ -164,6 +164,7 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
   const int k_all = static_cast<int>(model.shape.components());
   const int k_max = options.max_components < 0 ? k_all : std::min(k_all, options.max_components);
   f.alpha_ = VectorXd::Zero(k_max);
+  f.basis_rows_ = model.shape.basis.leftCols(k_max);
   f.components_ = std::min(k_max, options.components_first);
   f.rng_state_ = options.seed;
   return f;
@@ -172,8 +173,13 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
 Vector3d Fitter::model_point(Eigen::Index vertex, int components) const {
   const auto& s = model_->shape;
   Vector3d x = s.mean.segment<3>(3 * vertex).cast<double>();
-  if (components > 0) {
-    x += s.basis.block(3 * vertex, 0, 3, components).cast<double>() * alpha_.head(components);
+  const Eigen::Index k = basis_rows_.cols();
+  const float* r0 = basis_rows_.data() + 3 * vertex * k;  // rows 3v, 3v+1, 3v+2, each k floats
+  for (int i = 0; i < components; ++i) {
+    const double a = alpha_[i];
+    x[0] += a * r0[i];
+    x[1] += a * r0[k + i];
+    x[2] += a * r0[2 * k + i];
   }
   return x;
 }
@@ -210,7 +216,6 @@ Fitter::Match Fitter::match(const Vector3d& y, const Vector3d& model_normal, dou
 
 StatusOr<FitStepReport> Fitter::step() {
   if (done()) return invalid_argument("fit: all iterations are done");
-  const auto& basis = model_->shape.basis;
   const Eigen::Index n = model_->num_vertices();
   const int iters = options_.iterations;
   const double t = iters > 1 ? static_cast<double>(iteration_) / (iters - 1) : 1.0;
@@ -259,9 +264,9 @@ StatusOr<FitStepReport> Fitter::step() {
     const Vector3d& nrm = mt.normal;
     res[m] = nrm.dot(y - mt.point);
     const Vector3d a = s * (pose_.rotation.transpose() * nrm);  // ∂r/∂x_model
-    if (c > 0) {
-      jac.row(m).head(c) = (a.transpose() * basis.block(3 * v, 0, 3, c).cast<double>());
-    }
+    const Eigen::Index kb = basis_rows_.cols();
+    const float* r0 = basis_rows_.data() + 3 * v * kb;
+    for (int i = 0; i < c; ++i) jac(m, i) = a[0] * r0[i] + a[1] * r0[kb + i] + a[2] * r0[2 * kb + i];
     jac.row(m).segment<3>(c) = (y - center).cross(nrm).transpose();
     jac.row(m).segment<3>(c + 3) = nrm.transpose();
     jac(m, c + 6) = nrm.dot(y - center);
@@ -293,10 +298,12 @@ StatusOr<FitStepReport> Fitter::step() {
   }
   const double wscale = lambda / sigma2_scan;
   rep.energy_data = wscale * edata;
-  const auto jm = jac.topRows(m);
-  const MatrixXd wj = wts.asDiagonal() * jm;
-  MatrixXd h = wscale * (jm.transpose() * wj);
-  VectorXd g = wscale * (wj.transpose() * res.head(m));
+  // H = λ/σ_R² JᵀWJ by a symmetric rank update of (√W J) (half a GEMM), g = λ/σ_R² JᵀW r.
+  const MatrixXd sj = (wts.cwiseSqrt() * std::sqrt(wscale)).asDiagonal() * jac.topRows(m);
+  MatrixXd h = MatrixXd::Zero(p, p);
+  h.selfadjointView<Eigen::Lower>().rankUpdate(sj.transpose());
+  h.triangularView<Eigen::StrictlyUpper>() = h.transpose();
+  VectorXd g = sj.transpose() * (wts.cwiseSqrt() * std::sqrt(wscale)).cwiseProduct(res.head(m));
 
   // The prior: ‖α‖² (Hessian 2I → I with the data term's ½ convention both sides), and the pose prior.
   const Vector3d w_cur = rotation_log(pose_.rotation * initial_pose_.rotation.transpose());

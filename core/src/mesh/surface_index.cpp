@@ -126,6 +126,16 @@ ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const
             continue;
           }
           const std::size_t c = (static_cast<std::size_t>(z) * ny_ + y) * nx_ + x;
+          if (start_[c] == start_[c + 1]) continue;
+          // Skip a cell whose box is no nearer than the best so far (most of a shell, near the surface).
+          if (best2 < std::numeric_limits<double>::infinity()) {
+            const auto gap = [&](double pa, double loa, int ca) {
+              const double a = loa + ca * cell_, b = a + cell_;
+              return pa < a ? a - pa : (pa > b ? pa - b : 0.0);
+            };
+            const double gx = gap(p.x(), lo_.x(), x), gy = gap(p.y(), lo_.y(), y), gz = gap(p.z(), lo_.z(), z);
+            if (gx * gx + gy * gy + gz * gz >= best2) continue;
+          }
           for (int i = start_[c]; i < start_[c + 1]; ++i) {
             const std::int32_t t = items_[static_cast<std::size_t>(i)];
             if (stamp_[static_cast<std::size_t>(t)] == query_) continue;
@@ -146,9 +156,20 @@ ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const
         }
       }
     }
-    // Every cell of shell k + 1 is at least k·cell away from p (p lies in, or beyond, cell (cx, cy, cz)).
-    if (best2 < std::numeric_limits<double>::infinity() && std::sqrt(best2) <= k * cell_) break;
-    if (k * cell_ > max_distance) break;
+    // Any surface point nearer to p than `margin` lies inside the block of cells searched so far (the
+    // (2k+1)³ block around (cx, cy, cz), unbounded where it reaches the grid's side, beyond which there is
+    // no triangle); a triangle is listed in every cell its bounding box touches, so the best found so far
+    // is final once it is within the margin. Most queries near the surface stop after the first cell.
+    double margin = std::numeric_limits<double>::infinity();
+    const auto side = [&](double pa, double loa, int ca, int na) {
+      if (ca - k > 0) margin = std::min(margin, pa - (loa + (ca - k) * cell_));
+      if (ca + k < na - 1) margin = std::min(margin, loa + (ca + k + 1) * cell_ - pa);
+    };
+    side(p.x(), lo_.x(), cx, nx_);
+    side(p.y(), lo_.y(), cy, ny_);
+    side(p.z(), lo_.z(), cz, nz_);
+    if (best2 < std::numeric_limits<double>::infinity() && std::sqrt(best2) <= margin) break;
+    if (margin >= max_distance) break;
   }
   if (best2 > max_distance * max_distance) {
     best = ClosestPoint{};

@@ -156,6 +156,10 @@ class Fitter {
   std::vector<std::uint8_t> boundary_edges_;   // per scan triangle, bit j: edge opposite corner j is on the boundary
   std::vector<std::uint8_t> boundary_vertex_;  // per scan vertex
   Matrix3Xf mean_normals_;                     // model frame, of the mean shape
+  /// The first k_max columns of C_s in row-major order (3n × k_max): a vertex's 3×k block is contiguous,
+  /// which the per-sample evaluation and Jacobian read (the column-major C would cost a cache miss per
+  /// component). The one copy of the basis the fit keeps, float32 as the model's.
+  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> basis_rows_;
   Vector3d model_center_ = Vector3d::Zero();   // centroid of the mean shape, model frame
   double model_diagonal_ = 1.0;                // of the mean shape, model unit
   double sigma2_floor_ = 0.0;
