@@ -13,6 +13,8 @@ add_library(rmorph_core STATIC
   src/eval/correspondence.cpp
   src/eval/surface_distance.cpp
   src/param/cylinder.cpp
+  src/align/similarity.cpp
+  src/align/align.cpp
 )
 add_library(rmorph::core ALIAS rmorph_core)
 target_include_directories(rmorph_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")

@@ -17,6 +17,7 @@ set(RMORPH_TEST_SOURCES
   eval/test_correspondence.cpp
   eval/test_surface_distance.cpp
   param/test_cylinder.cpp
+  align/test_align.cpp
 )
 add_executable(rmorph_tests ${RMORPH_TEST_SOURCES})
 target_link_libraries(rmorph_tests PRIVATE rmorph::io rmorph::core rmorph::catch2 rmorph_options)

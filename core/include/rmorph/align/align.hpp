@@ -1,0 +1,169 @@
+// Bringing a scan into the reference (model) frame without landmarks — step 1 of the paper's algorithm
+// (sec. 4): a unit guess from the scan's size, centroids, principal axes, a documented set of starting
+// orientations, each refined by trimmed (Chetverikov et al., "The trimmed iterative closest point
+// algorithm", ICPR 2002) point-to-plane ICP (Chen & Medioni 1992) with the scale estimated, and the best
+// start kept by its trimmed residual. Landmarks, when a user has them, replace the starts (Umeyama).
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "rmorph/align/similarity.hpp"
+#include "rmorph/common/eigen.hpp"
+#include "rmorph/common/progress.hpp"
+#include "rmorph/common/status.hpp"
+#include "rmorph/mesh/mesh.hpp"
+#include "rmorph/mesh/surface_index.hpp"
+
+namespace rmorph::align {
+
+/// How `guess_unit` decides.
+struct UnitOptions {
+  /// Expected size of a head or face, metres (default 0.2).
+  double expected_size_m = 0.2;
+  /// The caller's answer: units per metre (1000 for millimetres, ...). When set it is returned as is
+  /// (the `--unit` override of the CLI). Must be > 0 and finite.
+  std::optional<double> units_per_metre;
+  /// Consider inches (39.37 units per metre) besides m, cm and mm (default true).
+  bool allow_inch = true;
+};
+
+struct UnitGuess {
+  double units_per_metre = 1.0;  ///< 1 (m), 39.37007874 (inch), 100 (cm) or 1000 (mm), or the override
+  std::string unit = "m";        ///< "m", "inch", "cm", "mm", or "given" for an override
+  double size = 0.0;             ///< the measured size in the mesh's units (see `guess_unit`)
+};
+
+/// Units per metre of a scan from its size. Size = the largest extent of the observed vertices along
+/// their principal axes, between the 0.5 % and 99.5 % quantiles (rotation-invariant; stray points and
+/// spikes do not count). Rule: the unit u ∈ {m, inch, cm, mm} whose size in metres, size / u, is nearest
+/// to `expected_size_m` in log distance |ln(size / u) − ln(expected)|. With the default 0.2 m that is:
+/// mm above 63.2 units, cm from 12.5 to 63.2, inch from 1.25 to 12.5, m below 1.25 (without inches: cm
+/// from 4.47 to 63.2, m below 4.47). A partial face still reads right (its largest extent stays within
+/// a factor 1.6 of 0.2 m) except between cm and inch, which differ by only 2.54: override when known.
+/// Errors (kInvalidArgument): an override or expected size that is not > 0, fewer than 3 observed finite
+/// vertices, or a size of 0.
+StatusOr<UnitGuess> guess_unit(const mesh::Mesh& mesh, const UnitOptions& options = {});
+
+/// Trimmed point-to-plane ICP with a similarity (scan → reference).
+struct IcpOptions {
+  int max_iterations = 50;       ///< iterations of the final refinement (default 50)
+  double trim_fraction = 0.8;    ///< fraction of the sampled scan points kept per iteration, the nearest (default 0.8), (0, 1]
+  /// Stop when an iteration moves the sampled points by less than this RMS, as a fraction of the
+  /// reference's bounding-box diagonal (default 5e-5: 15 µm on a 0.3 m face, well below scanner noise).
+  double tolerance = 5e-5;
+  int max_points = 3000;         ///< scan vertices sampled, evenly over the vertex list (default 3000), >= 10
+  bool estimate_scale = true;    ///< similarity (default) or rigid
+  /// The scale stays within [s₀ / f, s₀ · f] of the starting scale s₀ (default f = 1.6): without a bound a
+  /// shrinking scan would trade overlap for a small residual.
+  double max_scale_change = 1.6;
+  /// Pairs farther apart than this are not used, as a fraction of the reference's bounding-box diagonal
+  /// (default 0.15); in the trimmed residual they count at this distance.
+  double max_distance = 0.15;
+  /// Weight of the point-to-point term beside point-to-plane (default 0.01): it keeps the tangential
+  /// directions determined on flat or cylindrical parts. Larger values slow convergence (the point-to-
+  /// point term converges linearly) and bias the result towards the closest points.
+  double point_weight = 0.01;
+};
+
+/// Corresponding landmark points, when a user has them: 3×k each, k >= 3, same order.
+struct Landmarks {
+  Eigen::Matrix3Xd scan;       ///< in the scan's frame and unit
+  Eigen::Matrix3Xd reference;  ///< in the reference's frame and unit
+  VectorXd weights;            ///< k weights >= 0, or empty (all 1)
+};
+
+struct AlignOptions {
+  UnitOptions scan_unit;       ///< the scan's unit (guessed by default)
+  UnitOptions reference_unit;  ///< the reference's unit (guessed by default; a model records its unit)
+  IcpOptions icp;
+  /// ICP iterations given to every start before the best one is refined with icp.max_iterations
+  /// (default 12).
+  int coarse_iterations = 12;
+  /// Scan points used in the coarse iterations, a subset of the icp.max_points samples (default 500):
+  /// enough to rank the starts, a sixth of the cost.
+  int coarse_points = 500;
+  /// Overlap counts the sampled scan points within this distance of the reference after alignment, as a
+  /// fraction of the reference's bounding-box diagonal (default 0.02: 6 mm on a 0.3 m face).
+  double overlap_distance = 0.02;
+  /// When set, the landmarks' Umeyama similarity is the only start (refined by ICP unless
+  /// refine_landmarks is false).
+  std::optional<Landmarks> landmarks;
+  bool refine_landmarks = true;
+};
+
+/// Result of `Aligner::align`.
+struct AlignReport {
+  Similarity transform;        ///< scan → reference frame and unit: x_ref = s R x_scan + t
+  double rms = 0.0;            ///< trimmed RMS distance of the sampled scan points to the reference, reference units
+  double overlap = 0.0;        ///< fraction of sampled scan points within overlap_distance of the reference
+  int iterations = 0;          ///< ICP iterations of the winning start (coarse and final)
+  bool converged = false;      ///< the final refinement met the tolerance before max_iterations
+  int start = -1;              ///< index of the winning start in start_names
+  std::vector<std::string> start_names;  ///< the starts tried, in order
+  std::vector<double> start_rms;         ///< their trimmed RMS after the coarse iterations
+  UnitGuess scan_unit;
+  UnitGuess reference_unit;
+};
+
+/// One ICP run's outcome.
+struct IcpResult {
+  Similarity transform;
+  double rms = 0.0;      ///< trimmed RMS distance (reference units)
+  int iterations = 0;
+  bool converged = false;
+};
+
+/// The reference side of alignment, built once and reused for many scans: the closest-point index, the
+/// vertex normals, centroid and principal axes of the reference. Queries are const but not thread-safe
+/// (the surface index keeps a visit stamp); use one Aligner per thread.
+class Aligner {
+ public:
+  /// Errors: kInvalidArgument for a reference without a triangle of three observed finite vertices, for
+  /// options out of range (trim_fraction ∉ (0, 1], max_points or coarse_points < 10, iterations < 0,
+  /// max_scale_change < 1,
+  /// max_distance, tolerance or overlap_distance not > 0) or a bad unit override.
+  static StatusOr<Aligner> create(const mesh::Mesh& reference, const AlignOptions& options = {});
+
+  /// Aligns `scan` to the reference. Starts, in this order (S = unit scale s₀ = u_ref / u_scan, centroids
+  /// matched): "identity" (the scan's own axes, most scanners give +Y up), "yaw 90", "yaw 180", "yaw 270"
+  /// (rotations about +Y), and "pca", "pca flip xy", "pca flip xz", "pca flip yz" (the scan's principal
+  /// axes onto the reference's, with the four sign patterns of det +1). Every start gets
+  /// coarse_iterations of ICP on coarse_points of the samples; the one with the smallest trimmed RMS is
+  /// refined on all samples. With landmarks, the one
+  /// start "landmarks". Progress phase "align"; cancel between iterations. Errors: kInvalidArgument for a
+  /// scan with fewer than 10 observed finite vertices or bad landmarks (see `umeyama`), kCancelled.
+  StatusOr<AlignReport> align(const mesh::Mesh& scan, ProgressSink* progress = nullptr,
+                              const CancelToken* cancel = nullptr) const;
+
+  /// Trimmed point-to-plane ICP of the points (3×m, scan frame) from `start` for at most `iterations`
+  /// steps with the scale kept within [lo, hi] (see IcpOptions). Errors: kCancelled.
+  StatusOr<IcpResult> refine(const Eigen::Matrix3Xd& points, const Similarity& start, int iterations,
+                             double scale_lo, double scale_hi, const CancelToken* cancel = nullptr) const;
+
+  /// The trimmed RMS distance (reference units) of the points under `transform` (pairs beyond
+  /// max_distance counted at max_distance).
+  [[nodiscard]] double trimmed_rms(const Eigen::Matrix3Xd& points, const Similarity& transform) const;
+
+  [[nodiscard]] double reference_diagonal() const { return diagonal_; }
+
+ private:
+  Aligner() = default;
+  AlignOptions options_;
+  mesh::Mesh reference_;
+  std::optional<mesh::SurfaceIndex> index_;
+  Matrix3Xf normals_;           // reference vertex normals
+  Matrix3Xf face_normals_;
+  Vector3d centroid_ = Vector3d::Zero();
+  Eigen::Matrix3d axes_ = Eigen::Matrix3d::Identity();  // principal axes as columns, decreasing variance
+  double diagonal_ = 1.0;
+  UnitGuess unit_;
+};
+
+/// One-off: `Aligner::create(reference, options)` then `align(scan)`.
+StatusOr<AlignReport> align_to_reference(const mesh::Mesh& scan, const mesh::Mesh& reference,
+                                         const AlignOptions& options = {}, ProgressSink* progress = nullptr,
+                                         const CancelToken* cancel = nullptr);
+
+}  // namespace rmorph::align
