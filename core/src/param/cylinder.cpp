@@ -355,6 +355,12 @@ StatusOr<Parameterization> Parameterization::build(const mesh::Mesh& mesh, const
   draw(mesh, p.cyl_coords_, options, p.cyl_, &p.drawable_);
   p.positions_ = mesh.positions;
   p.triangles_ = mesh.triangles;
+  p.tri_xy_.setConstant(6, mesh.num_triangles(), kNaN);
+  Footprint f;
+  for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
+    if (p.drawable_[static_cast<std::size_t>(t)] == 0 || !footprint(p.cyl_coords_, p.triangles_, t, f)) continue;
+    for (int k = 0; k < 3; ++k) p.tri_xy_.block<2, 1>(2 * k, t) = frame.to_image(f.phi[k], f.h[k]);
+  }
 
   // Edge neighbours: sort (min vertex, max vertex, triangle, edge) records and pair equal keys. An edge
   // shared by more than two triangles (non-manifold) links consecutive ones only.
@@ -390,12 +396,9 @@ StatusOr<Parameterization> Parameterization::build(const mesh::Mesh& mesh, const
 std::optional<Eigen::Matrix<double, 2, 3>> Parameterization::triangle_in_image(Eigen::Index t,
                                                                                const Eigen::Vector2d& near) const {
   if (t < 0 || t >= triangles_.cols() || drawable_[static_cast<std::size_t>(t)] == 0) return std::nullopt;
-  Footprint f;
-  if (!footprint(cyl_coords_, triangles_, t, f)) return std::nullopt;
-  const CylinderFrame& fr = cyl_.frame;
   Eigen::Matrix<double, 2, 3> p;
-  for (int k = 0; k < 3; ++k) p.col(k) = fr.to_image(f.phi[k], f.h[k]);
-  const double turn = kTwoPi / fr.phi_step();
+  for (int k = 0; k < 3; ++k) p.col(k) = tri_xy_.block<2, 1>(2 * k, t);
+  const double turn = kTwoPi / cyl_.frame.phi_step();
   const double cx = p.row(0).mean();
   const double shift = turn * std::round((near.x() - cx) / turn);
   p.row(0).array() += shift;

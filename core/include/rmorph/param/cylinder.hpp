@@ -168,6 +168,7 @@ class Parameterization {
   Matrix3Xi triangles_;
   Eigen::Matrix3Xd cyl_coords_;      // per vertex φ (wrapped), h, r; NaN where missing
   std::vector<std::uint8_t> drawable_;  // per triangle
+  Eigen::Matrix<double, 6, Eigen::Dynamic> tri_xy_;  // per drawable triangle its unwrapped corner image positions
   std::vector<std::int32_t> neighbours_;  // 3 per triangle: across edge (k, k+1), −1 at a boundary
 };
 
