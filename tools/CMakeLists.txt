@@ -41,6 +41,9 @@ if(benchmark_FOUND)
   add_executable(rmorph_bench_synth bench/bench_synth.cpp)
   target_link_libraries(rmorph_bench_synth PRIVATE rmorph::io rmorph::core benchmark::benchmark rmorph_options)
   set_target_properties(rmorph_bench_synth PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+  add_executable(rmorph_bench_param bench/bench_param.cpp)
+  target_link_libraries(rmorph_bench_param PRIVATE rmorph::core benchmark::benchmark rmorph_options)
+  set_target_properties(rmorph_bench_param PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 endif()
 
 # Fitting benchmark (issue 6): a plain timing program, also built to wasm (wasm/CMakeLists.txt).
