@@ -21,6 +21,14 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
+/// Metres per unit of a model's unit name ("m", "cm", "mm"), or 0 for another name.
+double model_meters_per_unit(const std::string& unit) {
+  if (unit == "m") return 1.0;
+  if (unit == "cm") return 0.01;
+  if (unit == "mm") return 0.001;
+  return 0.0;
+}
+
 std::uint64_t splitmix64(std::uint64_t& state) {
   std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
   z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
@@ -49,13 +57,6 @@ double median_abs(std::vector<double> v) {
 
 }  // namespace
 
-Eigen::Matrix4d Pose::matrix() const {
-  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
-  m.topLeftCorner<3, 3>() = scale * rotation;
-  m.topRightCorner<3, 1>() = translation;
-  return m;
-}
-
 Status validate(const FitOptions& o) {
   const auto bad = [](const std::string& what) { return invalid_argument("fit options: " + what); };
   if (o.iterations < 1) return bad("iterations must be at least 1");
@@ -78,7 +79,7 @@ Status validate(const FitOptions& o) {
 }
 
 StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options,
-                                const std::string& scan_name) {
+                                const std::string& scan_name, ProgressSink* progress, const CancelToken* cancel) {
   RMORPH_RETURN_IF_ERROR(validate(options));
   RMORPH_RETURN_IF_ERROR(model.check());
   if (model.shape.components() == 0) return invalid_argument("fit: the model has no shape components");
@@ -141,24 +142,14 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
   if (options.initial_pose) {
     f.initial_pose_ = *options.initial_pose;
   } else {
-    // Centroids matched, scale from the RMS radius about them, no rotation.
-    Vector3d scan_center = Vector3d::Zero();
-    Eigen::Index count = 0;
-    for (Eigen::Index i = 0; i < nv; ++i) {
-      if (!scan.is_valid(i)) continue;
-      scan_center += scan.positions.col(i).cast<double>();
-      ++count;
-    }
-    scan_center /= static_cast<double>(count);
-    double scan_r2 = 0.0;
-    for (Eigen::Index i = 0; i < nv; ++i) {
-      if (scan.is_valid(i)) scan_r2 += (scan.positions.col(i).cast<double>() - scan_center).squaredNorm();
-    }
-    scan_r2 /= static_cast<double>(count);
-    const double model_r2 =
-        (mean.positions.cast<double>().colwise() - f.model_center_).colwise().squaredNorm().mean();
-    f.initial_pose_.scale = std::sqrt(scan_r2 / model_r2);
-    f.initial_pose_.translation = scan_center - f.initial_pose_.scale * f.model_center_;
+    align::AlignOptions ao = options.align;
+    const double mpu = model_meters_per_unit(model.unit);
+    if (mpu == 0.0) return invalid_argument("fit: the model's unit \"" + model.unit + "\" is not m, cm or mm");
+    if (!ao.reference_unit.units_per_metre) ao.reference_unit.units_per_metre = 1.0 / mpu;
+    auto aligned = align::align_to_reference(scan, mean, ao, progress, cancel);
+    if (!aligned.ok()) return aligned.status().with_context(scan_name);
+    f.initial_pose_ = aligned->transform.inverse();  // scan → model, inverted
+    f.alignment_ = std::move(*aligned);
   }
   f.pose_ = f.initial_pose_;
   const int k_all = static_cast<int>(model.shape.components());
@@ -357,6 +348,8 @@ StatusOr<FitResult> Fitter::finish() const {
   r.alpha.head(alpha_.size()) = alpha_;
   r.pose = pose_;
   r.initial_pose = initial_pose_;
+  r.alignment = alignment_;
+  const Pose to_model = pose_.inverse();
   r.steps = steps_;
   const int c = static_cast<int>(alpha_.size());
   r.warped.positions.resize(3, n);
@@ -375,7 +368,7 @@ StatusOr<FitResult> Fitter::finish() const {
       r.warped.positions.col(v) = x.cast<float>();  // placeholder; the vertex is marked missing
       continue;
     }
-    r.warped.positions.col(v) = pose_.apply_inverse(mt.point).cast<float>();
+    r.warped.positions.col(v) = to_model.apply(mt.point).cast<float>();
     if (colors) r.warped.colors.col(v) = mt.color.cast<float>();
     r.warped.valid[v] = 1;
     r.distance[v] = mt.distance;
@@ -402,7 +395,7 @@ StatusOr<FitResult> Fitter::finish() const {
 
 StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options,
                         const std::string& scan_name, ProgressSink* progress, const CancelToken* cancel) {
-  RMORPH_ASSIGN_OR_RETURN(Fitter fitter, Fitter::create(model, scan, options, scan_name));
+  RMORPH_ASSIGN_OR_RETURN(Fitter fitter, Fitter::create(model, scan, options, scan_name, progress, cancel));
   while (!fitter.done()) {
     if (is_cancelled(cancel)) return cancelled("fit cancelled");
     RMORPH_ASSIGN_OR_RETURN(const FitStepReport rep, fitter.step());
@@ -413,12 +406,6 @@ StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& sc
   return fitter.finish();
 }
 
-mesh::Mesh to_scan_frame(const mesh::Mesh& mesh, const Pose& pose) {
-  mesh::Mesh out = mesh;
-  for (Eigen::Index i = 0; i < out.num_vertices(); ++i) {
-    out.positions.col(i) = pose.apply(mesh.positions.col(i).cast<double>()).cast<float>();
-  }
-  return out;
-}
+mesh::Mesh to_scan_frame(const mesh::Mesh& mesh, const Pose& pose) { return pose.apply(mesh); }
 
 }  // namespace rmorph::fit

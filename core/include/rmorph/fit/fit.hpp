@@ -29,6 +29,8 @@
 #include <string>
 #include <vector>
 
+#include "rmorph/align/align.hpp"
+#include "rmorph/align/similarity.hpp"
 #include "rmorph/common/eigen.hpp"
 #include "rmorph/common/progress.hpp"
 #include "rmorph/common/status.hpp"
@@ -38,19 +40,9 @@
 
 namespace rmorph::fit {
 
-/// The model-to-scan similarity, x_scan = scale · rotation · x_model + translation.
-struct Pose {
-  double scale = 1.0;
-  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
-  Vector3d translation = Vector3d::Zero();  ///< scan units
-
-  [[nodiscard]] Vector3d apply(const Vector3d& x) const { return scale * (rotation * x) + translation; }
-  [[nodiscard]] Vector3d apply_inverse(const Vector3d& y) const {
-    return rotation.transpose() * (y - translation) / scale;
-  }
-  /// 4×4 homogeneous matrix of the similarity.
-  [[nodiscard]] Eigen::Matrix4d matrix() const;
-};
+/// The rigid pose ρ of the fit: the model-to-scan similarity, x_scan = scale · rotation · x_model + translation
+/// (translation in scan units).
+using Pose = align::Similarity;
 
 struct FitOptions {
   int iterations = 40;         ///< Gauss–Newton steps (default 40), >= 1
@@ -76,9 +68,11 @@ struct FitOptions {
   double prior_log_scale = 0.3;
   bool fit_texture = true;            ///< estimate β from the matched scan colours (default true)
   std::uint64_t seed = 1;             ///< the random subsets (same seed → same fit)
-  /// Initial pose (model → scan). Absent (default): centroids matched, scale by RMS radius, no rotation
-  /// — a caller with an arbitrary scan should pass the result of a robust alignment (core/align).
+  /// Initial pose (model → scan). Absent (default): the landmark-free alignment of the scan to the mean
+  /// shape (core/align: unit guess, several starts, trimmed ICP with scale), inverted; the model's unit is
+  /// taken from the model, the scan's guessed unless `align.scan_unit` says it.
   std::optional<Pose> initial_pose;
+  align::AlignOptions align;  ///< options of that alignment
 };
 
 /// Checks ranges; kInvalidArgument naming the option.
@@ -106,6 +100,7 @@ struct FitResult {
   VectorXd beta;                ///< texture coefficients (eq. 8 on the matched colours; empty without texture)
   Pose pose;                    ///< model → scan
   Pose initial_pose;            ///< ρ̄, where the fit started
+  std::optional<align::AlignReport> alignment;  ///< the initial alignment, when it ran
   mesh::Mesh approximation;     ///< instance(α, β): the SND approximation, every vertex valid
   /// The scan resampled into model topology by the final matches: vertex i is the scan point matched to
   /// approximation vertex i, mapped into the model frame, with its colour; `valid` 0 where none matched.
@@ -121,9 +116,12 @@ struct FitResult {
 class Fitter {
  public:
   /// Errors: kInvalidArgument for bad options, a model without shape components, or a scan with no
-  /// triangles with three valid, finite vertices (the message names the scan as `scan_name`).
+  /// triangles with three valid, finite vertices (the message names the scan as `scan_name`); the
+  /// alignment's errors; kCancelled. The initial alignment (when no initial pose is given) runs here and
+  /// reports progress phase "align".
   static StatusOr<Fitter> create(const model::MorphableModel& model, const mesh::Mesh& scan,
-                                 const FitOptions& options = {}, const std::string& scan_name = "scan");
+                                 const FitOptions& options = {}, const std::string& scan_name = "scan",
+                                 ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
   /// One Gauss–Newton iteration. kInvalidArgument when done() already, kInvalidData when no model
   /// vertex matches the scan (the message says the initial pose is probably wrong).
   StatusOr<FitStepReport> step();
@@ -171,6 +169,7 @@ class Fitter {
   double robust_scale_ = -1.0;  // scan units; < 0 before the first step
   std::uint64_t rng_state_ = 0;
   std::vector<FitStepReport> steps_;
+  std::optional<align::AlignReport> alignment_;
 };
 
 /// One-off form: create, step until done (reporting progress, checking `cancel` between steps), finish.
