@@ -12,6 +12,8 @@ add_library(rmorph_core STATIC
   src/synth/scan.cpp
   src/eval/correspondence.cpp
   src/eval/surface_distance.cpp
+  src/flow/pyramid.cpp
+  src/flow/flow.cpp
 )
 add_library(rmorph::core ALIAS rmorph_core)
 target_include_directories(rmorph_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")

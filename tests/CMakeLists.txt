@@ -16,6 +16,8 @@ set(RMORPH_TEST_SOURCES
   synth/test_scan.cpp
   eval/test_correspondence.cpp
   eval/test_surface_distance.cpp
+  flow/test_pyramid.cpp
+  flow/test_flow.cpp
 )
 add_executable(rmorph_tests ${RMORPH_TEST_SOURCES})
 target_link_libraries(rmorph_tests PRIVATE rmorph::io rmorph::core rmorph::catch2 rmorph_options)

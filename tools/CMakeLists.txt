@@ -40,4 +40,13 @@ if(benchmark_FOUND)
   add_executable(rmorph_bench_synth bench/bench_synth.cpp)
   target_link_libraries(rmorph_bench_synth PRIVATE rmorph::io rmorph::core benchmark::benchmark rmorph_options)
   set_target_properties(rmorph_bench_synth PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+  # The flow against OpenCV's DIS and Farneback: OpenCV is an optional, benchmark-only dependency
+  # (tools/setup.sh --bench installs libopencv-dev).
+  find_package(OpenCV QUIET COMPONENTS core video)
+  if(OpenCV_FOUND)
+    add_executable(rmorph_bench_flow bench/bench_flow.cpp)
+    target_link_libraries(rmorph_bench_flow PRIVATE rmorph::core benchmark::benchmark ${OpenCV_LIBS} rmorph_options)
+    target_include_directories(rmorph_bench_flow SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+    set_target_properties(rmorph_bench_flow PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+  endif()
 endif()

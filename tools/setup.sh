@@ -12,6 +12,16 @@ packages=(
   emscripten
   chromium
 )
+# Benchmark-only peers, opt-in (`tools/setup.sh --bench` or RMORPH_SETUP_BENCH=1): OpenCV for
+# tools/bench/bench_flow.cpp. The default setup does not install them.
+bench=${RMORPH_SETUP_BENCH:-0}
+for arg in "$@"; do
+  case "$arg" in
+    --bench) bench=1 ;;
+    *) echo "usage: tools/setup.sh [--bench]" >&2; exit 2 ;;
+  esac
+done
+if [ "$bench" = 1 ]; then packages+=(libopencv-dev); fi
 # node and npm: Debian's own, unless the machine already has them (e.g. from NodeSource, whose nodejs
 # conflicts with Debian's npm package).
 command -v node >/dev/null 2>&1 || packages+=(nodejs)
