@@ -123,12 +123,16 @@ TEST_CASE("flow: sub-pixel and multi-pixel translations of a smooth texture, EPE
     CHECK(e.count > 200 * 200);
     CHECK(e.mean < 0.2);
     CHECK(e.valid_fraction > 0.98);
-    // The levels run coarsest first down to full resolution; the finest level's energy at least halves, and
-    // no level raises it by more than interpolation noise (at 16² a 0.3 px shift is 0.02 px: nothing to gain).
+    // The levels run coarsest first down to full resolution; the final energy is a small part of the zero
+    // flow's (computed here independently), and no level raises it by more than interpolation noise (at
+    // 16² a 0.3 px shift is 0.02 px: nothing to gain).
     REQUIRE(report.levels.size() == static_cast<std::size_t>(flow::auto_levels(256, 256, 16)));
     CHECK(report.levels.back().level == 0);
     CHECK(report.levels.back().width == 256);
-    CHECK(report.levels.back().energy_after < 0.5 * report.levels.back().energy_before);
+    double zero_energy = 0.0;
+    for (std::size_t i = 0; i < c.i1.data.size(); ++i) zero_energy += std::pow(c.i2.data[i] - c.i1.data[i], 2);
+    zero_energy /= static_cast<double>(c.i1.data.size());
+    CHECK(report.levels.back().energy_after < 0.1 * zero_energy);
     for (const auto& l : report.levels) {
       CHECK(l.energy_after < 1.25 * l.energy_before);
       CHECK(l.valid_fraction > 0.8);

@@ -17,6 +17,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <string>
 
 namespace rmorph::flow {
@@ -153,90 +154,122 @@ struct RecursiveGaussian {
   }
 };
 
-/// Blurs `nc` interleaved channels of a w × h image (row-major) with `g` along both axes, values outside
-/// the image taken as 0; `out` may be `in`. The causal pass starts exactly (zero history); the
-/// anti-causal one starts `pad` samples past the end, after the causal response has run on over zeros,
-/// so the far border is treated like the near one. `tail` is working memory.
+/// One recursive Gaussian step: r = B·x + c₁s₁ + c₂s₂ + c₃s₃, shifting the state.
+inline float iir_step(const RecursiveGaussian& g, float x, float& s1, float& s2, float& s3) {
+  const float r = g.b * x + g.c1 * s1 + g.c2 * s2 + g.c3 * s3;
+  s3 = s2;
+  s2 = s1;
+  s1 = r;
+  return r;
+}
+
+/// Blurs one row of w pixels × nc interleaved channels in place, values outside the row taken as 0. The
+/// causal pass starts exactly (zero history); the anti-causal one starts `pad` samples past the end,
+/// after the causal response has run on over the zeros there, so the far end is treated like the near
+/// one. `tail` is working memory.
 template <int nc>
-void blur_recursive(const float* in, float* out, int w, int h, const RecursiveGaussian& g, int pad,
-                    std::vector<float>& tail) {
-  const std::size_t rs = static_cast<std::size_t>(w) * nc;  // floats per row
-  const float b = g.b, c1 = g.c1, c2 = g.c2, c3 = g.c3;
-  // Vertical: whole rows at a time (vectorises over the row); rows h … h + pad − 1 live in `tail`.
-  tail.assign(static_cast<std::size_t>(pad) * rs, 0.0f);
-  auto row = [&](int y) -> float* {
-    return y < h ? out + static_cast<std::size_t>(y) * rs : tail.data() + static_cast<std::size_t>(y - h) * rs;
+void iir_row(float* row, int w, const RecursiveGaussian& g, int pad, std::vector<float>& tail) {
+  tail.resize(static_cast<std::size_t>(pad) * nc);
+  float s1[nc] = {}, s2[nc] = {}, s3[nc] = {};
+  for (int x = 0; x < w; ++x)
+    for (int k = 0; k < nc; ++k) row[x * nc + k] = iir_step(g, row[x * nc + k], s1[k], s2[k], s3[k]);
+  for (int x = 0; x < pad; ++x)
+    for (int k = 0; k < nc; ++k) tail[static_cast<std::size_t>(x) * nc + k] = iir_step(g, 0.0f, s1[k], s2[k], s3[k]) ;
+  for (int k = 0; k < nc; ++k) s1[k] = s2[k] = s3[k] = 0.0f;
+  for (int x = pad - 1; x >= 0; --x)
+    for (int k = 0; k < nc; ++k) iir_step(g, tail[static_cast<std::size_t>(x) * nc + k], s1[k], s2[k], s3[k]);
+  for (int x = w - 1; x >= 0; --x)
+    for (int k = 0; k < nc; ++k) row[x * nc + k] = iir_step(g, row[x * nc + k], s1[k], s2[k], s3[k]);
+}
+
+/// iir_row for the solver's 6 sums, with two 4-lane vectors (sums 0–3 and 2–5; the overlap is computed
+/// twice, identically): the six recursions run side by side instead of one after another.
+void iir_row6(float* row, int w, const RecursiveGaussian& g, int pad, std::vector<float>& tail) {
+  typedef float v4 __attribute__((vector_size(16)));
+  auto load = [](const float* p) {
+    v4 v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
   };
-  for (int y = 0; y < h + pad; ++y) {
-    const float* x = y < h ? in + static_cast<std::size_t>(y) * rs : nullptr;
+  auto store = [](float* p, v4 v) { std::memcpy(p, &v, sizeof v); };
+  const float b = g.b, c1 = g.c1, c2 = g.c2, c3 = g.c3;
+  tail.resize(static_cast<std::size_t>(pad) * 8);
+  v4 a1 = {}, a2 = {}, a3 = {}, d1 = {}, d2 = {}, d3 = {};
+  for (int x = 0; x < w; ++x) {
+    float* p = row + static_cast<std::size_t>(x) * 6;
+    const v4 ra = b * load(p) + c1 * a1 + c2 * a2 + c3 * a3;
+    const v4 rd = b * load(p + 2) + c1 * d1 + c2 * d2 + c3 * d3;
+    a3 = a2, a2 = a1, a1 = ra;
+    d3 = d2, d2 = d1, d1 = rd;
+    store(p, ra);
+    store(p + 2, rd);
+  }
+  for (int x = 0; x < pad; ++x) {
+    const v4 ra = c1 * a1 + c2 * a2 + c3 * a3;
+    const v4 rd = c1 * d1 + c2 * d2 + c3 * d3;
+    a3 = a2, a2 = a1, a1 = ra;
+    d3 = d2, d2 = d1, d1 = rd;
+    store(tail.data() + 8 * static_cast<std::size_t>(x), ra);
+    store(tail.data() + 8 * static_cast<std::size_t>(x) + 4, rd);
+  }
+  a1 = a2 = a3 = d1 = d2 = d3 = v4{};
+  for (int x = pad - 1; x >= 0; --x) {
+    const v4 ra = b * load(tail.data() + 8 * static_cast<std::size_t>(x)) + c1 * a1 + c2 * a2 + c3 * a3;
+    const v4 rd = b * load(tail.data() + 8 * static_cast<std::size_t>(x) + 4) + c1 * d1 + c2 * d2 + c3 * d3;
+    a3 = a2, a2 = a1, a1 = ra;
+    d3 = d2, d2 = d1, d1 = rd;
+  }
+  for (int x = w - 1; x >= 0; --x) {
+    float* p = row + static_cast<std::size_t>(x) * 6;
+    const v4 ra = b * load(p) + c1 * a1 + c2 * a2 + c3 * a3;
+    const v4 rd = b * load(p + 2) + c1 * d1 + c2 * d2 + c3 * d3;
+    a3 = a2, a2 = a1, a1 = ra;
+    d3 = d2, d2 = d1, d1 = rd;
+    store(p, ra);
+    store(p + 2, rd);
+  }
+}
+
+/// Blurs along y, in place, `count` floats of each of h rows `stride` floats apart (a block of columns),
+/// with the same boundary handling as iir_row; whole row segments at a time, so it vectorises.
+void iir_columns(float* data, std::size_t stride, std::size_t count, int h, const RecursiveGaussian& g, int pad,
+                 std::vector<float>& tail) {
+  tail.assign(static_cast<std::size_t>(pad) * count, 0.0f);
+  auto row = [&](int y) -> float* {
+    return y < h ? data + static_cast<std::size_t>(y) * stride : tail.data() + static_cast<std::size_t>(y - h) * count;
+  };
+  const float b = g.b, c1 = g.c1, c2 = g.c2, c3 = g.c3;
+  const int end = h + pad;
+  for (int y = 0; y < end; ++y) {
     float* o = row(y);
-    const float* p1 = y >= 1 ? row(y - 1) : nullptr;
-    const float* p2 = y >= 2 ? row(y - 2) : nullptr;
-    const float* p3 = y >= 3 ? row(y - 3) : nullptr;
-    if (x != nullptr && p3 != nullptr) {
-      for (std::size_t i = 0; i < rs; ++i) o[i] = b * x[i] + c1 * p1[i] + c2 * p2[i] + c3 * p3[i];
+    const float xs = y < h ? b : 0.0f;  // the tail rows' input is 0 (they were zeroed)
+    if (y >= 3) {
+      const float *p1 = row(y - 1), *p2 = row(y - 2), *p3 = row(y - 3);
+      for (std::size_t i = 0; i < count; ++i) o[i] = xs * o[i] + c1 * p1[i] + c2 * p2[i] + c3 * p3[i];
     } else {
-      for (std::size_t i = 0; i < rs; ++i)
-        o[i] = (x ? b * x[i] : 0.0f) + (p1 ? c1 * p1[i] : 0.0f) + (p2 ? c2 * p2[i] : 0.0f) + (p3 ? c3 * p3[i] : 0.0f);
+      const float* p1 = y >= 1 ? row(y - 1) : nullptr;
+      const float* p2 = y >= 2 ? row(y - 2) : nullptr;
+      for (std::size_t i = 0; i < count; ++i)
+        o[i] = xs * o[i] + (p1 ? c1 * p1[i] : 0.0f) + (p2 ? c2 * p2[i] : 0.0f);
     }
   }
-  const int end = h + pad;
   for (int y = end - 1; y >= 0; --y) {
     float* o = row(y);
-    const float* n1 = y + 1 < end ? row(y + 1) : nullptr;
-    const float* n2 = y + 2 < end ? row(y + 2) : nullptr;
-    const float* n3 = y + 3 < end ? row(y + 3) : nullptr;
-    if (n3 != nullptr) {
-      for (std::size_t i = 0; i < rs; ++i) o[i] = b * o[i] + c1 * n1[i] + c2 * n2[i] + c3 * n3[i];
+    if (y + 3 < end) {
+      const float *n1 = row(y + 1), *n2 = row(y + 2), *n3 = row(y + 3);
+      for (std::size_t i = 0; i < count; ++i) o[i] = b * o[i] + c1 * n1[i] + c2 * n2[i] + c3 * n3[i];
     } else {
-      for (std::size_t i = 0; i < rs; ++i)
+      const float* n1 = y + 1 < end ? row(y + 1) : nullptr;
+      const float* n2 = y + 2 < end ? row(y + 2) : nullptr;
+      for (std::size_t i = 0; i < count; ++i)
         o[i] = b * o[i] + (n1 ? c1 * n1[i] : 0.0f) + (n2 ? c2 * n2[i] : 0.0f);
     }
   }
-  // Horizontal: along each row, the nc channels side by side; the causal pass runs `pad` steps on.
-  std::vector<float>& t = tail;
-  t.resize(static_cast<std::size_t>(pad) * nc);
-  for (int y = 0; y < h; ++y) {
-    float* o = out + static_cast<std::size_t>(y) * rs;
-    float s1[nc] = {}, s2[nc] = {}, s3[nc] = {};
-    for (int x = 0; x < w; ++x) {
-      float* v = o + static_cast<std::size_t>(x) * nc;
-      for (int k = 0; k < nc; ++k) {
-        const float r = b * v[k] + c1 * s1[k] + c2 * s2[k] + c3 * s3[k];
-        s3[k] = s2[k];
-        s2[k] = s1[k];
-        s1[k] = r;
-        v[k] = r;
-      }
-    }
-    for (int x = 0; x < pad; ++x)
-      for (int k = 0; k < nc; ++k) {
-        const float r = c1 * s1[k] + c2 * s2[k] + c3 * s3[k];
-        s3[k] = s2[k];
-        s2[k] = s1[k];
-        s1[k] = r;
-        t[static_cast<std::size_t>(x) * nc + k] = r;
-      }
-    for (int k = 0; k < nc; ++k) s1[k] = s2[k] = s3[k] = 0.0f;
-    for (int x = pad - 1; x >= 0; --x)
-      for (int k = 0; k < nc; ++k) {
-        const float r = b * t[static_cast<std::size_t>(x) * nc + k] + c1 * s1[k] + c2 * s2[k] + c3 * s3[k];
-        s3[k] = s2[k];
-        s2[k] = s1[k];
-        s1[k] = r;
-      }
-    for (int x = w - 1; x >= 0; --x) {
-      float* v = o + static_cast<std::size_t>(x) * nc;
-      for (int k = 0; k < nc; ++k) {
-        const float r = b * v[k] + c1 * s1[k] + c2 * s2[k] + c3 * s3[k];
-        s3[k] = s2[k];
-        s2[k] = s1[k];
-        s1[k] = r;
-        v[k] = r;
-      }
-    }
-  }
 }
+
+/// Columns per block of iir_columns in the solver: 64 pixels × 6 sums × all rows stay in cache between
+/// the two vertical passes and the solve.
+constexpr int kBlock = 64;
 
 }  // namespace
 
@@ -248,7 +281,7 @@ struct FlowSolver::Impl {
   std::vector<int> active;                         // channels with w_c > 0
   std::vector<float> root_w;                       // √w_c of the active channels
   std::vector<float> fu, fv, cu, cv;               // flow at the current level, and at the coarser one
-  std::vector<float> acc, blurred;
+  std::vector<float> acc;
   RecursiveGaussian window, smoothing;
   int window_pad = 0, smoothing_pad = 0;
   std::vector<float> tail;
@@ -262,7 +295,6 @@ struct FlowSolver::Impl {
   /// Per-pixel sums (kGradients) or only the overlap flags; returns Σ_Ω Σ_c w_c e_c², |Ω| and Σ_Ω tr.
   template <bool kGradients>
   double accumulate(int l, long* count, double* trace);
-  void blur(int w, int h);
   long solve(int w, int h, double lambda, bool want_confidence);
   void push_pull(int w, int h);
 };
@@ -354,6 +386,7 @@ double FlowSolver::Impl::accumulate(int l, long* count, double* trace) {
         row_tr += static_cast<double>(sxx) + syy;
       }
     }
+    if constexpr (kGradients) iir_row6(acc.data() + static_cast<std::size_t>(y) * w * kAcc, w, window, window_pad, tail);
     energy += row_energy;
     tr += row_tr;
   }
@@ -362,34 +395,38 @@ double FlowSolver::Impl::accumulate(int l, long* count, double* trace) {
   return energy;
 }
 
-void FlowSolver::Impl::blur(int w, int h) {
-  // The window weight [Ω] is blurred alike, so what falls outside the image simply carries no data.
-  blur_recursive<kAcc>(acc.data(), blurred.data(), w, h, window, window_pad, tail);
-}
-
 long FlowSolver::Impl::solve(int w, int h, double lambda, bool want_confidence) {
-  const std::size_t n = static_cast<std::size_t>(w) * static_cast<std::size_t>(h);
+  // The rows of `acc` are already blurred along x (accumulate); blur each block of columns along y and
+  // solve its pixels while the block is in cache.
   const float min_w = static_cast<float>(options.min_valid_weight);
+  const std::size_t rs = static_cast<std::size_t>(w) * kAcc;
   long n_solved = 0;
-  for (std::size_t o = 0; o < n; ++o) {
-    const float* b = blurred.data() + kAcc * o;
-    const double wsum = b[5];
-    du[o] = dv[o] = 0.0f;
-    conf[o] = 0.0f;
-    solved[o] = 0;
-    if (!(wsum > 0.0) || wsum < min_w) continue;
-    const double a11 = b[0] + lambda * wsum, a12 = b[1], a22 = b[2] + lambda * wsum;
-    const double det = a11 * a22 - a12 * a12;
-    if (!(det > 1e-30 * (a11 + a22) * (a11 + a22)) || !(a11 + a22 > 0.0)) continue;
-    du[o] = static_cast<float>((-a22 * b[3] + a12 * b[4]) / det);
-    dv[o] = static_cast<float>((a12 * b[3] - a11 * b[4]) / det);
-    solved[o] = 1;
-    ++n_solved;
-    if (!want_confidence) continue;
-    // Smaller eigenvalue of the normalised tensor (b0 b1; b1 b2) / wsum.
-    const double t = 0.5 * (b[0] + b[2]) / wsum, d = 0.5 * (b[0] - b[2]) / wsum, off = b[1] / wsum;
-    const double lmin = std::max(0.0, t - std::sqrt(d * d + off * off));
-    conf[o] = static_cast<float>(lambda > 0.0 ? lmin / (lmin + lambda) : (lmin > 0.0 ? 1.0 : 0.0));
+  for (int bx = 0; bx < w; bx += kBlock) {
+    const int bw = std::min(kBlock, w - bx);
+    iir_columns(acc.data() + static_cast<std::size_t>(bx) * kAcc, rs, static_cast<std::size_t>(bw) * kAcc, h, window,
+                window_pad, tail);
+    for (int y = 0; y < h; ++y)
+      for (int x = bx; x < bx + bw; ++x) {
+        const std::size_t o = static_cast<std::size_t>(y) * w + x;
+        const float* b = acc.data() + kAcc * o;
+        const double wsum = b[5];
+        du[o] = dv[o] = 0.0f;
+        conf[o] = 0.0f;
+        solved[o] = 0;
+        if (!(wsum > 0.0) || wsum < min_w) continue;
+        const double a11 = b[0] + lambda * wsum, a12 = b[1], a22 = b[2] + lambda * wsum;
+        const double det = a11 * a22 - a12 * a12;
+        if (!(det > 1e-30 * (a11 + a22) * (a11 + a22)) || !(a11 + a22 > 0.0)) continue;
+        du[o] = static_cast<float>((-a22 * b[3] + a12 * b[4]) / det);
+        dv[o] = static_cast<float>((a12 * b[3] - a11 * b[4]) / det);
+        solved[o] = 1;
+        ++n_solved;
+        if (!want_confidence) continue;
+        // Smaller eigenvalue of the normalised tensor (b0 b1; b1 b2) / wsum.
+        const double t = 0.5 * (b[0] + b[2]) / wsum, d = 0.5 * (b[0] - b[2]) / wsum, off = b[1] / wsum;
+        const double lmin = std::max(0.0, t - std::sqrt(d * d + off * off));
+        conf[o] = static_cast<float>(lambda > 0.0 ? lmin / (lmin + lambda) : (lmin > 0.0 ? 1.0 : 0.0));
+      }
   }
   return n_solved;
 }
@@ -534,7 +571,6 @@ Status FlowSolver::compute(const param::Image& image1, const param::Image& image
   s.cu.resize(n0);
   s.cv.resize(n0);
   s.acc.resize(n0 * kAcc);
-  s.blurred.resize(n0 * kAcc);
   s.overlap.resize(n0);
   s.solved.resize(n0);
   s.du.resize(n0);
@@ -622,7 +658,6 @@ Status FlowSolver::compute(const param::Image& image1, const param::Image& image
         break;
       }
       const double lambda = opt.regularization * 0.5 * trace / static_cast<double>(n_ok);
-      s.blur(w, h);
       n_solved = s.solve(w, h, lambda, l == 0 && it + 1 == opt.iterations);
       if (n_solved == 0) break;
       if (static_cast<std::size_t>(n_solved) < n) s.push_pull(w, h);
@@ -630,16 +665,19 @@ Status FlowSolver::compute(const param::Image& image1, const param::Image& image
         s.fu[i] += s.du[i];
         s.fv[i] += s.dv[i];
       }
-      if (smooth_sigma > 0) {  // smoothing of the flow (normalised at the borders)
+      if (smooth_sigma > 0) {  // smoothing of the flow, normalised (the window is cut at the image edge)
         for (std::size_t i = 0; i < n; ++i) {
           s.acc[3 * i] = s.fu[i];
           s.acc[3 * i + 1] = s.fv[i];
           s.acc[3 * i + 2] = 1.0f;
         }
-        blur_recursive<3>(s.acc.data(), s.blurred.data(), w, h, s.smoothing, s.smoothing_pad, s.tail);
+        for (int y = 0; y < h; ++y)
+          iir_row<3>(s.acc.data() + static_cast<std::size_t>(y) * w * 3, w, s.smoothing, s.smoothing_pad, s.tail);
+        iir_columns(s.acc.data(), static_cast<std::size_t>(w) * 3, static_cast<std::size_t>(w) * 3, h, s.smoothing,
+                    s.smoothing_pad, s.tail);
         for (std::size_t i = 0; i < n; ++i) {
-          s.fu[i] = s.blurred[3 * i] / s.blurred[3 * i + 2];
-          s.fv[i] = s.blurred[3 * i + 1] / s.blurred[3 * i + 2];
+          s.fu[i] = s.acc[3 * i] / s.acc[3 * i + 2];
+          s.fv[i] = s.acc[3 * i + 1] / s.acc[3 * i + 2];
         }
       }
     }

@@ -52,11 +52,11 @@ struct FlowOptions {
   /// `min_level_size`. Larger values are clamped to that count for min side 2.
   int levels = 0;
   int min_level_size = 16;  ///< coarsest side for levels = 0 (default 16 px); ≥ 2
-  int iterations = 3;       ///< warp + solve iterations at every level (default 3); ≥ 1
-  /// Standard deviation of the Gaussian least-squares window, in pixels of each level (default 2; in
+  int iterations = 2;       ///< warp + solve iterations at every level (default 2); ≥ 1
+  /// Standard deviation of the Gaussian least-squares window, in pixels of each level (default 4; in
   /// [0.5, 64]; a recursive Gaussian, so its cost does not grow with σ). Larger is smoother and more
   /// robust, smaller follows finer deformation.
-  double window_sigma = 2.0;
+  double window_sigma = 4.0;
   /// w_c of eq. 3, one per channel, each finite and ≥ 0, not all 0; empty (default) = 1 for every channel.
   /// Channels carry their own units (r in the scan's unit, colours in [0, 1]): the weights make them
   /// commensurate.
