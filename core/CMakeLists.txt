@@ -17,6 +17,8 @@ add_library(rmorph_core STATIC
   src/param/cylinder.cpp
   src/align/similarity.cpp
   src/align/align.cpp
+  src/flow/pyramid.cpp
+  src/flow/flow.cpp
 )
 add_library(rmorph::core ALIAS rmorph_core)
 target_include_directories(rmorph_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")

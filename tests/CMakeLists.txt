@@ -19,6 +19,8 @@ set(RMORPH_TEST_SOURCES
   fit/test_fit.cpp
   param/test_cylinder.cpp
   align/test_align.cpp
+  flow/test_pyramid.cpp
+  flow/test_flow.cpp
 )
 add_executable(rmorph_tests ${RMORPH_TEST_SOURCES})
 target_link_libraries(rmorph_tests PRIVATE rmorph::io rmorph::core rmorph::catch2 rmorph_options)
