@@ -5,6 +5,7 @@ add_library(rmorph_core STATIC
   src/mesh/surface_index.cpp
   src/fit/fit.cpp
   src/fit/completion.cpp
+  src/fit/correspond.cpp
   src/model/linear_model.cpp
   src/model/morphable_model.cpp
   src/model/ppca.cpp

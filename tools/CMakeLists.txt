@@ -7,6 +7,7 @@ add_executable(rmorph
   cli/cmd_synth.cpp
   cli/cmd_build.cpp
   cli/cmd_fit.cpp
+  cli/cmd_correspond.cpp
 )
 target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
 target_compile_definitions(rmorph PRIVATE

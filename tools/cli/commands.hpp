@@ -29,5 +29,6 @@ void add_default_model(CLI::App& app, Commands& commands);  ///< rmorph default-
 void add_synth(CLI::App& app, Commands& commands);          ///< rmorph synth --out DIR ... (ground-truth scans)
 void add_build(CLI::App& app, Commands& commands);          ///< rmorph build EXAMPLE.ply... --out MODEL.glb
 void add_fit(CLI::App& app, Commands& commands);            ///< rmorph fit --model MODEL.glb SCAN --out FIT.glb
+void add_correspond(CLI::App& app, Commands& commands);     ///< rmorph correspond --model MODEL.glb SCAN --out WARPED.ply
 
 }  // namespace rmorph::cli

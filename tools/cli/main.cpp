@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   rmorph::cli::add_synth(app, commands);
   rmorph::cli::add_build(app, commands);
   rmorph::cli::add_fit(app, commands);
+  rmorph::cli::add_correspond(app, commands);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -82,7 +82,9 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
                                 const std::string& scan_name, ProgressSink* progress, const CancelToken* cancel) {
   RMORPH_RETURN_IF_ERROR(validate(options));
   RMORPH_RETURN_IF_ERROR(model.check());
-  if (model.shape.components() == 0) return invalid_argument("fit: the model has no shape components");
+  if (model.shape.components() == 0 && options.max_components != 0) {
+    return invalid_argument("fit: the model has no shape components (set max_components = 0 to fit the pose alone)");
+  }
   {
     mesh::ValidateOptions vo;
     vo.reject_duplicate_triangles = false;  // harmless for closest points; real scans have them
@@ -382,7 +384,7 @@ StatusOr<FitResult> Fitter::finish() const {
   VectorXd beta;
   if (model_->has_texture()) {
     beta = VectorXd::Zero(model_->texture.components());
-    if (options_.fit_texture && colors) {
+    if (options_.fit_texture && colors && model_->texture.components() > 0) {
       const MaskX mask = model::coordinate_mask(r.warped.valid, n);
       auto inference = model::PartialInference::create(model_->texture, mask, model::flatten(r.warped.colors));
       if (inference.ok()) beta = inference->coefficients(model_->texture.sigma2);

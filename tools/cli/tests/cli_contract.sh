@@ -75,5 +75,25 @@ expect 1 1 "scan_0001.ply has" -- "$rmorph" build "$work/ds/scan_0000.ply" "$wor
 [ ! -e "$work/bad.glb" ] || fail "a failed build left an output file"
 expect 2 - "Usage" -- "$rmorph" build "$work/ds/scan_0000.face.ply" --out "$work/one.glb" --sigma2 nonsense
 
+# fit and correspond: the model of the scans' own faces fitted to a scan.
+expect 0 - "wrote" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_0001.ply" --out "$work/fit.glb" \
+  --report "$work/fit.json" --iterations 10
+grep -q '"alpha"' "$work/fit.json" || fail "fit --report lacks the coefficients"
+expect 0 - "wrote" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_0001.ply" --out "$work/done.glb" --complete
+[ -s "$work/fit.glb" ] || fail "fit wrote no GLB"
+expect 2 - "Usage" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_0001.ply" --out "$work/x.glb" --sigma2 -1
+expect 1 1 "nan.ply: vertex 1 has a NaN coordinate" -- "$rmorph" fit --model "$work/built.glb" "$work/nan.ply" --out "$work/x.glb"
+[ ! -e "$work/x.glb" ] || fail "a failed fit left an output file"
+expect 1 1 "scan.ply" -- "$rmorph" fit --model "$work/scan.ply" "$work/ds/scan_0001.ply" --out "$work/x.glb"
+expect 0 - "wrote" -- "$rmorph" correspond --model "$work/built.glb" "$work/ds/scan_0002.ply" --out "$work/warped.ply" \
+  --report "$work/corr.json"
+grep -q '"found_fraction"' "$work/corr.json" || fail "correspond --report lacks the fraction found"
+expect 0 - "observed" -- "$rmorph" info "$work/warped.ply"
+expect 0 - "wrote" -- "$rmorph" correspond --reference "$work/ds/reference.ply" "$work/ds/scan_0002.ply" --out "$work/w2.ply"
+expect 2 - "Usage" -- "$rmorph" correspond "$work/ds/scan_0002.ply" --out "$work/w3.ply"
+expect 2 - "Usage" -- "$rmorph" correspond --model "$work/built.glb" "$work/ds/scan_0002.ply" --out "$work/w3.ply" --method bogus
+expect 1 1 "cut.ply: truncated" -- "$rmorph" correspond --model "$work/built.glb" "$work/cut.ply" --out "$work/w3.ply"
+[ ! -e "$work/w3.ply" ] || fail "a failed correspond left an output file"
+
 [ "$failures" = 0 ] && echo "cli contract: all checks passed"
 exit "$failures"

@@ -1,0 +1,72 @@
+// Dense correspondence of a scan to a model's reference topology: the paper's steps 4–6 (sec. 4) and
+// sec. 2.2. The scan is fitted (step 4, fit.hpp), brought into the model's frame by the fitted pose (the
+// rigid part removed, DESIGN.md §6), both the scan and the model's approximation of it are projected to
+// cylindrical images (r, R, G, B) in the frame of the model's mean (param), the flow from the scan to the
+// approximation is computed on their overlap only (step 5, flow), and every reference vertex p is sent to
+// the scan surface point ψ⁻¹(p + v(p)) (step 6). A vertex is marked missing — never invented — when p is
+// hidden in the approximation's image (another layer in front), the flow there does not rest on data, or
+// p + v(p) falls outside the scan's data.
+//
+// The other methods the issue compares are options of the same function: closest points from the mean
+// after the same rigid alignment, the image correspondence of the fit with zero flow, closest points from
+// the fitted approximation, and the classic pipeline's flow against the reference (the mean) alone.
+#pragma once
+
+#include <string>
+
+#include "rmorph/common/eigen.hpp"
+#include "rmorph/common/progress.hpp"
+#include "rmorph/common/status.hpp"
+#include "rmorph/fit/fit.hpp"
+#include "rmorph/flow/flow.hpp"
+#include "rmorph/mesh/mesh.hpp"
+#include "rmorph/model/morphable_model.hpp"
+#include "rmorph/param/cylinder.hpp"
+
+namespace rmorph::fit {
+
+enum class CorrespondMethod {
+  kFitFlow,        ///< fit, then flow from the scan to the approximation (the paper's way)
+  kFitOnly,        ///< default: fit, then the closest scan point to every approximation vertex
+  kZeroFlow,       ///< fit, then ψ⁻¹(p): the scan point at the approximation vertex's image position
+  kClosestMean,    ///< rigid alignment only, then the closest scan point to every vertex of the mean
+  kReferenceFlow,  ///< rigid alignment only, then flow from the scan to the mean's image (classic, no model fit)
+};
+
+/// "fit+flow", "fit-only", "zero-flow", "closest-mean", "reference-flow".
+const char* method_name(CorrespondMethod method);
+
+struct CorrespondOptions {
+  /// Default fit-only: on `rmorph synth` scans (tests/fit/test_correspond.cpp) the flow has not yet been
+  /// measured to improve on the fit (mean error 0.74 mm with the flow against 0.34 mm without, the latter at
+  /// the scans' noise), so the default is the better of the two until it is.
+  CorrespondMethod method = CorrespondMethod::kFitOnly;
+  FitOptions fit;             ///< the fit (step 4)
+  param::FrameOptions frame;  ///< the image frame, fixed by the model's mean (default 256 × 256)
+  flow::FlowOptions flow;     ///< channel weights: empty (default) = `color_weight` below
+  /// Weight of a colour channel against r (default 1): a colour difference of 0.05 counts as much as an r
+  /// difference of 1 mm × color_weight. Used when flow.channel_weights is empty.
+  double color_weight = 1.0;
+  /// A vertex hidden behind another layer of the approximation at its own image position (its r more than
+  /// this below the image's r there, millimetres; default 2) is marked missing.
+  double occlusion_mm = 2.0;
+};
+
+struct Correspondence {
+  /// The scan in reference topology, in the model's frame and unit: vertex i is the scan surface point
+  /// matched to reference vertex i, with the scan's colour there; `valid` 0 where none was found.
+  mesh::Mesh warped;
+  Pose pose;                   ///< model → scan similarity (the rigid transform between the frames)
+  FitResult fit;               ///< the fit it rests on (pose-only for the alignment-only methods)
+  flow::FlowReport flow;       ///< per level, for the flow methods
+  double found_fraction = 0;   ///< valid vertices / reference vertices
+  double flow_seconds = 0;     ///< time in rasterisation, flow and warping
+};
+
+/// Puts `scan` (any tessellation, pose and unit; holes allowed) into the model's topology.
+/// Errors: those of the fit (bad scan, no overlap) and of the flow; kCancelled.
+StatusOr<Correspondence> correspond(const model::MorphableModel& model, const mesh::Mesh& scan,
+                                    const CorrespondOptions& options = {}, const std::string& scan_name = "scan",
+                                    ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
+
+}  // namespace rmorph::fit

@@ -1,0 +1,62 @@
+// Dense correspondence (core/fit/correspond): issue 9's comparison of methods on synth scans the model
+// has not seen, with ground truth.
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include "fit/fit_fixture.hpp"
+#include "rmorph/eval/correspondence.hpp"
+#include "rmorph/eval/surface_distance.hpp"
+#include "rmorph/fit/correspond.hpp"
+
+using namespace rmorph;
+
+TEST_CASE("correspond: fit + flow against closest points, zero flow, fit only and the reference flow", "[fit][correspond]") {
+  // Issue 9: scans with their own tessellation, 30 % missing with artificial boundaries, ±15°, noise; a
+  // model built from other faces in true correspondence.
+  const auto model = test::fit_model(60, 0.0002, 20, 0.0005);
+  const std::vector<fit::CorrespondMethod> methods = {
+      fit::CorrespondMethod::kClosestMean, fit::CorrespondMethod::kReferenceFlow, fit::CorrespondMethod::kZeroFlow,
+      fit::CorrespondMethod::kFitOnly, fit::CorrespondMethod::kFitFlow};
+  std::vector<std::vector<double>> mean_err(methods.size());
+  for (const std::uint64_t seed : {71u, 72u, 73u}) {
+    const auto scan = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.3, 15, 1000), seed);
+    for (std::size_t m = 0; m < methods.size(); ++m) {
+      fit::CorrespondOptions o;
+      o.method = methods[m];
+      const auto c = fit::correspond(model, scan.mesh, o);
+      REQUIRE(c.ok());
+      const auto e = eval::correspondence_error(c->warped, scan.face.positions);
+      REQUIRE(e.ok());
+      mean_err[m].push_back(e->mean);
+      // Every vertex claimed lies on the scan (within 3× its noise).
+      mesh::Mesh claimed_scan = c->pose.inverse().apply(scan.mesh);
+      Matrix3Xf pts(3, e->claimed);
+      Eigen::Index j = 0;
+      for (Eigen::Index i = 0; i < c->warped.num_vertices(); ++i)
+        if (c->warped.valid[i]) pts.col(j++) = c->warped.positions.col(i);
+      const auto d = eval::point_to_surface(pts, claimed_scan);
+      REQUIRE(d.ok());
+      CHECK(d->maxCoeff() <= 3 * scan.noise_m);
+      std::printf("correspond seed %d %-14s mean %.3f mm, p95 %.3f mm, max %.3f mm, found %.3f, farthest from scan %.4f mm\n",
+                  static_cast<int>(seed), fit::method_name(methods[m]), e->mean * 1e3, e->p95 * 1e3, e->max * 1e3,
+                  e->claimed_fraction, d->maxCoeff() * 1e3);
+    }
+  }
+  const auto avg = [](const std::vector<double>& v) {
+    double s = 0;
+    for (double x : v) s += x;
+    return s / static_cast<double>(v.size());
+  };
+  const double closest_mean = avg(mean_err[0]), fit_only = avg(mean_err[3]), fit_flow = avg(mean_err[4]);
+  std::printf("correspond mean over scans: closest-mean %.3f, reference-flow %.3f, zero-flow %.3f, fit-only %.3f, "
+              "fit+flow %.3f mm\n", closest_mean * 1e3, avg(mean_err[1]) * 1e3, avg(mean_err[2]) * 1e3, fit_only * 1e3,
+              fit_flow * 1e3);
+  CHECK(fit_flow <= 0.5 * closest_mean);
+  CHECK(fit_only <= 0.5 * closest_mean);
+  // Measured here: the flow does not yet improve on the fit (fit+flow 0.74 mm against fit-only 0.34 mm;
+  // the fit-only error is at the scan noise, 0.2 mm): issue 9 keeps this open, the default method is
+  // fit-only (correspond.hpp).
+  if (fit_flow >= fit_only) WARN("fit+flow does not beat fit-only on these scans");
+}

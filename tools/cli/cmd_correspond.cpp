@@ -1,0 +1,152 @@
+// rmorph correspond --model MODEL.glb SCAN --out WARPED.ply [--report R.json] [--method M]
+// rmorph correspond --reference REF.ply SCAN --out WARPED.ply ...   (a reference mesh stands in for a model)
+// Puts one scan into the model's reference topology (the paper's steps 4–6, core/fit/correspond.hpp):
+// the registered example in the model's frame and unit, the rigid part removed, with the `valid` vertex
+// property marking the vertices found (DESIGN.md §6). The report gives the alignment, the fit, the flow
+// energy per level and the fraction found.
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "rmorph/fit/correspond.hpp"
+#include "rmorph/io/file.hpp"
+#include "rmorph/io/model_file.hpp"
+#include "rmorph/io/ply.hpp"
+#include "terminal_progress.hpp"
+
+namespace rmorph::cli {
+
+namespace {
+
+struct CorrespondArgs {
+  std::string model;
+  std::string reference;
+  std::string scan;
+  std::string out;
+  std::string report;
+  std::string method;
+};
+
+const std::vector<std::pair<std::string, fit::CorrespondMethod>>& methods() {
+  static const std::vector<std::pair<std::string, fit::CorrespondMethod>> m = {
+      {"fit+flow", fit::CorrespondMethod::kFitFlow},       {"fit-only", fit::CorrespondMethod::kFitOnly},
+      {"zero-flow", fit::CorrespondMethod::kZeroFlow},     {"closest-mean", fit::CorrespondMethod::kClosestMean},
+      {"reference-flow", fit::CorrespondMethod::kReferenceFlow}};
+  return m;
+}
+
+/// A model of the reference mesh alone (no components): what the alignment-only methods need.
+model::MorphableModel reference_model(const mesh::Mesh& reference) {
+  model::MorphableModel m;
+  m.shape.mean = model::flatten(reference.positions);
+  m.shape.basis = MatrixXf::Zero(m.shape.mean.size(), 0);
+  if (reference.has_colors()) {
+    m.texture.mean = model::flatten(reference.colors);
+    m.texture.basis = MatrixXf::Zero(m.texture.mean.size(), 0);
+  }
+  m.triangles = reference.triangles;
+  m.generator = "reference mesh";
+  return m;
+}
+
+nlohmann::json pose_json(const fit::Pose& p) {
+  std::vector<double> r, t;
+  for (int i = 0; i < 3; ++i)
+    for (int k = 0; k < 3; ++k) r.push_back(p.rotation(i, k));
+  for (int i = 0; i < 3; ++i) t.push_back(p.translation[i]);
+  return {{"scale", p.scale}, {"rotation", r}, {"translation", t}};
+}
+
+int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
+  if (args.model.empty() == args.reference.empty()) return usage_error(command, "give exactly one of --model and --reference");
+  fit::CorrespondOptions options;
+  if (!args.method.empty()) {
+    bool known = false;
+    for (const auto& [name, m] : methods()) {
+      if (name == args.method) {
+        options.method = m;
+        known = true;
+      }
+    }
+    if (!known) return usage_error(command, "--method must be fit+flow, fit-only, zero-flow, closest-mean or reference-flow");
+  } else if (!args.reference.empty()) {
+    options.method = fit::CorrespondMethod::kReferenceFlow;
+  }
+  model::MorphableModel mm;
+  if (!args.model.empty()) {
+    auto m = io::read_model(args.model);
+    if (!m.ok()) return fail(m.status());
+    mm = std::move(*m);
+  } else {
+    auto ref = io::read_ply(args.reference);
+    if (!ref.ok()) return fail(ref.status());
+    if (ref->has_mask() && ref->num_valid() != ref->num_vertices()) {
+      return fail(invalid_data(args.reference + ": a reference must have every vertex valid"));
+    }
+    mm = reference_model(*ref);
+    const auto model_fit = options.method;
+    if (model_fit == fit::CorrespondMethod::kFitFlow || model_fit == fit::CorrespondMethod::kFitOnly ||
+        model_fit == fit::CorrespondMethod::kZeroFlow) {
+      return usage_error(command, "--method " + args.method + " needs a model (--model); with --reference use "
+                                  "closest-mean or reference-flow");
+    }
+  }
+  auto scan = io::read_ply(args.scan);
+  if (!scan.ok()) return fail(scan.status());
+  CancelToken cancel;
+  cancel_on_interrupt(&cancel);
+  TerminalProgress bar;
+  auto c = fit::correspond(mm, *scan, options, args.scan, &bar, &cancel);
+  if (!c.ok()) return fail(c.status());
+  bar.finish();
+  if (const Status s = io::write_ply(args.out, c->warped); !s.ok()) return fail(s);
+  if (!args.report.empty()) {
+    nlohmann::json j;
+    j["scan"] = args.scan;
+    j["model"] = args.model.empty() ? args.reference : args.model;
+    j["method"] = fit::method_name(options.method);
+    j["vertices"] = c->warped.num_vertices();
+    j["found_fraction"] = c->found_fraction;
+    j["pose"] = pose_json(c->pose);  // model → scan: x_scan = scale·R·x_model + t
+    if (c->fit.alignment) {
+      const auto& a = *c->fit.alignment;
+      j["alignment"] = {{"scan_to_model", pose_json(a.transform)}, {"rms", a.rms}, {"overlap", a.overlap},
+                        {"start", a.start >= 0 ? a.start_names[static_cast<std::size_t>(a.start)] : ""},
+                        {"scan_unit", a.scan_unit.unit}};
+    }
+    j["fit"] = {{"matched_fraction", c->fit.matched_fraction}, {"observed_rms", c->fit.observed_rms},
+                {"iterations", c->fit.steps.size()}};
+    nlohmann::json levels = nlohmann::json::array();
+    for (const auto& l : c->flow.levels) {
+      levels.push_back({{"level", l.level}, {"width", l.width}, {"height", l.height}, {"energy_before", l.energy_before},
+                        {"energy_after", l.energy_after}, {"valid_fraction", l.valid_fraction},
+                        {"solved_fraction", l.solved_fraction}});
+    }
+    j["flow_levels"] = levels;
+    j["flow_seconds"] = c->flow_seconds;
+    if (const Status st = io::write_file_atomic(args.report, j.dump(2) + "\n"); !st.ok()) return fail(st);
+  }
+  std::fprintf(stderr, "rmorph: wrote %s (%s, %.0f %% of the reference vertices found)\n", args.out.c_str(),
+               fit::method_name(options.method), 100 * c->found_fraction);
+  return 0;
+}
+
+}  // namespace
+
+void add_correspond(CLI::App& app, Commands& commands) {
+  auto args = std::make_shared<CorrespondArgs>();
+  CLI::App* sub = app.add_subcommand("correspond", "Register a scan into the model's topology (PLY with valid)");
+  sub->add_option("--model", args->model, "model (.glb)");
+  sub->add_option("--reference", args->reference, "a reference mesh (.ply) instead of a model");
+  sub->add_option("SCAN", args->scan, "scan (.ply)")->required();
+  sub->add_option("--out", args->out, "registered example (.ply, model topology, valid = found)")->required();
+  sub->add_option("--method", args->method,
+                  "fit+flow, fit-only (default with a model), zero-flow, closest-mean, reference-flow (default with --reference)");
+  sub->add_option("--report", args->report, "write a JSON report (alignment, fit, flow per level, fraction found)");
+  commands.push_back({sub, [args, sub] { return run_correspond(*args, *sub); }});
+}
+
+}  // namespace rmorph::cli
