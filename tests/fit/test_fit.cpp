@@ -60,12 +60,6 @@ TEST_CASE("fit: unseen scans with 50 % missing are completed far better than by 
                 "ratio %.3f), observed-region distance to scan %.3f noise, rotation error %.3f deg\n",
                 static_cast<int>(seed), scan.missing_fraction, r->matched_fraction, completed * 1e3, mean * 1e3,
                 completed / mean, r->observed_rms / noise_scan, rotation_error_deg(r->pose.rotation, scan.rotation));
-    if (r->alignment) {
-      for (std::size_t i = 0; i < r->alignment->start_names.size(); ++i)
-        std::printf("  start %s rms %.4f%s\n", r->alignment->start_names[i].c_str(), r->alignment->start_rms[i],
-                    static_cast<int>(i) == r->alignment->start ? " *" : "");
-      std::printf("  overlap %.3f rms %.4f\n", r->alignment->overlap, r->alignment->rms);
-    }
     CHECK(completed <= mean / 3);
     CHECK(r->observed_rms <= 1.5 * noise_scan);
     // The completion keeps the data exactly where it exists.

@@ -145,6 +145,9 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
     f.initial_pose_ = *options.initial_pose;
   } else {
     align::AlignOptions ao = options.align;
+    // 30 coarse ICP iterations per start rather than 12: on partial scans (half the face missing) a
+    // mirrored start can lead after 12 and lose after 30 (measured on synth scans, tests/fit).
+    ao.coarse_iterations = std::max(ao.coarse_iterations, 30);
     const double mpu = model_meters_per_unit(model.unit);
     if (mpu == 0.0) return invalid_argument("fit: the model's unit \"" + model.unit + "\" is not m, cm or mm");
     if (!ao.reference_unit.units_per_metre) ao.reference_unit.units_per_metre = 1.0 / mpu;
