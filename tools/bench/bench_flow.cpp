@@ -10,14 +10,14 @@
 // float image ("rmorph"). End-point error (EPE): mean ‖v − v_true‖ in pixels over the pixels ≥ 1/16 of
 // the size from the border (every method sees full images, no mask).
 //
-// Run: rmorph_bench_flow --benchmark_repetitions=15 --benchmark_report_aggregates_only=true
-// After the runs it prints, per size, each method's median time, its ratio to Farneback's and to DIS's
-// median, and its EPE.
+// Run: rmorph_bench_flow --benchmark_repetitions=15 --benchmark_enable_random_interleaving=true
+//      --benchmark_report_aggregates_only=true
+// After the runs it prints, per size, each method's median CPU time (single-threaded work on a shared
+// machine: CPU time is steadier than wall time), its ratio to Farneback's and to DIS's, and its EPE.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <map>
 #include <memory>
 #include <numbers>
@@ -156,14 +156,7 @@ std::map<std::string, double>& epes() {
 
 void BM_Rmorph(benchmark::State& state, bool quantised) {
   const Pair& p = pair_of(static_cast<int>(state.range(0)));
-  flow::FlowOptions o;
-  if (const char* e = std::getenv("RM_IT")) o.iterations = std::atoi(e);
-  if (const char* e = std::getenv("RM_SIGMA")) o.window_sigma = std::atof(e);
-  if (const char* e = std::getenv("RM_REG")) o.regularization = std::atof(e);
-  if (const char* e = std::getenv("RM_LAP")) o.pyramid = std::atoi(e) ? flow::PyramidKind::kLaplacian : flow::PyramidKind::kGaussian;
-  if (const char* e = std::getenv("RM_SMOOTH")) o.smoothing_sigma = std::atof(e);
-  if (const char* e = std::getenv("RM_MINSIZE")) o.min_level_size = std::atoi(e);
-  flow::FlowSolver solver(o);  // warmed by the first iteration, as in the learning loop
+  flow::FlowSolver solver;  // default options; warmed by the first iteration, as in the learning loop
   flow::FlowField f;
   const param::Image& a = quantised ? p.i1_u8 : p.i1;
   const param::Image& b = quantised ? p.i2_u8 : p.i2;
@@ -232,7 +225,7 @@ int main(int argc, char** argv) {
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   MedianReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  std::printf("\nmedian times (ms), ratios to Farneback and DIS medium (same process), EPE (px):\n");
+  std::printf("\nmedian CPU times (ms), ratios to Farneback and DIS medium (same process), EPE (px):\n");
   std::printf("%-12s %5s %10s %10s %10s %8s\n", "method", "size", "median_ms", "/farneback", "/dis", "epe_px");
   for (const int size : {256, 512}) {
     const std::string s = std::to_string(size);
