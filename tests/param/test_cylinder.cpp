@@ -239,11 +239,11 @@ TEST_CASE("ψ⁻¹ at random sub-pixel positions is exact on the triangle and ma
     worst_y = std::max(worst_y, std::abs(back.y() - q.y()));
   }
   CHECK(found > 300);
+  INFO("largest projection error: x " << worst_x << " px, y " << worst_y << " px");
   CHECK(worst_y < 1e-5);
   // The chord–arc difference: for corners Δφ = 0.08 rad apart with r changing by up to 3 %, about
   // Δφ · (Δr / r) / 4 = 6e-4 rad, 0.02 px at 0.035 rad per column; 0.05 px allowed.
   CHECK(worst_x < 0.05);
-  INFO("largest projection error: x " << worst_x << " px, y " << worst_y << " px");
   CHECK(pz->inverse(Eigen::Vector2d(1e6, 3)) == std::nullopt);
   CHECK(pz->inverse(Eigen::Vector2d(std::nan(""), 3)) == std::nullopt);
 }
