@@ -12,6 +12,9 @@ add_library(rmorph_core STATIC
   src/synth/scan.cpp
   src/eval/correspondence.cpp
   src/eval/surface_distance.cpp
+  src/param/cylinder.cpp
+  src/align/similarity.cpp
+  src/align/align.cpp
   src/flow/pyramid.cpp
   src/flow/flow.cpp
 )

@@ -16,6 +16,8 @@ set(RMORPH_TEST_SOURCES
   synth/test_scan.cpp
   eval/test_correspondence.cpp
   eval/test_surface_distance.cpp
+  param/test_cylinder.cpp
+  align/test_align.cpp
   flow/test_pyramid.cpp
   flow/test_flow.cpp
 )
