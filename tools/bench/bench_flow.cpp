@@ -3,12 +3,18 @@
 // expansion flow (SCIA 2003), all on the r channel of a face-like cylindrical image at 256² and 512², in
 // one process, single-threaded (cv::setNumThreads(1): rmorph's flow is single-threaded, as in wasm).
 //
-// Pairs with known flow: I₁ = r(φ, h) of an analytic head (ellipsoidal cylinder radius, nose, brows, eye
-// sockets, cheeks, lips, chin, plus fine relief of 0.3 mm), I₂(q) = I₁(q − d(q)) for a smooth non-rigid
-// d (about ±3 px at 256², scaled with the size) plus a translation. OpenCV needs 8-bit images, so r is
-// quantised to 0…255 over its range; rmorph runs on that quantised image too ("rmorph_u8") and on the
-// float image ("rmorph"). End-point error (EPE): mean ‖v − v_true‖ in pixels over the pixels ≥ 1/16 of
-// the size from the border (every method sees full images, no mask).
+// Pairs with known flow, d a smooth non-rigid displacement (about ±3 px at 256², scaled with the size)
+// plus a translation of (2.5, −1.5) px at 256²:
+//  - "head": I₁ = r(φ, h) of an analytic head (cylinder radius, nose, brows, eye sockets, cheeks, lips,
+//    chin, fine relief of 0.05 mm), I₂(q) = I₁(q − d(q)); full masks.
+//  - "face": the synth face class's mean face (rmorph/synth/face_class.hpp) rasterised by core/param into
+//    its cylinder frame cropped to 80 % of its φ and h ranges, and the same mesh with every vertex moved
+//    by d(its image position) in the image: the true flow is d(p) up to the piecewise-linear rasterisation;
+//    rmorph gets the rasterisation masks, OpenCV the mean r in uncovered pixels.
+// OpenCV needs 8-bit images, so r is quantised to 0…255 over its covered range; rmorph runs on that
+// quantised image too ("rmorph_u8") and on the float image ("rmorph"). End-point error (EPE): mean
+// ‖v − v_true‖ in pixels over the pixels ≥ 1/16 of the size from the border, covered in I₁, whose true
+// target is covered in I₂.
 //
 // Run: rmorph_bench_flow --benchmark_repetitions=15 --benchmark_enable_random_interleaving=true
 //      --benchmark_report_aggregates_only=true
@@ -16,6 +22,7 @@
 // machine: CPU time is steadier than wall time), its ratio to Farneback's and to DIS's, and its EPE.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -27,7 +34,9 @@
 #include <vector>
 
 #include "rmorph/flow/flow.hpp"
+#include "rmorph/param/cylinder.hpp"
 #include "rmorph/param/image.hpp"
+#include "rmorph/synth/face_class.hpp"
 
 namespace {
 
@@ -60,6 +69,8 @@ double head_r(double phi, double h) {
 
 struct Pair {
   int size = 0;
+  int source = 0;                     // 0: analytic head, 1: rasterised synth face
+  std::vector<std::uint8_t> measure;  // pixels the EPE is taken over
   param::Image i1, i2, i1_u8, i2_u8;  // float r, and r quantised to 0…255 (as floats)
   cv::Mat m1, m2;                     // the 8-bit images OpenCV gets
   flow::FlowField truth;
@@ -73,13 +84,53 @@ void displacement(double x, double y, int size, double* dx, double* dy) {
   *dy = s * (-1.5 + 2.4 * std::cos(2 * std::numbers::pi * xs / 170.0 - 0.5));
 }
 
-const Pair& pair_of(int size) {
-  static std::map<int, std::unique_ptr<Pair>> cache;
-  auto& slot = cache[size];
-  if (slot) return *slot;
-  slot = std::make_unique<Pair>();
-  Pair& p = *slot;
-  p.size = size;
+/// Fills the 8-bit images from the float r (over its covered range; uncovered pixels get the mean).
+void quantise(Pair& p) {
+  const int size = p.size;
+  double lo = 1e9, hi = -1e9, sum = 0.0;
+  long n = 0;
+  for (const param::Image* im : {&p.i1, &p.i2})
+    for (std::size_t i = 0; i < im->pixels(); ++i)
+      if (im->mask[i]) {
+        lo = std::min(lo, static_cast<double>(im->data[i]));
+        hi = std::max(hi, static_cast<double>(im->data[i]));
+        sum += im->data[i];
+        ++n;
+      }
+  const double mean = sum / static_cast<double>(std::max(n, 1L));
+  p.i1_u8 = p.i1;
+  p.i2_u8 = p.i2;
+  p.m1 = cv::Mat(size, size, CV_8UC1);
+  p.m2 = cv::Mat(size, size, CV_8UC1);
+  for (int k = 0; k < 2; ++k) {
+    const param::Image& im = k == 0 ? p.i1 : p.i2;
+    param::Image& q = k == 0 ? p.i1_u8 : p.i2_u8;
+    cv::Mat& m = k == 0 ? p.m1 : p.m2;
+    for (int y = 0; y < size; ++y)
+      for (int x = 0; x < size; ++x) {
+        const double r = im.covered(y, x) ? im.at(0, y, x) : mean;
+        const auto v = static_cast<int>(std::lround(255.0 * (r - lo) / (hi - lo)));
+        m.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(std::clamp(v, 0, 255));
+        q.at(0, y, x) = static_cast<float>(std::clamp(v, 0, 255));
+      }
+  }
+}
+
+/// Pixels ≥ size/16 from the border, covered in I₁, whose true target is covered in I₂.
+void measure_region(Pair& p) {
+  const int m = p.size / 16;
+  p.measure.assign(p.i1.pixels(), 0);
+  for (int y = m; y < p.size - m; ++y)
+    for (int x = m; x < p.size - m; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * p.size + x;
+      const int tx = static_cast<int>(std::lround(x + p.truth.u[i])), ty = static_cast<int>(std::lround(y + p.truth.v[i]));
+      p.measure[i] = p.i1.mask[i] && tx >= 0 && ty >= 0 && tx < p.size && ty < p.size && p.i2.covered(ty, tx) ? 1 : 0;
+    }
+}
+
+/// The analytic head: I₂(q) = I₁(q − d(q)), the true flow solves v = d(p + v).
+void analytic_pair(Pair& p) {
+  const int size = p.size;
   // φ ∈ [−1.1, 1.1] rad, h ∈ [−0.14, 0.11] m; row 0 at the top (largest h), as param::Image says.
   auto r_at = [&](double x, double y) {
     const double phi = -1.1 + 2.2 * x / (size - 1);
@@ -90,30 +141,13 @@ const Pair& pair_of(int size) {
   p.i2 = param::Image::zeros(size, size, 1);
   std::fill(p.i1.mask.begin(), p.i1.mask.end(), 1);
   std::fill(p.i2.mask.begin(), p.i2.mask.end(), 1);
-  double lo = 1e9, hi = -1e9;
   for (int y = 0; y < size; ++y)
     for (int x = 0; x < size; ++x) {
       double dx, dy;
       displacement(x, y, size, &dx, &dy);
       p.i1.at(0, y, x) = static_cast<float>(r_at(x, y));
       p.i2.at(0, y, x) = static_cast<float>(r_at(x - dx, y - dy));
-      lo = std::min({lo, static_cast<double>(p.i1.at(0, y, x)), static_cast<double>(p.i2.at(0, y, x))});
-      hi = std::max({hi, static_cast<double>(p.i1.at(0, y, x)), static_cast<double>(p.i2.at(0, y, x))});
     }
-  p.i1_u8 = p.i1;
-  p.i2_u8 = p.i2;
-  p.m1 = cv::Mat(size, size, CV_8UC1);
-  p.m2 = cv::Mat(size, size, CV_8UC1);
-  for (int y = 0; y < size; ++y)
-    for (int x = 0; x < size; ++x) {
-      const auto q1 = static_cast<int>(std::lround(255.0 * (p.i1.at(0, y, x) - lo) / (hi - lo)));
-      const auto q2 = static_cast<int>(std::lround(255.0 * (p.i2.at(0, y, x) - lo) / (hi - lo)));
-      p.m1.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(q1);
-      p.m2.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(q2);
-      p.i1_u8.at(0, y, x) = static_cast<float>(q1);
-      p.i2_u8.at(0, y, x) = static_cast<float>(q2);
-    }
-  // True flow on I₁'s grid: v = d(p + v).
   p.truth = flow::FlowField::zeros(size, size);
   for (int y = 0; y < size; ++y)
     for (int x = 0; x < size; ++x) {
@@ -122,16 +156,75 @@ const Pair& pair_of(int size) {
       p.truth.u[static_cast<std::size_t>(y) * size + x] = static_cast<float>(vx);
       p.truth.v[static_cast<std::size_t>(y) * size + x] = static_cast<float>(vy);
     }
+}
+
+/// The synth face class's mean face rasterised (core/param) into a frame cropped to the face, and again
+/// with every vertex moved in the image by d(its image position): the true flow on I₁'s grid is d(p), up
+/// to the piecewise-linear rasterisation between vertices.
+bool face_pair(Pair& p) {
+  const int size = p.size;
+  auto fc = synth::procedural_face_class();
+  if (!fc.ok()) return false;
+  const mesh::Mesh& ref = fc->reference;
+  param::FrameOptions fo;
+  fo.width = size;
+  fo.height = size;
+  auto frame = param::frame_from_mesh(ref, fo);
+  if (!frame.ok()) return false;
+  const double pc = 0.5 * (frame->phi_min + frame->phi_max), ph = 0.5 * (frame->phi_max - frame->phi_min);
+  const double hc = 0.5 * (frame->h_min + frame->h_max), hh = 0.5 * (frame->h_max - frame->h_min);
+  frame->phi_min = pc - 0.8 * ph;
+  frame->phi_max = pc + 0.8 * ph;
+  frame->h_min = hc - 0.8 * hh;
+  frame->h_max = hc + 0.8 * hh;
+  mesh::Mesh moved = ref;
+  for (Eigen::Index i = 0; i < ref.num_vertices(); ++i) {
+    const param::CylCoord c = frame->to_cylinder(ref.positions.col(i).cast<double>());
+    const Eigen::Vector2d xy = frame->to_image(c.phi, c.h);
+    double dx, dy;
+    displacement(xy.x(), xy.y(), size, &dx, &dy);
+    const Eigen::Vector2d ph2 = frame->from_image(xy + Eigen::Vector2d(dx, dy));
+    moved.positions.col(i) = frame->from_cylinder({ph2.x(), ph2.y(), c.r}).cast<float>();
+  }
+  auto a = param::rasterize(ref, *frame);
+  auto b = param::rasterize(moved, *frame);
+  if (!a.ok() || !b.ok()) return false;
+  p.i1 = param::Image::zeros(size, size, 1);
+  p.i2 = param::Image::zeros(size, size, 1);
+  p.i1.mask = a->image.mask;
+  p.i2.mask = b->image.mask;
+  std::copy(a->image.plane(param::CylImage::kR), a->image.plane(param::CylImage::kR) + p.i1.pixels(), p.i1.data.begin());
+  std::copy(b->image.plane(param::CylImage::kR), b->image.plane(param::CylImage::kR) + p.i2.pixels(), p.i2.data.begin());
+  p.truth = flow::FlowField::zeros(size, size);
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      double dx, dy;
+      displacement(x, y, size, &dx, &dy);
+      p.truth.u[static_cast<std::size_t>(y) * size + x] = static_cast<float>(dx);
+      p.truth.v[static_cast<std::size_t>(y) * size + x] = static_cast<float>(dy);
+    }
+  return true;
+}
+
+const Pair& pair_of(int size, int source) {
+  static std::map<std::pair<int, int>, std::unique_ptr<Pair>> cache;
+  auto& slot = cache[{size, source}];
+  if (slot) return *slot;
+  slot = std::make_unique<Pair>();
+  Pair& p = *slot;
+  p.size = size;
+  p.source = source;
+  if (source == 0 || !face_pair(p)) analytic_pair(p);
+  quantise(p);
+  measure_region(p);
   return p;
 }
 
 double epe(const Pair& p, const std::vector<float>& u, const std::vector<float>& v) {
-  const int m = p.size / 16;
   double s = 0.0;
   long n = 0;
-  for (int y = m; y < p.size - m; ++y)
-    for (int x = m; x < p.size - m; ++x) {
-      const std::size_t i = static_cast<std::size_t>(y) * p.size + x;
+  for (std::size_t i = 0; i < p.measure.size(); ++i)
+    if (p.measure[i]) {
       s += std::hypot(u[i] - p.truth.u[i], v[i] - p.truth.v[i]);
       ++n;
     }
@@ -155,7 +248,7 @@ std::map<std::string, double>& epes() {
 }
 
 void BM_Rmorph(benchmark::State& state, bool quantised) {
-  const Pair& p = pair_of(static_cast<int>(state.range(0)));
+  const Pair& p = pair_of(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
   flow::FlowSolver solver;  // default options; warmed by the first iteration, as in the learning loop
   flow::FlowField f;
   const param::Image& a = quantised ? p.i1_u8 : p.i1;
@@ -167,11 +260,11 @@ void BM_Rmorph(benchmark::State& state, bool quantised) {
   }
   const double e = epe(p, f.u, f.v);
   state.counters["epe_px"] = e;
-  epes()[std::string(quantised ? "rmorph_u8/" : "rmorph/") + std::to_string(p.size)] = e;
+  epes()[std::string(quantised ? "rmorph_u8/" : "rmorph/") + std::to_string(p.size) + "/" + std::to_string(p.source)] = e;
 }
 
 void BM_Dis(benchmark::State& state) {
-  const Pair& p = pair_of(static_cast<int>(state.range(0)));
+  const Pair& p = pair_of(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
   cv::setNumThreads(1);
   cv::Ptr<cv::DISOpticalFlow> dis = cv::DISOpticalFlow::create(cv::DISOpticalFlow::PRESET_MEDIUM);
   cv::Mat flow;
@@ -181,11 +274,11 @@ void BM_Dis(benchmark::State& state) {
   }
   const double e = epe_cv(p, flow);
   state.counters["epe_px"] = e;
-  epes()["dis_medium/" + std::to_string(p.size)] = e;
+  epes()["dis_medium/" + std::to_string(p.size) + "/" + std::to_string(p.source)] = e;
 }
 
 void BM_Farneback(benchmark::State& state) {
-  const Pair& p = pair_of(static_cast<int>(state.range(0)));
+  const Pair& p = pair_of(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
   cv::setNumThreads(1);
   cv::Mat flow;
   for (auto _ : state) {
@@ -195,13 +288,15 @@ void BM_Farneback(benchmark::State& state) {
   }
   const double e = epe_cv(p, flow);
   state.counters["epe_px"] = e;
-  epes()["farneback/" + std::to_string(p.size)] = e;
+  epes()["farneback/" + std::to_string(p.size) + "/" + std::to_string(p.source)] = e;
 }
 
-BENCHMARK_CAPTURE(BM_Rmorph, rmorph, false)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Rmorph, rmorph_u8, true)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Dis)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Farneback)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond);
+// Arguments: size, source (0 analytic head, 1 rasterised synth face).
+#define RMORPH_PAIRS ArgsProduct({{256, 512}, {0, 1}})->Unit(benchmark::kMillisecond)
+BENCHMARK_CAPTURE(BM_Rmorph, rmorph, false)->RMORPH_PAIRS;
+BENCHMARK_CAPTURE(BM_Rmorph, rmorph_u8, true)->RMORPH_PAIRS;
+BENCHMARK(BM_Dis)->RMORPH_PAIRS;
+BENCHMARK(BM_Farneback)->RMORPH_PAIRS;
 
 /// Keeps the median real time of every benchmark (or its single run when there are no repetitions).
 class MedianReporter : public benchmark::ConsoleReporter {
@@ -226,26 +321,28 @@ int main(int argc, char** argv) {
   MedianReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
   std::printf("\nmedian CPU times (ms), ratios to Farneback and DIS medium (same process), EPE (px):\n");
-  std::printf("%-12s %5s %10s %10s %10s %8s\n", "method", "size", "median_ms", "/farneback", "/dis", "epe_px");
-  for (const int size : {256, 512}) {
-    const std::string s = std::to_string(size);
-    auto t = [&](const std::string& run) {
-      const auto it = reporter.median_ms.find(run + "/" + s);
-      return it == reporter.median_ms.end() ? NAN : it->second;
-    };
-    const double far = t("BM_Farneback"), dis = t("BM_Dis");
-    const std::pair<const char*, std::string> rows[] = {{"rmorph", "BM_Rmorph/rmorph"},
-                                                        {"rmorph_u8", "BM_Rmorph/rmorph_u8"},
-                                                        {"dis_medium", "BM_Dis"},
-                                                        {"farneback", "BM_Farneback"}};
-    for (const auto& [name, run] : rows) {
-      const double ms = t(run);
-      if (std::isnan(ms)) continue;
-      const auto e = epes().find(std::string(name) + "/" + s);
-      std::printf("%-12s %5d %10.2f %10.3f %10.3f %8.4f\n", name, size, ms, ms / far, ms / dis,
-                  e == epes().end() ? NAN : e->second);
+  std::printf("%-12s %5s %6s %10s %10s %10s %8s\n", "method", "size", "source", "median_ms", "/farneback", "/dis",
+              "epe_px");
+  for (const int source : {0, 1})
+    for (const int size : {256, 512}) {
+      const std::string s = std::to_string(size) + "/" + std::to_string(source);
+      auto t = [&](const std::string& run) {
+        const auto it = reporter.median_ms.find(run + "/" + s);
+        return it == reporter.median_ms.end() ? NAN : it->second;
+      };
+      const double far = t("BM_Farneback"), dis = t("BM_Dis");
+      const std::pair<const char*, std::string> rows[] = {{"rmorph", "BM_Rmorph/rmorph"},
+                                                          {"rmorph_u8", "BM_Rmorph/rmorph_u8"},
+                                                          {"dis_medium", "BM_Dis"},
+                                                          {"farneback", "BM_Farneback"}};
+      for (const auto& [name, run] : rows) {
+        const double ms = t(run);
+        if (std::isnan(ms)) continue;
+        const auto e = epes().find(std::string(name) + "/" + s);
+        std::printf("%-12s %5d %6s %10.2f %10.3f %10.3f %8.4f\n", name, size, source == 0 ? "head" : "face", ms,
+                    ms / far, ms / dis, e == epes().end() ? NAN : e->second);
+      }
     }
-  }
   benchmark::Shutdown();
   return 0;
 }
