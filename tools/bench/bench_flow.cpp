@@ -59,7 +59,7 @@ double head_r(double phi, double h) {
   r -= 0.003 * gauss(phi, h, 0.0, -0.075, 0.20, 0.003);        // mouth line
   r += 0.004 * gauss(phi, h, 0.0, -0.085, 0.18, 0.006);        // lower lip
   r += 0.006 * gauss(phi, h, 0.0, -0.115, 0.25, 0.015);        // chin
-  // Fine relief (skin, scanner texture): a few plane waves, 0.3 mm.
+  // Fine relief (skin, scanner texture): six plane waves of 0.05 mm, wavelengths 4–9 mm.
   for (int i = 0; i < 6; ++i) {
     const double a = 0.7 * i + 0.3;
     r += 0.00005 * std::sin((std::cos(a) * phi * 0.09 + std::sin(a) * h) * (2 * std::numbers::pi / (0.004 + 0.001 * i)) + i);

@@ -4,15 +4,17 @@
 // Hanna & Hingorani, "Hierarchical model-based motion estimation", ECCV 1992 (pyramid, pre-warping by
 // the current estimate, local least squares per pixel, iterate per level); the local solve is Lucas &
 // Kanade, IJCAI 1981, with a Gaussian window; the linearisation uses the mean of ∇I₁(p) and the warped
-// ∇I₂(p + v) (the efficient second-order minimisation of Benhimane & Malis, IROS 2004), which converges
-// in fewer iterations than either gradient alone; holes in the solved set are filled by push-pull
-// interpolation (Gortler, Grzeszczuk, Szeliski & Cohen, "The lumigraph", SIGGRAPH 1996).
+// ∇I₂(p + v) (as in the efficient second-order minimisation of Benhimane & Malis, IROS 2004); the window
+// is the recursive Gaussian of Young & van Vliet, Signal Processing 44, 1995; holes in the solved set are
+// filled by push-pull interpolation (Gortler, Grzeszczuk, Szeliski & Cohen, "The lumigraph", SIGGRAPH 1996).
 //
 // Per iteration at a level with flow V: for every p covered in I₁ whose warped position q = p + V(p) has
 // its four bilinear taps covered in I₂ (the overlap Ω), with e_c = I₂,c(q) − I₁,c(p) and
 // g_c = ½(∇I₁,c(p) + ∇I₂,c(q)), the per-pixel sums Σ_c w_c g_c g_cᵀ, Σ_c w_c g_c e_c and [p ∈ Ω] are
 // blurred by the Gaussian window G; where G∗[Ω] ≥ min_valid_weight the update solves
-// (G∗Σ g gᵀ + λ·G∗[Ω]·I) δ = −G∗Σ g e, and V += δ. Every buffer is kept in the solver between calls.
+// (G∗Σ g gᵀ + λ·G∗[Ω]·I) δ = −G∗Σ g e, and V += δ (then V is optionally smoothed). G runs along each row
+// as the row is accumulated, then down blocks of columns, each block solved while it is in cache. Every
+// buffer is kept in the solver between calls.
 #include "rmorph/flow/flow.hpp"
 
 #include <algorithm>
