@@ -249,10 +249,11 @@ std::map<std::string, double>& epes() {
 
 void BM_Rmorph(benchmark::State& state, bool quantised) {
   const Pair& p = pair_of(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
-  flow::FlowSolver solver;  // default options; warmed by the first iteration, as in the learning loop
+  flow::FlowSolver solver;  // default options; warmed up before timing, as it is in the learning loop
   flow::FlowField f;
   const param::Image& a = quantised ? p.i1_u8 : p.i1;
   const param::Image& b = quantised ? p.i2_u8 : p.i2;
+  if (!solver.compute(a, b, nullptr, &f).ok()) state.SkipWithError("flow failed");  // warm-up, untimed
   for (auto _ : state) {
     const Status s = solver.compute(a, b, nullptr, &f);
     if (!s.ok()) state.SkipWithError(s.message().c_str());
@@ -268,6 +269,7 @@ void BM_Dis(benchmark::State& state) {
   cv::setNumThreads(1);
   cv::Ptr<cv::DISOpticalFlow> dis = cv::DISOpticalFlow::create(cv::DISOpticalFlow::PRESET_MEDIUM);
   cv::Mat flow;
+  dis->calc(p.m1, p.m2, flow);  // warm-up, untimed
   for (auto _ : state) {
     dis->calc(p.m1, p.m2, flow);
     benchmark::DoNotOptimize(flow.data);
@@ -281,9 +283,11 @@ void BM_Farneback(benchmark::State& state) {
   const Pair& p = pair_of(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
   cv::setNumThreads(1);
   cv::Mat flow;
+  const int levels = p.size >= 512 ? 4 : 3;
+  cv::calcOpticalFlowFarneback(p.m1, p.m2, flow, 0.5, levels, 15, 3, 5, 1.2, 0);  // warm-up, untimed
   for (auto _ : state) {
     // OpenCV's sample parameters (samples/cpp/fback.cpp), one more level at 512².
-    cv::calcOpticalFlowFarneback(p.m1, p.m2, flow, 0.5, p.size >= 512 ? 4 : 3, 15, 3, 5, 1.2, 0);
+    cv::calcOpticalFlowFarneback(p.m1, p.m2, flow, 0.5, levels, 15, 3, 5, 1.2, 0);
     benchmark::DoNotOptimize(flow.data);
   }
   const double e = epe_cv(p, flow);
