@@ -105,7 +105,7 @@ int main(int argc, char** argv) {
     const VectorXf s = model::synthesize(model->shape, result->alpha);
     double sink = 0;
     for (Eigen::Index v = 0; v < model->num_vertices(); ++v) {
-      const Vector3d y = result->pose.apply(s.segment<3>(3 * v).cast<double>());
+      const Vector3d y = result->pose.apply(Vector3d(s.segment<3>(3 * v).cast<double>()));
       sink += index->closest(y, 0.01 * result->pose.scale).distance < 1e300 ? 1 : 0;
     }
     base_s.push_back(since(t));
