@@ -262,7 +262,7 @@ StatusOr<FitStepReport> Fitter::step() {
     const Vector3d a = s * (pose_.rotation.transpose() * nrm);  // ∂r/∂x_model
     const Eigen::Index kb = basis_rows_.cols();
     const float* r0 = basis_rows_.data() + 3 * v * kb;
-    for (int i = 0; i < c; ++i) jac(m, i) = a[0] * r0[i] + a[1] * r0[kb + i] + a[2] * r0[2 * kb + i];
+    for (int j = 0; j < c; ++j) jac(m, j) = a[0] * r0[j] + a[1] * r0[kb + j] + a[2] * r0[2 * kb + j];
     jac.row(m).segment<3>(c) = (y - center).cross(nrm).transpose();
     jac.row(m).segment<3>(c + 3) = nrm.transpose();
     jac(m, c + 6) = nrm.dot(y - center);
