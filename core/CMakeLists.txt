@@ -23,6 +23,11 @@ add_library(rmorph_io STATIC
   src/io/ply.cpp
   src/io/model_file.cpp
   src/io/tinygltf_impl.cpp
+  src/io/gltf_mesh.cpp
+  src/io/obj.cpp
+  src/io/stl.cpp
+  src/io/mesh_io.cpp
+  src/io/image_decode.cpp
   src/synth/dataset.cpp  # synth's file output: it needs io (PLY, atomic writes)
 )
 add_library(rmorph::io ALIAS rmorph_io)

@@ -12,6 +12,9 @@ set(RMORPH_TEST_SOURCES
   io/test_file.cpp
   io/test_ply.cpp
   io/test_model_file.cpp
+  io/test_mesh_formats.cpp
+  io/test_bad_input.cpp
+  io/test_fuzz.cpp
   synth/test_simple_face.cpp
   synth/test_scan.cpp
   eval/test_correspondence.cpp

@@ -6,6 +6,7 @@ add_executable(rmorph
   cli/cmd_default_model.cpp
   cli/cmd_synth.cpp
   cli/cmd_build.cpp
+  cli/cmd_convert.cpp
 )
 target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
 target_compile_definitions(rmorph PRIVATE
@@ -23,6 +24,19 @@ add_custom_command(
   COMMENT "Making the default model"
   VERBATIM)
 add_custom_target(rmorph_default_model ALL DEPENDS "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}")
+# GLBs that rmorph writes, for the Khronos validator and three.js in tests/wasm/module.test.mjs: the
+# example as a coloured mesh GLB, the same Draco-compressed, and the default model Draco-compressed.
+set(RMORPH_WRITTEN_GLBS "${CMAKE_BINARY_DIR}/assets/example_colors.glb" "${CMAKE_BINARY_DIR}/assets/example_draco.glb"
+                        "${CMAKE_BINARY_DIR}/assets/model_draco.glb")
+add_custom_command(
+  OUTPUT ${RMORPH_WRITTEN_GLBS}
+  COMMAND rmorph convert "${RMORPH_DEFAULT_EXAMPLE}" "${CMAKE_BINARY_DIR}/assets/example_colors.glb"
+  COMMAND rmorph convert "${RMORPH_DEFAULT_EXAMPLE}" "${CMAKE_BINARY_DIR}/assets/example_draco.glb" --draco
+  COMMAND rmorph convert "${RMORPH_DEFAULT_MODEL}" "${CMAKE_BINARY_DIR}/assets/model_draco.glb" --draco
+  DEPENDS rmorph "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}"
+  COMMENT "Writing the GLBs the glTF validator checks"
+  VERBATIM)
+add_custom_target(rmorph_written_glbs ALL DEPENDS ${RMORPH_WRITTEN_GLBS})
 
 if(RMORPH_BUILD_TESTS)
   add_subdirectory(cli/tests)

@@ -1,5 +1,6 @@
 // rmorph info FILE [--json]: a model's size and statistics (DESIGN.md §6 lists the JSON keys), or, for a
-// PLY mesh, its size, observed vertices, colours and bounds.
+// mesh in any format rmorph reads (PLY, OBJ, STL, glTF/GLB that is not a model), its format, size,
+// observed vertices, colours and bounds.
 #include <algorithm>
 #include <cstdio>
 #include <iostream>
@@ -9,21 +10,22 @@
 
 #include "commands.hpp"
 #include "rmorph/io/file.hpp"
+#include "rmorph/io/mesh_io.hpp"
 #include "rmorph/io/model_file.hpp"
-#include "rmorph/io/ply.hpp"
 #include "rmorph/model/linear_model.hpp"
 
 namespace rmorph::cli {
 
 namespace {
 
-int mesh_info(const std::string& path, const mesh::Mesh& m, bool json) {
+int mesh_info(const std::string& path, const char* format, const mesh::Mesh& m, bool json) {
   const mesh::Bounds b = mesh::bounds(m);
   const auto vec = [](const Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); };
   if (json) {
     nlohmann::json j;
     j["file"] = path;
     j["kind"] = "mesh";
+    j["format"] = format;
     j["vertices"] = m.num_vertices();
     j["triangles"] = m.num_triangles();
     j["observed"] = m.num_valid();
@@ -33,7 +35,7 @@ int mesh_info(const std::string& path, const mesh::Mesh& m, bool json) {
     std::cout << j.dump(2) << "\n";
     return 0;
   }
-  std::printf("%s (mesh)\n", path.c_str());
+  std::printf("%s (%s mesh)\n", path.c_str(), format);
   std::printf("  vertices   %lld (%lld observed)\n", static_cast<long long>(m.num_vertices()),
               static_cast<long long>(m.num_valid()));
   std::printf("  triangles  %lld\n", static_cast<long long>(m.num_triangles()));
@@ -46,14 +48,19 @@ int run_info(const std::string& path, bool json) {
   auto bytes = io::read_file(path);
   if (!bytes.ok()) return fail(bytes.status());
   const std::string name = io::file_name(path);
-  const bool is_ply = bytes->size() >= 3 && std::equal(bytes->begin(), bytes->begin() + 3, "ply");
-  if (is_ply) {
-    auto m = io::read_ply_bytes(*bytes, name);
+  const io::MeshFormat format = io::detect_mesh_format(*bytes, name);
+  const auto as_mesh = [&]() {
+    auto m = format == io::MeshFormat::kObj ? io::read_mesh(path) : io::read_mesh_bytes(*bytes, name);
     if (!m.ok()) return fail(m.status());
-    return mesh_info(path, *m, json);
-  }
+    return mesh_info(path, io::mesh_format_name(format), *m, json);
+  };
+  if (format != io::MeshFormat::kGltf) return as_mesh();
   auto model = io::model_from_glb(*bytes, name);
-  if (!model.ok()) return fail(model.status());
+  if (!model.ok()) {
+    // A glTF that is not an rmorph model is described as a mesh; any other failure is the file's.
+    if (model.status().message().find("not an rmorph model") != std::string::npos) return as_mesh();
+    return fail(model.status());
+  }
   const auto& m = *model;
   const double df_s = model::degrees_of_freedom(m.shape, m.shape.sigma2);
   const double df_t = model::degrees_of_freedom(m.texture, m.texture.sigma2);
@@ -97,8 +104,8 @@ int run_info(const std::string& path, bool json) {
 void add_info(CLI::App& app, Commands& commands) {
   auto path = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
-  CLI::App* sub = app.add_subcommand("info", "Print a model's size and statistics, or a PLY mesh's");
-  sub->add_option("FILE", *path, "model (.glb) or mesh (.ply)")->required();
+  CLI::App* sub = app.add_subcommand("info", "Print a model's size and statistics, or a mesh's (PLY, OBJ, STL, glTF/GLB)");
+  sub->add_option("FILE", *path, "model (.glb) or mesh (.ply, .obj, .stl, .gltf, .glb)")->required();
   sub->add_flag("--json", *json, "machine-readable output");
   commands.push_back({sub, [path, json] { return run_info(*path, *json); }});
 }

@@ -28,5 +28,6 @@ void add_info(CLI::App& app, Commands& commands);           ///< rmorph info MOD
 void add_default_model(CLI::App& app, Commands& commands);  ///< rmorph default-model --out MODEL.glb ...
 void add_synth(CLI::App& app, Commands& commands);          ///< rmorph synth --out DIR ... (ground-truth scans)
 void add_build(CLI::App& app, Commands& commands);          ///< rmorph build EXAMPLE.ply... --out MODEL.glb
+void add_convert(CLI::App& app, Commands& commands);        ///< rmorph convert IN OUT [--draco]
 
 }  // namespace rmorph::cli

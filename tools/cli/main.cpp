@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   rmorph::cli::add_default_model(app, commands);
   rmorph::cli::add_synth(app, commands);
   rmorph::cli::add_build(app, commands);
+  rmorph::cli::add_convert(app, commands);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -42,12 +42,30 @@ namespace rmorph::io {
 /// The newest model file version this build reads and the one it writes.
 inline constexpr int kModelFileVersion = 1;
 
+/// How a GLB is written. Defaults: plain accessors, no compression.
+struct GlbWriteOptions {
+  /// Compress the base attributes and indices with KHR_draco_mesh_compression (natively only: the
+  /// Emscripten build returns kUnsupported). Morph targets stay plain accessors (the extension covers
+  /// none) and a model is always sequentially encoded so its vertex order, which the targets index, is
+  /// kept; a mesh uses Edgebreaker unless `draco_keep_order` (and falls back to sequential encoding when
+  /// Edgebreaker would drop or split vertices). Decoded values are within quantization of the input:
+  /// per axis at most (bounding box extent) / (2^bits − 1) / 2 for positions, 1 / (2^bits − 1) / 2
+  /// for colours.
+  bool draco = false;
+  bool draco_keep_order = false;
+  int position_bits = 14;  ///< Draco quantization of POSITION, 1..30 (default 14: 12 µm on a 0.2 m head)
+  int normal_bits = 10;    ///< of NORMAL
+  int color_bits = 10;     ///< of COLOR_0 (8-bit sRGB needs about 10 in linear space)
+  int compression_level = 7;  ///< 0 (fastest) .. 10 (smallest), Draco's speed options as 10 − level
+};
+
 /// Metres per unit for "m", "cm", "mm"; 0 for anything else.
 double meters_per_unit(const std::string& unit);
 
 /// Serialises a model to GLB bytes. Errors: kInvalidArgument when `model.check()` fails or the unit is
-/// unknown.
-StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& model);
+/// unknown; kUnsupported for `options.draco` under Emscripten.
+StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& model,
+                                                 const GlbWriteOptions& options = {});
 /// Parses a model from GLB bytes; `name` is used in messages. Errors: kInvalidData for a file that is not
 /// GLB or not valid glTF, "not an rmorph model" when `asset.extras.rmorph` is absent, sizes that
 /// disagree; kUnsupported for a newer version.
@@ -57,7 +75,8 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
 /// kUnsupported for required glTF extensions it lacks (Draco under Emscripten). Never throws.
 StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> bytes, const std::string& name);
 
-Status write_model(const std::string& path, const model::MorphableModel& model);  ///< atomic
+Status write_model(const std::string& path, const model::MorphableModel& model,
+                   const GlbWriteOptions& options = {});  ///< atomic
 StatusOr<model::MorphableModel> read_model(const std::string& path);
 
 /// A mesh as a plain GLB (POSITION, NORMAL, COLOR_0 when coloured, uint32 indices); positions are scaled
@@ -67,7 +86,10 @@ StatusOr<model::MorphableModel> read_model(const std::string& path);
 /// missing vertex with a non-finite position takes the first observed vertex's (accessors must be
 /// finite); colours are clamped to [0, 1]; with no triangle left the primitive is a point list.
 /// Errors: mesh::validate's (kInvalidData), kInvalidArgument for meters_per_unit not finite and > 0.
-StatusOr<std::vector<std::uint8_t>> mesh_to_glb(const mesh::Mesh& mesh, double meters_per_unit = 1.0);
-Status write_mesh_glb(const std::string& path, const mesh::Mesh& mesh, double meters_per_unit = 1.0);
+/// With `options.draco` the triangles are Draco-compressed (a point list is written plain).
+StatusOr<std::vector<std::uint8_t>> mesh_to_glb(const mesh::Mesh& mesh, double meters_per_unit = 1.0,
+                                                const GlbWriteOptions& options = {});
+Status write_mesh_glb(const std::string& path, const mesh::Mesh& mesh, double meters_per_unit = 1.0,
+                      const GlbWriteOptions& options = {});  ///< atomic
 
 }  // namespace rmorph::io

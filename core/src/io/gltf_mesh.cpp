@@ -1,0 +1,347 @@
+// glTF 2.0 as a scan format (Khronos glTF 2.0 specification: §3.5 scenes and node transforms, §3.7.2
+// primitives and their modes, §3.9.2 base colour, §3.11 normalised integers; KHR_draco_mesh_compression
+// through tinygltf and Draco natively). The file is checked and loaded by the code the model reader uses
+// (gltf_common.hpp); this file walks the default scene and merges its triangle primitives into one mesh.
+#include "rmorph/io/gltf.hpp"
+
+#include <cmath>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "gltf_common.hpp"
+#include "image_decode.hpp"
+#include "rmorph/io/file.hpp"
+
+namespace rmorph::io {
+
+namespace {
+
+using namespace gltf_detail;  // NOLINT(google-build-using-namespace)
+
+constexpr int kModeTriangles = 4;
+constexpr int kModeStrip = 5;
+constexpr int kModeFan = 6;
+
+/// Decoded images by glTF image index; a failure is kept and reported only if a material uses the image.
+struct ImageStore {
+  std::map<int, image_detail::Rgba8Image> images;
+  std::map<int, std::string> errors;
+};
+
+bool decode_into_store(tinygltf::Image*, const int index, std::string*, std::string*, int, int,
+                       const unsigned char* bytes, int size, void* user) {
+  auto* store = static_cast<ImageStore*>(user);
+  auto image = image_detail::decode_image(
+      std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(std::max(size, 0))), "image " + num(index));
+  if (image.ok()) {
+    store->images[index] = std::move(image).value();
+  } else {
+    store->errors[index] = image.status().message();
+  }
+  return true;  // tinygltf keeps going; the pixels live in the store
+}
+
+/// The node's local transform (glTF 2.0 §3.5.3: matrix, or T·R·S), column-major.
+StatusOr<Eigen::Matrix4d> local_transform(const tinygltf::Node& node, int index) {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  if (node.matrix.size() == 16) {
+    for (int i = 0; i < 16; ++i) m(i % 4, i / 4) = node.matrix[static_cast<std::size_t>(i)];
+  } else {
+    Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
+    Eigen::Matrix4d r = Eigen::Matrix4d::Identity();
+    Eigen::Matrix4d s = Eigen::Matrix4d::Identity();
+    if (node.translation.size() == 3) {
+      for (int i = 0; i < 3; ++i) t(i, 3) = node.translation[static_cast<std::size_t>(i)];
+    }
+    if (node.rotation.size() == 4) {
+      Eigen::Quaterniond q(node.rotation[3], node.rotation[0], node.rotation[1], node.rotation[2]);  // w x y z
+      if (!(q.norm() > 0.0) || !std::isfinite(q.norm())) {
+        return invalid_data("node " + num(index) + " has a zero or non-finite rotation quaternion");
+      }
+      r.topLeftCorner<3, 3>() = q.normalized().toRotationMatrix();
+    }
+    if (node.scale.size() == 3) {
+      for (int i = 0; i < 3; ++i) s(i, i) = node.scale[static_cast<std::size_t>(i)];
+    }
+    m = t * r * s;
+  }
+  if (!m.allFinite()) return invalid_data("node " + num(index) + " has a non-finite transform");
+  return m;
+}
+
+struct Builder {
+  std::vector<float> positions;
+  std::vector<float> colors;
+  std::vector<std::int32_t> triangles;
+  bool any_color = false;
+  std::uint64_t max_elements = 0;
+};
+
+/// Reads the index list of a primitive, or 0..n−1 when it has none.
+Status read_indices(const tinygltf::Model& g, const AccessorReader& reader, const tinygltf::Primitive& prim,
+                    std::size_t n, const std::string& where, std::vector<std::uint32_t>* out) {
+  out->clear();
+  if (prim.indices < 0) {
+    out->resize(n);
+    for (std::size_t i = 0; i < n; ++i) (*out)[i] = static_cast<std::uint32_t>(i);
+    return ok_status();
+  }
+  const std::string what = where + ": indices";
+  RMORPH_RETURN_IF_ERROR(reader.check_fits(prim.indices, what));
+  const tinygltf::Accessor& a = g.accessors[static_cast<std::size_t>(prim.indices)];
+  const std::string name = what + " (accessor " + num(prim.indices) + ")";
+  if (a.type != TINYGLTF_TYPE_SCALAR) return invalid_data(name + " are " + type_name(a.type) + ", expected SCALAR");
+  if (a.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+      a.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+      a.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT) {
+    return invalid_data(name + " have component type " + num(a.componentType) + ", expected an unsigned integer type");
+  }
+  if (a.bufferView < 0 || a.sparse.isSparse) return invalid_data(name + " have no data of their own (no bufferView, or sparse)");
+  RMORPH_ASSIGN_OR_RETURN(const auto bytes, reader.view_bytes(a.bufferView, name));
+  const auto csize = static_cast<std::size_t>(component_size(a.componentType));
+  const std::size_t declared = g.bufferViews[static_cast<std::size_t>(a.bufferView)].byteStride;
+  const std::size_t stride = declared == 0 ? csize : declared;
+  if (stride < csize) return invalid_data(name + ": byteStride is smaller than an index");
+  const std::size_t count = a.count;
+  if (count > 0 && (a.byteOffset > bytes.size() || bytes.size() - a.byteOffset < csize ||
+                    (count - 1) > (bytes.size() - a.byteOffset - csize) / stride)) {
+    return invalid_data(name + " run past the end of their bufferView");
+  }
+  out->resize(count);
+  const std::uint8_t* base = bytes.data() + a.byteOffset;
+  for (std::size_t i = 0; i < count; ++i) {
+    const std::uint32_t v = index_value(base + i * stride, a.componentType);
+    if (v >= n) {
+      return invalid_data(name + ": index " + num(std::uint64_t{i}) + " refers to vertex " + num(std::uint64_t{v}) +
+                          " but the primitive has " + num(std::uint64_t{n}) + " vertices");
+    }
+    (*out)[i] = v;
+  }
+  return ok_status();
+}
+
+/// The base colour texture's decoded image and its TEXCOORD set, or nullptr.
+StatusOr<const image_detail::Rgba8Image*> base_color_image(const tinygltf::Model& g, const ImageStore& store,
+                                                           const tinygltf::Material& mat, const std::string& where,
+                                                           int* texcoord) {
+  const int tex = mat.pbrMetallicRoughness.baseColorTexture.index;
+  if (tex < 0) return static_cast<const image_detail::Rgba8Image*>(nullptr);
+  if (static_cast<std::size_t>(tex) >= g.textures.size()) {
+    return invalid_data(where + ": the base colour texture " + num(tex) + " does not exist");
+  }
+  const int source = g.textures[static_cast<std::size_t>(tex)].source;
+  if (source < 0 || static_cast<std::size_t>(source) >= g.images.size()) {
+    return invalid_data(where + ": texture " + num(tex) + " has no image");
+  }
+  if (const auto e = store.errors.find(source); e != store.errors.end()) return invalid_data(where + ": " + e->second);
+  const auto it = store.images.find(source);
+  if (it == store.images.end()) {
+    return invalid_data(where + ": image " + num(source) + " of the base colour texture has no data");
+  }
+  *texcoord = mat.pbrMetallicRoughness.baseColorTexture.texCoord;
+  return &it->second;
+}
+
+Status add_primitive(const tinygltf::Model& g, const AccessorReader& reader, const ImageStore& store,
+                     const tinygltf::Primitive& prim, const Eigen::Matrix4d& transform, const std::string& where,
+                     Builder* b) {
+  const int mode = prim.mode < 0 ? kModeTriangles : prim.mode;
+  if (mode != kModeTriangles && mode != kModeStrip && mode != kModeFan) return ok_status();  // points, lines
+  const int pos = attribute(prim.attributes, "POSITION");
+  if (pos < 0) return invalid_data(where + " has no POSITION attribute");
+  RMORPH_RETURN_IF_ERROR(reader.check_fits(pos, where + ": POSITION"));
+  const tinygltf::Accessor& pa = g.accessors[static_cast<std::size_t>(pos)];
+  if (pa.bufferView < 0 && !pa.sparse.isSparse) {
+    return invalid_data(where + ": POSITION (accessor " + num(pos) + ") has no data (no bufferView)");
+  }
+  const std::size_t n = pa.count;
+  const std::size_t first = b->positions.size() / 3;
+  if (n > b->max_elements || first + n > b->max_elements) {
+    return invalid_data(where + ": more than " + num(b->max_elements) + " vertices in all (MeshReadOptions::max_elements)");
+  }
+  if (n == 0) return ok_status();
+  const auto count = static_cast<Eigen::Index>(n);
+  std::vector<float> local(3 * n);
+  RMORPH_RETURN_IF_ERROR(reader.read_vec3(pos, count, false, local.data(), where + ": POSITION"));
+
+  // Colour: COLOR_0 × base colour texture × baseColorFactor.
+  Vector3f factor = Vector3f::Ones();
+  const image_detail::Rgba8Image* image = nullptr;
+  int texcoord = 0;
+  if (prim.material >= 0) {
+    if (static_cast<std::size_t>(prim.material) >= g.materials.size()) {
+      return invalid_data(where + ": material " + num(prim.material) + " does not exist");
+    }
+    const tinygltf::Material& mat = g.materials[static_cast<std::size_t>(prim.material)];
+    const auto& f = mat.pbrMetallicRoughness.baseColorFactor;
+    if (f.size() >= 3) {
+      for (int c = 0; c < 3; ++c) factor[c] = static_cast<float>(f[static_cast<std::size_t>(c)]);
+      if (!factor.allFinite()) return invalid_data(where + ": material " + num(prim.material) + " has a non-finite baseColorFactor");
+    }
+    RMORPH_ASSIGN_OR_RETURN(image, base_color_image(g, store, mat, where, &texcoord));
+  }
+  std::vector<float> color(3 * n, 1.0f);
+  bool has_color = factor != Vector3f::Ones();
+  const int col = attribute(prim.attributes, "COLOR_0");
+  if (col >= 0) {
+    RMORPH_RETURN_IF_ERROR(reader.check_fits(col, where + ": COLOR_0"));
+    RMORPH_RETURN_IF_ERROR(reader.read_vec3(col, count, true, color.data(), where + ": COLOR_0"));
+    has_color = true;
+  }
+  if (image != nullptr) {
+    const std::string tc_name = "TEXCOORD_" + std::to_string(texcoord);
+    const int tc = attribute(prim.attributes, tc_name.c_str());
+    if (tc >= 0) {
+      RMORPH_RETURN_IF_ERROR(reader.check_fits(tc, where + ": " + tc_name));
+      std::vector<float> uv(2 * n);
+      RMORPH_RETURN_IF_ERROR(reader.read_vec2(tc, count, uv.data(), where + ": " + tc_name));
+      for (std::size_t i = 0; i < n; ++i) {
+        const Vector3f s = image_detail::sample_linear_rgb(*image, uv[2 * i], uv[2 * i + 1], /*v_up=*/false);
+        for (int c = 0; c < 3; ++c) color[3 * i + static_cast<std::size_t>(c)] *= s[c];
+      }
+      has_color = true;
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) color[3 * i + static_cast<std::size_t>(c)] *= factor[c];
+  }
+
+  std::vector<std::uint32_t> idx;
+  RMORPH_RETURN_IF_ERROR(read_indices(g, reader, prim, n, where, &idx));
+  const bool flip = transform.topLeftCorner<3, 3>().determinant() < 0.0;
+  std::vector<std::int32_t> tris;
+  const auto push = [&](std::uint32_t a, std::uint32_t c1, std::uint32_t c2, bool drop_degenerate) {
+    if (drop_degenerate && (a == c1 || c1 == c2 || a == c2)) return;
+    if (flip) std::swap(c1, c2);
+    tris.insert(tris.end(), {static_cast<std::int32_t>(first + a), static_cast<std::int32_t>(first + c1),
+                             static_cast<std::int32_t>(first + c2)});
+  };
+  if (mode == kModeTriangles) {
+    if (idx.size() % 3 != 0) {
+      return invalid_data(where + ": " + num(std::uint64_t{idx.size()}) + " indices is not a multiple of 3");
+    }
+    for (std::size_t t = 0; t + 2 < idx.size(); t += 3) push(idx[t], idx[t + 1], idx[t + 2], false);
+  } else if (mode == kModeStrip) {
+    for (std::size_t t = 0; t + 2 < idx.size(); ++t) {
+      if (t % 2 == 0) push(idx[t], idx[t + 1], idx[t + 2], true);
+      else push(idx[t + 1], idx[t], idx[t + 2], true);
+    }
+  } else {
+    for (std::size_t t = 1; t + 1 < idx.size(); ++t) push(idx[0], idx[t], idx[t + 1], true);
+  }
+  if ((b->triangles.size() + tris.size()) / 3 > b->max_elements) {
+    return invalid_data(where + ": more than " + num(b->max_elements) + " triangles in all (MeshReadOptions::max_elements)");
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector4d p(local[3 * i], local[3 * i + 1], local[3 * i + 2], 1.0);
+    const Eigen::Vector4d q = transform * p;
+    for (int c = 0; c < 3; ++c) {
+      const double v = q[c];
+      if (!std::isfinite(v) || std::abs(v) > static_cast<double>(std::numeric_limits<float>::max())) {
+        return invalid_data(where + ": vertex " + num(std::uint64_t{i}) + " is not finite once transformed");
+      }
+      b->positions.push_back(static_cast<float>(v));
+    }
+  }
+  if (has_color && !b->any_color) {
+    b->colors.assign(b->positions.size() - 3 * n, 1.0f);  // earlier primitives: white
+    b->any_color = true;
+  }
+  if (b->any_color) {
+    if (!has_color) color.assign(3 * n, 1.0f);
+    b->colors.insert(b->colors.end(), color.begin(), color.end());
+  }
+  b->triangles.insert(b->triangles.end(), tris.begin(), tris.end());
+  return ok_status();
+}
+
+StatusOr<mesh::Mesh> extract_mesh(const tinygltf::Model& g, const ImageStore& store, const MeshReadOptions& options) {
+  AccessorReader reader(g);
+  Builder b;
+  b.max_elements = static_cast<std::uint64_t>(std::max<std::int64_t>(options.max_elements, 0));
+  const auto add_mesh = [&](int mesh_index, const Eigen::Matrix4d& transform) -> Status {
+    if (mesh_index < 0) return ok_status();
+    if (static_cast<std::size_t>(mesh_index) >= g.meshes.size()) {
+      return invalid_data("a node refers to mesh " + num(mesh_index) + ", which does not exist");
+    }
+    const tinygltf::Mesh& mesh = g.meshes[static_cast<std::size_t>(mesh_index)];
+    for (std::size_t p = 0; p < mesh.primitives.size(); ++p) {
+      const std::string where = "mesh " + num(mesh_index) + " primitive " + num(std::uint64_t{p});
+      RMORPH_RETURN_IF_ERROR(add_primitive(g, reader, store, mesh.primitives[p], transform, where, &b));
+    }
+    return ok_status();
+  };
+
+  if (g.scenes.empty()) {
+    // No scene: nothing is meant to be shown, but a scan exported that way still has its meshes.
+    for (std::size_t m = 0; m < g.meshes.size(); ++m) {
+      RMORPH_RETURN_IF_ERROR(add_mesh(static_cast<int>(m), Eigen::Matrix4d::Identity()));
+    }
+  } else {
+    const int scene = g.defaultScene >= 0 && static_cast<std::size_t>(g.defaultScene) < g.scenes.size() ? g.defaultScene : 0;
+    std::vector<bool> visited(g.nodes.size(), false);
+    std::vector<std::pair<int, Eigen::Matrix4d>> stack;
+    for (auto it = g.scenes[static_cast<std::size_t>(scene)].nodes.rbegin();
+         it != g.scenes[static_cast<std::size_t>(scene)].nodes.rend(); ++it) {
+      stack.emplace_back(*it, Eigen::Matrix4d::Identity());
+    }
+    while (!stack.empty()) {
+      const auto [node_index, parent] = stack.back();
+      stack.pop_back();
+      if (node_index < 0 || static_cast<std::size_t>(node_index) >= g.nodes.size()) {
+        return invalid_data("scene " + num(scene) + " refers to node " + num(node_index) + ", which does not exist");
+      }
+      if (visited[static_cast<std::size_t>(node_index)]) {
+        return invalid_data("node " + num(node_index) + " appears twice in the scene (a cycle, or two parents)");
+      }
+      visited[static_cast<std::size_t>(node_index)] = true;
+      const tinygltf::Node& node = g.nodes[static_cast<std::size_t>(node_index)];
+      RMORPH_ASSIGN_OR_RETURN(const Eigen::Matrix4d local, local_transform(node, node_index));
+      const Eigen::Matrix4d world = parent * local;
+      RMORPH_RETURN_IF_ERROR(add_mesh(node.mesh, world));
+      for (auto it = node.children.rbegin(); it != node.children.rend(); ++it) stack.emplace_back(*it, world);
+    }
+  }
+  if (b.triangles.empty() && !(options.validate.allow_empty_triangles && !b.positions.empty())) {
+    return invalid_data("no triangle mesh in the scene");
+  }
+  mesh::Mesh m;
+  const auto n = static_cast<Eigen::Index>(b.positions.size() / 3);
+  m.positions = Eigen::Map<const Matrix3Xf>(b.positions.data(), 3, n);
+  m.triangles = Eigen::Map<const Matrix3Xi>(b.triangles.data(), 3, static_cast<Eigen::Index>(b.triangles.size() / 3));
+  if (b.any_color) m.colors = Eigen::Map<const Matrix3Xf>(b.colors.data(), 3, n);
+  RMORPH_RETURN_IF_ERROR(mesh::validate(m, options.validate));
+  return m;
+}
+
+}  // namespace
+
+StatusOr<mesh::Mesh> read_gltf_mesh_bytes(std::span<const std::uint8_t> bytes, const std::string& name,
+                                          const MeshReadOptions& options) {
+  if (bytes.empty()) return invalid_data(name + ": empty file");
+  auto parsed = [&]() -> StatusOr<mesh::Mesh> {
+    RMORPH_ASSIGN_OR_RETURN(const Source src, split_source(bytes));
+    RMORPH_RETURN_IF_ERROR(check_json_depth(src.json_text));
+    const json doc = json::parse(src.json_text.begin(), src.json_text.end(), nullptr, /*allow_exceptions=*/false);
+    if (doc.is_discarded() || !doc.is_object()) {
+      return invalid_data(src.binary ? "the GLB's JSON chunk is not valid JSON" : "not valid glTF JSON");
+    }
+    RMORPH_RETURN_IF_ERROR(precheck_structure(doc, src));
+    ImageStore store;
+    RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(src, &decode_into_store, &store));
+    return extract_mesh(gm, store, options);
+  }();
+  if (!parsed.ok()) return parsed.status().with_context(name);
+  return parsed;
+}
+
+StatusOr<mesh::Mesh> read_gltf_mesh(const std::string& path, const MeshReadOptions& options) {
+  RMORPH_ASSIGN_OR_RETURN(const auto bytes, read_file(path));
+  return read_gltf_mesh_bytes(bytes, file_name(path), options);
+}
+
+}  // namespace rmorph::io
