@@ -1,7 +1,7 @@
 # The wasm module in two flavours (TOOLCHAIN.md trap 6: -sEXPORT_ES6 is broken under node in 3.1.6):
 #  rmorph_node: -sMODULARIZE CommonJS factory for node tests (tests/wasm/);
 #  rmorph_web:  ES module (export default factory) for the page's worker, -sENVIRONMENT=web,worker.
-set(RMORPH_WASM_SOURCES bindings.cpp conversions.cpp model_handle.cpp)
+set(RMORPH_WASM_SOURCES bindings.cpp conversions.cpp model_handle.cpp scan_io.cpp)
 set(RMORPH_WASM_LINK --bind -sALLOW_MEMORY_GROWTH=1 -sMODULARIZE=1 -sEXPORT_NAME=createRmorphModule
                      -sFILESYSTEM=0 -sINITIAL_MEMORY=64MB)
 

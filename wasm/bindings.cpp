@@ -3,6 +3,7 @@
 #include <emscripten/bind.h>
 
 #include "model_handle.hpp"
+#include "scan_io.hpp"
 
 EMSCRIPTEN_BINDINGS(rmorph) {
   using rmorph::wasm::ModelHandle;
@@ -18,4 +19,6 @@ EMSCRIPTEN_BINDINGS(rmorph) {
       .function("exportGlb", &ModelHandle::export_glb)
       .function("modelGlb", &ModelHandle::model_glb);
   emscripten::function("readPly", &rmorph::wasm::read_ply);
+  emscripten::function("readScan", &rmorph::wasm::read_scan);
+  emscripten::function("scanFormat", &rmorph::wasm::scan_format);
 }

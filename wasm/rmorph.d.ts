@@ -62,10 +62,27 @@ export interface Rmorph {
   loadModel(bytes: Uint8Array, name?: string): Model;
   /** Parses a PLY (ascii or binary) into a mesh, `valid` from a `uchar valid` property. */
   readPly(bytes: Uint8Array, name?: string): MeshData;
+  /**
+   * Parses a scan in any format rmorph reads — PLY, OBJ (`v x y z r g b` colours; no .mtl from bytes),
+   * STL (ascii or binary, welded), glTF/GLB (all triangle primitives of the default scene, node
+   * transforms applied, COLOR_0 or base colour texture) — chosen by magic bytes, then by `name`'s
+   * extension. Colours are linear RGB. A Draco-compressed GLB is decoded with the decoder given to
+   * setDracoDecoder (or createRmorph's options). Throws an Error naming `name`, the element and the
+   * problem, e.g. "scan.obj: line 12: face refers to vertex 9 but there are 8".
+   */
+  readScan(bytes: Uint8Array, name?: string): MeshData;
+  /** The npm `draco3d` decoder module (`await draco3d.createDecoderModule()`), for Draco GLBs. */
+  setDracoDecoder(decoderModule: object): void;
+}
+
+export interface RmorphOptions {
+  /** The npm `draco3d` decoder module, as for Rmorph.setDracoDecoder. */
+  dracoDecoder?: object;
 }
 
 /**
  * Instantiates the module. `factory` is the Emscripten factory (the default export of rmorph_web.js in
  * the page, or require('rmorph_node.js') in node); `moduleArgs` is passed to it (e.g. { wasmBinary }).
  */
-export function createRmorph(factory: (args?: object) => Promise<unknown>, moduleArgs?: object): Promise<Rmorph>;
+export function createRmorph(factory: (args?: object) => Promise<unknown>, moduleArgs?: object,
+                             options?: RmorphOptions): Promise<Rmorph>;

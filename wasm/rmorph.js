@@ -1,5 +1,9 @@
 // rmorph's JavaScript API over the embind module (types: rmorph.d.ts). It gives the API its shape and
 // turns every failed Status ({ error }) into a thrown Error with the message; it holds no algorithm.
+// The one exception is Draco: a KHR_draco_mesh_compression glTF is decompressed here with the npm
+// `draco3d` decoder (draco_gltf.js says why) before the wasm reader sees it.
+
+import { decompressDracoGlb, usesDraco } from './draco_gltf.js';
 
 function unwrap(result) {
   if (result !== null && typeof result === 'object' && typeof result.error === 'string') {
@@ -56,15 +60,32 @@ class Model {
   }
 }
 
-export async function createRmorph(factory, moduleArgs = {}) {
+export async function createRmorph(factory, moduleArgs = {}, options = {}) {
   if (typeof factory !== 'function') throw new TypeError('createRmorph: expected the Emscripten module factory');
   const module = await factory(moduleArgs);
+  let draco = options.dracoDecoder ?? null;
   return Object.freeze({
+    setDracoDecoder(decoderModule) { draco = decoderModule; },
+    readScan(bytes, name = 'scan') {
+      checkBytes(bytes, 'readScan');
+      let input = bytes;
+      if (module.scanFormat(bytes, name) === 'glTF' && usesDraco(bytes)) {
+        if (draco === null) {
+          throw new Error(`${name}: the mesh is Draco-compressed (KHR_draco_mesh_compression); ` +
+                          'call setDracoDecoder(await draco3d.createDecoderModule()) first');
+        }
+        input = decompressDracoGlb(draco, bytes, name);
+      }
+      return unwrap(module.readScan(input, name));
+    },
     loadModel(bytes, name = 'model.glb') {
       checkBytes(bytes, 'loadModel');
+      // A Draco model (its base mesh compressed, the targets plain): decoded here when a decoder is set,
+      // else the wasm reader refuses it with a message saying so.
+      const input = draco !== null && usesDraco(bytes) ? decompressDracoGlb(draco, bytes, name) : bytes;
       const handle = new module.ModelHandle();
       try {
-        unwrap(handle.load(bytes, name));
+        unwrap(handle.load(input, name));
       } catch (error) {
         handle.delete();
         throw error;

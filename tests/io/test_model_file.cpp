@@ -232,6 +232,37 @@ int position_accessor(const json& doc) {
   return doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"].get<int>();
 }
 
+TEST_CASE("a Draco model: base mesh within quantization, vertex order and targets exact", "[model_file][draco]") {
+  const model::MorphableModel m = make_model(9, 5, 3, true, "m", 21);
+  io::GlbWriteOptions options;
+  options.draco = true;
+  const auto glb = io::model_to_glb(m, options);
+  REQUIRE(glb.ok());
+  const Glb g = split(*glb);
+  // The extension is used and required; the base primitive's attributes have no bufferView, the morph
+  // targets do (plain accessors, as KHR_draco_mesh_compression requires).
+  CHECK(g.doc["extensionsRequired"] == json::array({"KHR_draco_mesh_compression"}));
+  const json& prim = g.doc["meshes"][0]["primitives"][0];
+  REQUIRE(prim["extensions"].contains("KHR_draco_mesh_compression"));
+  CHECK_FALSE(g.doc["accessors"][prim["attributes"]["POSITION"].get<int>()].contains("bufferView"));
+  CHECK(g.doc["accessors"][prim["targets"][0]["POSITION"].get<int>()].contains("bufferView"));
+  const auto r = io::model_from_glb(*glb, "draco.glb");
+  REQUIRE(r.ok());
+  CHECK(r->triangles == m.triangles);  // sequential encoding: the order is kept
+  CHECK(r->shape.basis == m.shape.basis);
+  CHECK(r->texture.basis == m.texture.basis);
+  CHECK(r->shape.w == m.shape.w);
+  // Positions are quantized to 14 bits over the bounding box, colours to 10 bits over [0, 1].
+  const double extent = [&] {
+    const Eigen::Map<const rmorph::Matrix3Xf> p(m.shape.mean.data(), 3, m.num_vertices());
+    return static_cast<double>((p.rowwise().maxCoeff() - p.rowwise().minCoeff()).maxCoeff());
+  }();
+  const double tol = extent / 16383.0 * 0.5 * 1.01 + 1e-6;
+  CHECK((r->shape.mean - m.shape.mean).cwiseAbs().maxCoeff() <= tol);
+  CHECK((r->texture.mean - m.texture.mean).cwiseAbs().maxCoeff() <= 1.0 / 1023.0 * 0.5 * 1.01 + 1e-6);
+  CHECK(glb->size() < to_glb(m).size());
+}
+
 }  // namespace
 
 TEST_CASE("meters_per_unit knows m, cm and mm", "[model_file]") {

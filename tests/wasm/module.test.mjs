@@ -1,6 +1,10 @@
 // Node tests of the built wasm module (build/wasm-release/wasm/rmorph_node.js) through the JS layer
 // (wasm/rmorph.js), and of the GLB files rmorph writes: Khronos glTF validator with zero errors, and
-// three.js GLTFLoader reading the model's morph targets.
+// three.js GLTFLoader reading the model's morph targets. The native build's `rmorph convert` step also
+// leaves a coloured mesh GLB, a Draco mesh GLB and a Draco model GLB in its assets folder
+// (tools/CMakeLists.txt): those must pass the validator with zero errors and zero warnings, and load in
+// GLTFLoader with their colours and morph targets (Draco through three's DRACOLoader, decoding in
+// process with npm draco3d since node has no Web Worker).
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { readFileSync } from 'node:fs';
@@ -9,8 +13,11 @@ import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import validator from 'gltf-validator';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
+import { DRACOLoader } from 'three/examples/jsm/loaders/DRACOLoader.js';
+import draco3d from 'draco3d';
 
 import { createRmorph } from '../../wasm/rmorph.js';
+import { decodeDracoMesh } from '../../wasm/draco_gltf.js';
 
 const root = join(dirname(fileURLToPath(import.meta.url)), '..', '..');
 const wasmDir = process.env.RMORPH_WASM_BUILD ?? join(root, 'build', 'wasm-release', 'wasm');
@@ -140,4 +147,94 @@ test('GLBs pass the Khronos validator; three.js loads the model with its morph t
   assert.equal(mesh.morphTargetInfluences.length, shapeComponents + textureComponents);
   model.delete();
   again.delete();
+});
+
+// ---- GLBs written by the native `rmorph convert` (mesh with colours, Draco mesh, Draco model)
+
+const dracoModule = await draco3d.createDecoderModule({});
+
+/** three's DRACOLoader with its worker replaced by an in-process draco3d decode (node has no Worker). */
+class InProcessDRACOLoader extends DRACOLoader {
+  decodeGeometry(buffer, taskConfig) {
+    const attributes = {};
+    const types = { Float32Array: 5126, Uint8Array: 5121, Uint16Array: 5123, Uint32Array: 5125, Int8Array: 5120, Int16Array: 5122 };
+    for (const [name, id] of Object.entries(taskConfig.attributeIDs)) {
+      attributes[name] = { id, componentType: types[taskConfig.attributeTypes[name]] };
+    }
+    const decoded = decodeDracoMesh(dracoModule, new Uint8Array(buffer), attributes);
+    const geometry = this._createGeometry({
+      index: { array: decoded.indices },
+      attributes: Object.entries(decoded.attributes).map(([name, { array, itemSize }]) => (
+        { name, array, itemSize, stride: itemSize, vertexColorSpace: taskConfig.vertexColorSpace })),
+    });
+    return Promise.resolve(geometry);
+  }
+}
+
+async function validateClean(bytes, label) {
+  const report = await validator.validateBytes(bytes);
+  const bad = report.issues.messages.filter((m) => m.severity <= 1);
+  assert.equal(report.issues.numErrors, 0, `${label}: ${JSON.stringify(bad.slice(0, 5))}`);
+  assert.equal(report.issues.numWarnings, 0, `${label}: ${JSON.stringify(bad.slice(0, 5))}`);
+  return report;
+}
+
+async function loadThree(bytes) {
+  const loader = new GLTFLoader();
+  loader.setDRACOLoader(new InProcessDRACOLoader());
+  const buffer = bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength);
+  const gltf = await new Promise((resolve, reject) => loader.parse(buffer, '', resolve, reject));
+  let mesh = null;
+  gltf.scene.traverse((o) => { if (o.isMesh) mesh = o; });
+  assert.ok(mesh, 'the scene has a mesh');
+  return mesh;
+}
+
+test('rmorph-written mesh GLBs (plain and Draco) pass the validator and load with colours', async () => {
+  const plain = new Uint8Array(readFileSync(join(assets, 'example_colors.glb')));
+  const draco = new Uint8Array(readFileSync(join(assets, 'example_draco.glb')));
+  await validateClean(plain, 'example_colors.glb');
+  const report = await validateClean(draco, 'example_draco.glb');
+  assert.ok(report.info.extensionsUsed.includes('KHR_draco_mesh_compression'));
+  assert.ok(draco.byteLength < plain.byteLength / 2, `Draco ${draco.byteLength} B vs plain ${plain.byteLength} B`);
+  const a = await loadThree(plain);
+  const b = await loadThree(draco);
+  assert.ok(a.geometry.attributes.color, 'COLOR_0 → color');
+  assert.ok(b.geometry.attributes.color, 'Draco COLOR_0 → color');
+  assert.equal(b.geometry.attributes.position.count, a.geometry.attributes.position.count);
+  assert.equal(b.geometry.index.count, a.geometry.index.count);
+  // Same bounding box within Draco's 14-bit quantization.
+  a.geometry.computeBoundingBox();
+  b.geometry.computeBoundingBox();
+  const size = a.geometry.boundingBox.max.clone().sub(a.geometry.boundingBox.min);
+  const tol = Math.max(size.x, size.y, size.z) / 16383;
+  assert.ok(a.geometry.boundingBox.min.distanceTo(b.geometry.boundingBox.min) <= 2 * tol);
+  assert.ok(a.geometry.boundingBox.max.distanceTo(b.geometry.boundingBox.max) <= 2 * tol);
+});
+
+test('a Draco model GLB keeps its morph targets as plain accessors and loads them in three.js', async () => {
+  const draco = new Uint8Array(readFileSync(join(assets, 'model_draco.glb')));
+  await validateClean(draco, 'model_draco.glb');
+  const mesh = await loadThree(draco);
+  const plain = await loadThree(modelBytes);
+  const morph = mesh.geometry.morphAttributes;
+  assert.equal(morph.position.length, plain.geometry.morphAttributes.position.length);
+  assert.equal(mesh.geometry.attributes.position.count, plain.geometry.attributes.position.count);
+  // Sequential Draco encoding keeps the vertex order: the base positions match within quantization.
+  const p = mesh.geometry.attributes.position.array;
+  const q = plain.geometry.attributes.position.array;
+  plain.geometry.computeBoundingBox();
+  const size = plain.geometry.boundingBox.max.clone().sub(plain.geometry.boundingBox.min);
+  assert.ok(maxAbsDiff(p, q) <= Math.max(size.x, size.y, size.z) / 16383, `max |Δ| ${maxAbsDiff(p, q)}`);
+  // In wasm: refused with a clear message without a Draco decoder, read after the JS-side decode with one.
+  assert.throws(() => rm.loadModel(draco, 'model_draco.glb'), /model_draco\.glb: .*Draco/);
+  const withDraco = await createRmorph(factory, { wasmBinary: readFileSync(join(wasmDir, 'rmorph_node.wasm')) },
+                                       { dracoDecoder: dracoModule });
+  const model = withDraco.loadModel(draco, 'model_draco.glb');
+  const reference = withDraco.loadModel(modelBytes, 'default_model.glb');
+  assert.equal(model.info.shapeComponents, reference.info.shapeComponents);
+  assert.equal(model.info.sigma2Shape, reference.info.sigma2Shape);
+  assert.ok(maxAbsDiff(model.mean().positions, reference.mean().positions) <= Math.max(size.x, size.y, size.z) / 16383);
+  model.delete();
+  reference.delete();
 });

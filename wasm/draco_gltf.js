@@ -1,0 +1,215 @@
+// KHR_draco_mesh_compression on the JS side: turns a Draco-compressed glTF/GLB into the same file with
+// plain accessors, so that the wasm readers (which have no Draco under Emscripten) can read it.
+//
+// Why JS and not Draco compiled with emcc: Debian packages Draco for the host only, so a wasm Draco means
+// building its 37 MB source package in the build (apt-get source with a deb-src line, ~3 minutes on 2
+// cores, TOOLCHAIN.md) and linking ~1 MB more into every page load. The npm `draco3d` decoder is the
+// same library built for the web by its authors; the worker loads it only when a Draco file arrives,
+// and the rest of the page stays as it is.
+//
+// The decoder module is `await draco3d.createDecoderModule()` (node: require('draco3d'); browser: the
+// package's draco_decoder.js + .wasm), passed in by the caller.
+
+const DRACO = 'KHR_draco_mesh_compression';
+const GLB_MAGIC = 0x46546c67;  // "glTF"
+const CHUNK_JSON = 0x4e4f534a;
+const CHUNK_BIN = 0x004e4942;
+
+function fail(name, message) { throw new Error(`${name}: ${message}`); }
+
+const COMPONENT = {
+  5120: { array: Int8Array, draco: 'DT_INT8' },
+  5121: { array: Uint8Array, draco: 'DT_UINT8' },
+  5122: { array: Int16Array, draco: 'DT_INT16' },
+  5123: { array: Uint16Array, draco: 'DT_UINT16' },
+  5125: { array: Uint32Array, draco: 'DT_UINT32' },
+  5126: { array: Float32Array, draco: 'DT_FLOAT32' },
+};
+
+/**
+ * Decodes one Draco payload. `attributes` maps a name to { id, componentType } (glTF component type);
+ * returns { numPoints, indices: Uint32Array, attributes: { name: { array, itemSize } } }.
+ */
+export function decodeDracoMesh(draco, payload, attributes, name = 'mesh') {
+  const decoder = new draco.Decoder();
+  const mesh = new draco.Mesh();
+  try {
+    const status = decoder.DecodeArrayToMesh(payload, payload.byteLength, mesh);
+    if (!status.ok() || mesh.ptr === 0) fail(name, `Draco decoding failed (${status.error_msg()})`);
+    const numPoints = mesh.num_points();
+    const numFaces = mesh.num_faces();
+    const out = { numPoints, indices: null, attributes: {} };
+    const indexBytes = numFaces * 3 * 4;
+    let ptr = draco._malloc(indexBytes);
+    try {
+      decoder.GetTrianglesUInt32Array(mesh, indexBytes, ptr);
+      out.indices = new Uint32Array(draco.HEAPU32.buffer, ptr, numFaces * 3).slice();
+    } finally {
+      draco._free(ptr);
+    }
+    for (const [attr, { id, componentType }] of Object.entries(attributes)) {
+      const type = COMPONENT[componentType];
+      if (type === undefined) fail(name, `attribute ${attr} has an unknown component type ${componentType}`);
+      const att = decoder.GetAttributeByUniqueId(mesh, id);
+      if (att.ptr === 0) fail(name, `the Draco data has no attribute ${id} for ${attr}`);
+      const itemSize = att.num_components();
+      const count = numPoints * itemSize;
+      const bytes = count * type.array.BYTES_PER_ELEMENT;
+      ptr = draco._malloc(bytes);
+      try {
+        decoder.GetAttributeDataArrayForAllPoints(mesh, att, draco[type.draco], bytes, ptr);
+        out.attributes[attr] = { array: new type.array(draco.HEAPU8.buffer, ptr, count).slice(), itemSize };
+      } finally {
+        draco._free(ptr);
+      }
+    }
+    return out;
+  } finally {
+    draco.destroy(mesh);
+    draco.destroy(decoder);
+  }
+}
+
+function parseGlb(bytes, name) {
+  const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+  if (bytes.byteLength < 20) fail(name, 'truncated GLB');
+  const length = view.getUint32(8, true);
+  if (length > bytes.byteLength) fail(name, `truncated GLB: the header says ${length} bytes but there are only ${bytes.byteLength}`);
+  const jsonLength = view.getUint32(12, true);
+  if (view.getUint32(16, true) !== CHUNK_JSON || 20 + jsonLength > length) fail(name, 'malformed GLB JSON chunk');
+  const json = JSON.parse(new TextDecoder().decode(bytes.subarray(20, 20 + jsonLength)));
+  let bin = new Uint8Array(0);
+  const at = 20 + jsonLength;
+  if (at + 8 <= length) {
+    const binLength = view.getUint32(at, true);
+    if (view.getUint32(at + 4, true) === CHUNK_BIN) {
+      if (at + 8 + binLength > length) fail(name, 'truncated GLB: the binary chunk runs past the end');
+      bin = bytes.subarray(at + 8, at + 8 + binLength);
+    }
+  }
+  return { json, bin };
+}
+
+function writeGlb(json, bin) {
+  const text = new TextEncoder().encode(JSON.stringify(json));
+  const jsonLength = (text.length + 3) & ~3;
+  const binLength = (bin.length + 3) & ~3;
+  const total = 12 + 8 + jsonLength + (bin.length > 0 ? 8 + binLength : 0);
+  const out = new Uint8Array(total);
+  const view = new DataView(out.buffer);
+  view.setUint32(0, GLB_MAGIC, true);
+  view.setUint32(4, 2, true);
+  view.setUint32(8, total, true);
+  view.setUint32(12, jsonLength, true);
+  view.setUint32(16, CHUNK_JSON, true);
+  out.fill(0x20, 20, 20 + jsonLength);
+  out.set(text, 20);
+  if (bin.length > 0) {
+    view.setUint32(20 + jsonLength, binLength, true);
+    view.setUint32(24 + jsonLength, CHUNK_BIN, true);
+    out.set(bin, 28 + jsonLength);
+  }
+  return out;
+}
+
+/** Whether a glTF (GLB or JSON bytes) uses KHR_draco_mesh_compression, judged from its JSON. */
+export function usesDraco(bytes) {
+  if (!(bytes instanceof Uint8Array) || bytes.byteLength < 4) return false;
+  const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+  let text;
+  if (view.getUint32(0, true) === GLB_MAGIC) {
+    if (bytes.byteLength < 20) return false;
+    const jsonLength = view.getUint32(12, true);
+    text = new TextDecoder().decode(bytes.subarray(20, Math.min(bytes.byteLength, 20 + jsonLength)));
+  } else {
+    let i = 0;
+    while (i < bytes.length && (bytes[i] === 0x20 || bytes[i] === 0x0a || bytes[i] === 0x0d || bytes[i] === 0x09)) i++;
+    if (bytes[i] !== 0x7b) return false;
+    text = new TextDecoder().decode(bytes.subarray(0, Math.min(bytes.byteLength, 1 << 20)));
+  }
+  return text.includes(DRACO);
+}
+
+/**
+ * A Draco-compressed GLB → the same GLB with plain accessors (the decoded data appended to the binary
+ * chunk, the extension removed). Throws Errors naming `name` for malformed files.
+ */
+export function decompressDracoGlb(draco, bytes, name = 'scan.glb') {
+  const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+  if (bytes.byteLength < 4 || view.getUint32(0, true) !== GLB_MAGIC) {
+    fail(name, 'Draco-compressed glTF JSON is not supported in the browser; convert it to GLB');
+  }
+  let parsed;
+  try {
+    parsed = parseGlb(bytes, name);
+  } catch (error) {
+    if (error instanceof SyntaxError) fail(name, "the GLB's JSON chunk is not valid JSON");
+    throw error;
+  }
+  const { json, bin } = parsed;
+  const views = json.bufferViews ?? [];
+  const accessors = json.accessors ?? [];
+  const chunks = [bin];
+  let length = bin.length;
+  const append = (array) => {
+    const pad = (4 - (length % 4)) % 4;
+    if (pad) { chunks.push(new Uint8Array(pad)); length += pad; }
+    const data = new Uint8Array(array.buffer, array.byteOffset, array.byteLength);
+    chunks.push(data);
+    views.push({ buffer: 0, byteOffset: length, byteLength: data.byteLength });
+    length += data.byteLength;
+    return views.length - 1;
+  };
+  (json.meshes ?? []).forEach((mesh, m) => {
+    (mesh.primitives ?? []).forEach((prim, p) => {
+      const ext = prim.extensions?.[DRACO];
+      if (ext === undefined) return;
+      const where = `${name}: mesh ${m} primitive ${p}`;
+      const bv = views[ext.bufferView];
+      if (bv === undefined || (bv.buffer ?? 0) !== 0) fail(where, 'the Draco bufferView is not in the GLB binary chunk');
+      const offset = bv.byteOffset ?? 0;
+      if (offset + bv.byteLength > bin.length) fail(where, 'the Draco bufferView runs past the binary chunk');
+      const attributes = {};
+      for (const [semantic, id] of Object.entries(ext.attributes ?? {})) {
+        const accessor = accessors[prim.attributes?.[semantic]];
+        if (accessor === undefined) fail(where, `Draco attribute ${semantic} is not an attribute of the primitive`);
+        attributes[semantic] = { id, componentType: accessor.componentType };
+      }
+      const decoded = decodeDracoMesh(draco, bin.subarray(offset, offset + bv.byteLength), attributes, where);
+      for (const [semantic, { array, itemSize }] of Object.entries(decoded.attributes)) {
+        const accessor = accessors[prim.attributes[semantic]];
+        if (accessor.count !== decoded.numPoints) {
+          fail(where, `${semantic} declares ${accessor.count} elements but the Draco data has ${decoded.numPoints}`);
+        }
+        const expected = { SCALAR: 1, VEC2: 2, VEC3: 3, VEC4: 4 }[accessor.type];
+        if (expected !== itemSize) fail(where, `${semantic} is ${accessor.type} but the Draco attribute has ${itemSize} components`);
+        accessor.bufferView = append(array);
+        accessor.byteOffset = 0;
+      }
+      if (prim.indices !== undefined) {
+        const accessor = accessors[prim.indices];
+        if (accessor === undefined) fail(where, 'the index accessor does not exist');
+        if (accessor.count !== decoded.indices.length) {
+          fail(where, `the indices declare ${accessor.count} elements but the Draco data has ${decoded.indices.length}`);
+        }
+        accessor.componentType = 5125;
+        accessor.bufferView = append(decoded.indices);
+        accessor.byteOffset = 0;
+      }
+      delete prim.extensions[DRACO];
+      if (Object.keys(prim.extensions).length === 0) delete prim.extensions;
+    });
+  });
+  json.bufferViews = views;
+  for (const key of ['extensionsUsed', 'extensionsRequired']) {
+    if (Array.isArray(json[key])) {
+      json[key] = json[key].filter((e) => e !== DRACO);
+      if (json[key].length === 0) delete json[key];
+    }
+  }
+  const merged = new Uint8Array(length);
+  let at = 0;
+  for (const c of chunks) { merged.set(c, at); at += c.length; }
+  if (json.buffers?.[0] !== undefined) json.buffers[0].byteLength = length;
+  return writeGlb(json, merged);
+}
