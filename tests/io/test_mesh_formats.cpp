@@ -71,7 +71,9 @@ TEST_CASE("OBJ faces in every index form, negative indices, comments and polygon
       "f 1/1/1 2/2/1 3/3/1\r\n"
       "f -4/-4/-1 -3/-3/-1 -2/-2/-1 -1/-1/-1\n"
       "l 1 2\np 3\n";
-  const auto r = obj(text);
+  MeshReadOptions options;
+  options.validate.reject_duplicate_triangles = false;  // the same triangles in several index forms
+  const auto r = obj(text, options);
   REQUIRE(r.ok());
   CHECK(r->num_vertices() == 4);
   // 4 triangles + the quad as 2.
@@ -95,7 +97,7 @@ TEST_CASE("OBJ concave polygon is ear-clipped, not fanned across its notch", "[i
   // The polygon's area (shoelace): 0.5·|x1y2 − …| = 0.35; a fan from the reflex corner would cover more.
   CHECK(areas.sum() == Approx(0.35).epsilon(1e-6));
   const auto normals = rmorph::mesh::face_normals(*r);
-  for (int t = 0; t < 2; ++t) CHECK(normals(2, t) == Approx(-1.0f));  // the face as written is clockwise
+  for (int t = 0; t < 2; ++t) CHECK(normals(2, t) == Approx(1.0f));  // the face as written is counter-clockwise
 }
 
 TEST_CASE("OBJ vertex colours are read as sRGB and decoded to linear", "[io][obj]") {
@@ -158,11 +160,32 @@ TEST_CASE("OBJ: a missing .mtl or texture leaves the mesh uncoloured; a broken t
   CHECK_THAT(bad.status().message(), StartsWith("scan.obj: texture bad.png: "));
 }
 
+/// `m` with its vertices renumbered in order of first use by the triangles (what STL welding gives).
+Mesh first_use_order(const Mesh& m) {
+  std::vector<int> id(static_cast<std::size_t>(m.num_vertices()), -1);
+  std::vector<int> order;
+  Mesh out;
+  out.triangles.resize(3, m.num_triangles());
+  for (Eigen::Index t = 0; t < m.num_triangles(); ++t) {
+    for (int c = 0; c < 3; ++c) {
+      int& v = id[static_cast<std::size_t>(m.triangles(c, t))];
+      if (v < 0) {
+        v = static_cast<int>(order.size());
+        order.push_back(m.triangles(c, t));
+      }
+      out.triangles(c, t) = v;
+    }
+  }
+  out.positions.resize(3, static_cast<Eigen::Index>(order.size()));
+  for (std::size_t i = 0; i < order.size(); ++i) out.positions.col(static_cast<Eigen::Index>(i)) = m.positions.col(order[i]);
+  return out;
+}
+
 TEST_CASE("STL binary and ascii read the same welded mesh", "[io][stl]") {
-  const Mesh m = octahedron(false);
+  const Mesh m = first_use_order(octahedron(false));
   const auto bin = rmorph::io::read_stl_bytes(rmorph::test::binary_stl(m), "part.stl");
   REQUIRE(bin.ok());
-  require_same_geometry(*bin, m);  // the octahedron's vertices appear in order of first use
+  require_same_geometry(*bin, m);  // welded vertices are numbered in order of first use
   const auto text = rmorph::io::read_stl_bytes(bytes_of(rmorph::test::ascii_stl(m)), "part.stl");
   REQUIRE(text.ok());
   require_same_geometry(*text, m);

@@ -695,7 +695,11 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   if (options.draco) {
     // Sequential encoding keeps the vertex order, which the morph targets (plain accessors, as
     // KHR_draco_mesh_compression requires) index.
-    const Matrix3Xf mean_m = (model.shape.mean.cast<double>() * mpu).cast<float>();
+    std::vector<float> mean_m(static_cast<std::size_t>(3 * n));
+    for (Eigen::Index i = 0; i < 3 * n; ++i) {
+      mean_m[static_cast<std::size_t>(i)] = mpu == 1.0 ? model.shape.mean[i]
+                                                       : static_cast<float>(static_cast<double>(model.shape.mean[i]) * mpu);
+    }
     std::vector<DracoInput> inputs = {{"POSITION", mean_m.data(), true}};
     if (textured) inputs.push_back({"COLOR_0", model.texture.mean.data(), false});
     RMORPH_RETURN_IF_ERROR(add_draco_primitive(w, &prim, n, inputs, indices, options, /*sequential=*/true));
