@@ -263,6 +263,35 @@ TEST_CASE("glTF mesh: node transforms, several primitives, COLOR_0 and the base 
   for (int t = 0; t < 4; ++t) CHECK(normals(2, t) == Approx(1.0f));  // mirrored child flipped back
 }
 
+TEST_CASE("glTF mesh: the base colour texture is sampled at TEXCOORD_0 and times the factor", "[io][gltf]") {
+  const auto png = rmorph::io::read_file(rmorph::test::data_path("tex_2x2.png"));
+  REQUIRE(png.ok());
+  rmorph::test::Bytes bin;
+  for (float v : {0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.f, 0.f}) bin.put(v);   // 0..35 positions
+  for (float v : {0.25f, 0.25f, 0.75f, 0.25f, 0.25f, 0.75f}) bin.put(v);      // 36..59 uv (v = 0 at the top)
+  const std::string json =
+      R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+      R"("materials":[{"pbrMetallicRoughness":{"baseColorFactor":[1,1,0.5,1],"baseColorTexture":{"index":0}}}],)"
+      R"("textures":[{"source":0}],"images":[{"uri":"data:image/png;base64,)" + rmorph::test::base64(*png) + R"("}],)"
+      R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+      R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
+      R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":24}],)"
+      R"("buffers":[{"byteLength":60,"uri":"data:application/octet-stream;base64,)" + rmorph::test::base64(bin.data) + R"("}]})";
+  const auto r = rmorph::io::read_gltf_mesh_bytes(bytes_of(json), "tex.gltf");
+  REQUIRE(r.ok());
+  REQUIRE(r->has_colors());
+  CHECK((r->colors.col(0) - Eigen::Vector3f(1, 0, 0)).norm() < 1e-6f);    // top left: red
+  CHECK((r->colors.col(1) - Eigen::Vector3f(0, 1, 0)).norm() < 1e-6f);    // top right: green
+  CHECK((r->colors.col(2) - Eigen::Vector3f(0, 0, 0.5f)).norm() < 1e-6f); // bottom left: blue × 0.5
+  // A corrupt image used as the base colour texture is an error naming it.
+  std::string broken = json;
+  broken.replace(broken.find("data:image/png;base64,") + 22, 8, "AAAAAAAA");
+  const auto bad = rmorph::io::read_gltf_mesh_bytes(bytes_of(broken), "tex.gltf");
+  REQUIRE_FALSE(bad.ok());
+  CHECK_THAT(bad.status().message(), StartsWith("tex.gltf: mesh 0 primitive 0: image 0: "));
+}
+
 TEST_CASE("Draco GLB: round trip within quantization, all vertices kept, colours too", "[io][gltf][draco]") {
   const Mesh m = rmorph::test::grid(20, true);
   rmorph::io::GlbWriteOptions options;

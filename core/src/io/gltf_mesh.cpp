@@ -27,17 +27,46 @@ constexpr int kModeStrip = 5;
 constexpr int kModeFan = 6;
 
 /// Decoded images by glTF image index; a failure is kept and reported only if a material uses the image.
+/// Only images that some material uses as its base colour texture are decoded, and at most
+/// 2·kMaxTexturePixels pixels in all (a small file of compressed images must not claim gigabytes).
 struct ImageStore {
+  std::vector<bool> wanted;  ///< by image index
+  std::int64_t pixels_left = 2 * image_detail::kMaxTexturePixels;
   std::map<int, image_detail::Rgba8Image> images;
   std::map<int, std::string> errors;
 };
 
+/// The images used as base colour textures, from the JSON (before tinygltf decodes anything).
+std::vector<bool> base_color_images(const json& doc) {
+  const json& images = array_or_empty(doc, "images");
+  const json& textures = array_or_empty(doc, "textures");
+  std::vector<bool> wanted(images.size(), false);
+  for (const json& mat : array_or_empty(doc, "materials")) {
+    const json* pbr = member(mat, "pbrMetallicRoughness");
+    const json* tex = pbr != nullptr ? member(*pbr, "baseColorTexture") : nullptr;
+    const auto t = tex != nullptr ? as_int(member(*tex, "index")) : std::nullopt;
+    if (!t || *t < 0 || static_cast<std::uint64_t>(*t) >= textures.size()) continue;
+    const auto src = as_int(member(textures[static_cast<std::size_t>(*t)], "source"));
+    if (src && *src >= 0 && static_cast<std::uint64_t>(*src) < wanted.size()) wanted[static_cast<std::size_t>(*src)] = true;
+  }
+  return wanted;
+}
+
 bool decode_into_store(tinygltf::Image*, const int index, std::string*, std::string*, int, int,
                        const unsigned char* bytes, int size, void* user) {
   auto* store = static_cast<ImageStore*>(user);
+  if (index < 0 || static_cast<std::size_t>(index) >= store->wanted.size() || !store->wanted[static_cast<std::size_t>(index)]) {
+    return true;  // not a base colour texture: left undecoded
+  }
+  if (store->pixels_left <= 0) {
+    store->errors[index] = "image " + num(index) + ": the textures together exceed " +
+                           num(std::int64_t{2 * image_detail::kMaxTexturePixels}) + " pixels";
+    return true;
+  }
   auto image = image_detail::decode_image(
       std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(std::max(size, 0))), "image " + num(index));
   if (image.ok()) {
+    store->pixels_left -= static_cast<std::int64_t>(image->width) * image->height;
     store->images[index] = std::move(image).value();
   } else {
     store->errors[index] = image.status().message();
@@ -332,6 +361,7 @@ StatusOr<mesh::Mesh> read_gltf_mesh_bytes(std::span<const std::uint8_t> bytes, c
     }
     RMORPH_RETURN_IF_ERROR(precheck_structure(doc, src));
     ImageStore store;
+    store.wanted = base_color_images(doc);
     RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(src, &decode_into_store, &store));
     return extract_mesh(gm, store, options);
   }();
