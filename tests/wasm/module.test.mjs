@@ -155,6 +155,7 @@ const dracoModule = await draco3d.createDecoderModule({});
 
 /** three's DRACOLoader with its worker replaced by an in-process draco3d decode (node has no Worker). */
 class InProcessDRACOLoader extends DRACOLoader {
+  preload() { return this; }  // the decoder files are not fetched: draco3d is already loaded
   decodeGeometry(buffer, taskConfig) {
     const attributes = {};
     const types = { Float32Array: 5126, Uint8Array: 5121, Uint16Array: 5123, Uint32Array: 5125, Int8Array: 5120, Int16Array: 5122 };
