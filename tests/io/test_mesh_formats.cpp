@@ -100,6 +100,21 @@ TEST_CASE("OBJ concave polygon is ear-clipped, not fanned across its notch", "[i
   for (int t = 0; t < 2; ++t) CHECK(normals(2, t) == Approx(1.0f));  // the face as written is counter-clockwise
 }
 
+TEST_CASE("OBJ: a polygon of 20,000 corners is fanned (large polygons are not ear-clipped)", "[io][obj]") {
+  constexpr int kCorners = 20000;
+  std::string text;
+  std::string face = "f";
+  for (int i = 0; i < kCorners; ++i) {
+    const double a = 2.0 * 3.14159265358979 * i / kCorners;
+    text += "v " + std::to_string(std::cos(a)) + " " + std::to_string(std::sin(a)) + " 0\n";
+    face += " " + std::to_string(i + 1);
+  }
+  const auto r = obj(text + face + "\n");
+  REQUIRE(r.ok());
+  CHECK(r->num_triangles() == kCorners - 2);
+  CHECK(rmorph::mesh::triangle_areas(*r).sum() == Approx(3.14159265358979).epsilon(1e-4));
+}
+
 TEST_CASE("OBJ vertex colours are read as sRGB and decoded to linear", "[io][obj]") {
   const auto r = obj("v 0 0 0 1 0 0.5\nv 1 0 0 0 1 0\nv 0 1 0 0.2 0.2 0.2\nf 1 2 3\n");
   REQUIRE(r.ok());

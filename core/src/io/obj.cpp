@@ -197,6 +197,7 @@ Status parse_obj(std::string_view text, const MeshReadOptions& options, Parsed* 
   std::string_view line;
   std::vector<std::string_view> w;
   std::vector<Corner> face;
+  std::vector<std::int32_t> sorted;
   std::vector<Vector3d> pts;
   std::vector<std::array<std::size_t, 3>> tris;
   std::map<std::string, std::int32_t> material_index;
@@ -299,13 +300,11 @@ Status parse_obj(std::string_view text, const MeshReadOptions& options, Parsed* 
         return invalid_data(where + "face has " + std::to_string(face.size()) +
                             " distinct vertices; a face needs at least 3 (not triangulable)");
       }
-      for (std::size_t a = 0; a < face.size(); ++a) {
-        for (std::size_t b = a + 1; b < face.size(); ++b) {
-          if (face[a].v == face[b].v) {
-            return invalid_data(where + "face visits vertex " + std::to_string(face[a].v + 1) +
-                                " twice (not triangulable)");
-          }
-        }
+      sorted.resize(face.size());
+      for (std::size_t a = 0; a < face.size(); ++a) sorted[a] = face[a].v;
+      std::sort(sorted.begin(), sorted.end());  // O(k log k): a face may have any number of corners
+      if (const auto rep = std::adjacent_find(sorted.begin(), sorted.end()); rep != sorted.end()) {
+        return invalid_data(where + "face visits vertex " + std::to_string(*rep + 1) + " twice (not triangulable)");
       }
       pts.clear();
       for (const Corner& c : face) {
