@@ -33,9 +33,11 @@ function binaryStl(triangles) {
 }
 
 test('readScan reads OBJ, STL (ascii, binary, welded) and PLY from bytes', () => {
-  const obj = rm.readScan(text('v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 1 1 0 0 0 1\nv 0 1 0 1 1 1\nf 1/1/1 2/2/1 3/3/1 -1/4/1\n'),
+  const obj = rm.readScan(text('v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 1 1 0 0 0 1\nv 0 1 0 1 1 1\n' +
+                               'vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/3/1 -1/4/1\n'),
                           'quad.obj');
-  assert.deepEqual([...obj.triangles], [0, 1, 2, 0, 2, 3]);
+  assert.equal(obj.triangles.length, 6, 'the quad as two triangles (ear clipping picks the diagonal)');
+  assert.deepEqual([...new Set(obj.triangles)].sort(), [0, 1, 2, 3]);
   assert.equal(obj.positions.length, 12);
   assert.deepEqual([...obj.colors.slice(0, 3)], [1, 0, 0]);
 

@@ -162,7 +162,11 @@ StatusOr<mesh::Mesh> read_ascii(std::string_view text, const std::string& name, 
     *word = text.substr(start, pos - start);
     return true;
   };
-  const auto where = [&]() { return name + ": line " + std::to_string(line) + ": "; };
+  // At the end of a file that ends with a newline, the last line is the one before the counter's.
+  const auto where = [&]() {
+    const bool past_last = pos >= text.size() && !text.empty() && text.back() == '\n' && line > 1;
+    return name + ": line " + std::to_string(past_last ? line - 1 : line) + ": ";
+  };
   std::string_view w;
   if (!next_word(&w) || w != "solid") return invalid_data(name + ": not an STL file (no 'solid' and not binary)");
   // The solid's name: the rest of the first line.
