@@ -43,9 +43,11 @@ std::vector<Seed> seeds() {
   s.push_back({"f.stl", rmorph::test::binary_stl(plain)});
   s.push_back({"f.stl", bytes_of(rmorph::test::ascii_stl(plain))});
   s.push_back({"f.glb", *rmorph::io::mesh_to_glb(small)});
+#ifndef __EMSCRIPTEN__  // Draco is native only
   rmorph::io::GlbWriteOptions draco;
   draco.draco = true;
   s.push_back({"f.glb", *rmorph::io::mesh_to_glb(small, 1.0, draco)});
+#endif
   s.push_back({"f.gltf", bytes_of(rmorph::test::triangle_gltf())});
   return s;
 }

@@ -307,6 +307,7 @@ TEST_CASE("glTF mesh: the base colour texture is sampled at TEXCOORD_0 and times
   CHECK_THAT(bad.status().message(), StartsWith("tex.gltf: mesh 0 primitive 0: image 0: "));
 }
 
+#ifndef __EMSCRIPTEN__  // Draco is native only (the page decodes it in JS, tests/wasm/)
 TEST_CASE("Draco GLB: round trip within quantization, all vertices kept, colours too", "[io][gltf][draco]") {
   const Mesh m = rmorph::test::grid(20, true);
   rmorph::io::GlbWriteOptions options;
@@ -344,6 +345,16 @@ TEST_CASE("Draco GLB: round trip within quantization, all vertices kept, colours
           Approx(rmorph::mesh::triangle_areas(m).sum()).epsilon(1e-3));
   }
 }
+
+#else
+TEST_CASE("Draco GLB writing is refused under Emscripten", "[io][gltf][draco]") {
+  rmorph::io::GlbWriteOptions options;
+  options.draco = true;
+  const auto glb = rmorph::io::mesh_to_glb(rmorph::test::grid(3, false), 1.0, options);
+  REQUIRE_FALSE(glb.ok());
+  CHECK(glb.status().code() == rmorph::StatusCode::kUnsupported);
+}
+#endif
 
 TEST_CASE("detect_mesh_format: magic bytes first, extension second", "[io][mesh_io]") {
   using rmorph::io::detect_mesh_format;

@@ -232,6 +232,7 @@ int position_accessor(const json& doc) {
   return doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"].get<int>();
 }
 
+#ifndef __EMSCRIPTEN__  // Draco is native only
 TEST_CASE("a Draco model: base mesh within quantization, vertex order and targets exact", "[model_file][draco]") {
   const model::MorphableModel m = make_model(9, 5, 3, true, "m", 21);
   io::GlbWriteOptions options;
@@ -262,6 +263,8 @@ TEST_CASE("a Draco model: base mesh within quantization, vertex order and target
   CHECK((r->texture.mean - m.texture.mean).cwiseAbs().maxCoeff() <= 1.0 / 1023.0 * 0.5 * 1.01 + 1e-6);
   CHECK(glb->size() < to_glb(m).size());
 }
+
+#endif
 
 }  // namespace
 
