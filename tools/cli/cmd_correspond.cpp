@@ -14,6 +14,7 @@
 #include "rmorph/fit/correspond.hpp"
 #include "rmorph/io/file.hpp"
 #include "rmorph/io/model_file.hpp"
+#include "rmorph/io/mesh_io.hpp"
 #include "rmorph/io/ply.hpp"
 #include "terminal_progress.hpp"
 
@@ -81,7 +82,7 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
     if (!m.ok()) return fail(m.status());
     mm = std::move(*m);
   } else {
-    auto ref = io::read_ply(args.reference);
+    auto ref = io::read_mesh(args.reference);
     if (!ref.ok()) return fail(ref.status());
     if (ref->has_mask() && ref->num_valid() != ref->num_vertices()) {
       return fail(invalid_data(args.reference + ": a reference must have every vertex valid"));
@@ -94,7 +95,7 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
                                   "closest-mean or reference-flow");
     }
   }
-  auto scan = io::read_ply(args.scan);
+  auto scan = io::read_mesh(args.scan);
   if (!scan.ok()) return fail(scan.status());
   CancelToken cancel;
   cancel_on_interrupt(&cancel);
@@ -140,8 +141,8 @@ void add_correspond(CLI::App& app, Commands& commands) {
   auto args = std::make_shared<CorrespondArgs>();
   CLI::App* sub = app.add_subcommand("correspond", "Register a scan into the model's topology (PLY with valid)");
   sub->add_option("--model", args->model, "model (.glb)");
-  sub->add_option("--reference", args->reference, "a reference mesh (.ply) instead of a model");
-  sub->add_option("SCAN", args->scan, "scan (.ply)")->required();
+  sub->add_option("--reference", args->reference, "a reference mesh (any readable format) instead of a model");
+  sub->add_option("SCAN", args->scan, "scan (.ply, .obj, .stl, .gltf, .glb)")->required();
   sub->add_option("--out", args->out, "registered example (.ply, model topology, valid = found)")->required();
   sub->add_option("--method", args->method,
                   "fit+flow, fit-only (default with a model), zero-flow, closest-mean, reference-flow (default with --reference)");

@@ -18,6 +18,7 @@
 #include "rmorph/fit/fit.hpp"
 #include "rmorph/io/file.hpp"
 #include "rmorph/io/model_file.hpp"
+#include "rmorph/io/mesh_io.hpp"
 #include "rmorph/io/ply.hpp"
 #include "rmorph/model/morphable_model.hpp"
 #include "terminal_progress.hpp"
@@ -84,7 +85,7 @@ int run_fit(const FitArgs& args) {
   const auto t0 = Clock::now();
   auto model = io::read_model(args.model);
   if (!model.ok()) return fail(model.status());
-  auto scan = io::read_ply(args.scan);
+  auto scan = io::read_mesh(args.scan);
   if (!scan.ok()) return fail(scan.status());
   const auto t1 = Clock::now();
 
@@ -171,7 +172,7 @@ void add_fit(CLI::App& app, Commands& commands) {
   auto args = std::make_shared<FitArgs>();
   CLI::App* sub = app.add_subcommand("fit", "Fit a model to a scan; write its reconstruction or completion");
   sub->add_option("--model", args->model, "model (.glb)")->required();
-  sub->add_option("SCAN", args->scan, "scan (.ply)")->required();
+  sub->add_option("SCAN", args->scan, "scan (.ply, .obj, .stl, .gltf, .glb)")->required();
   sub->add_option("--out", args->out, "output mesh (.glb, in the scan's frame)")->required();
   sub->add_option("--sigma2", args->sigma2, "shape sigma2 of the reconstruction: auto (the model's) or a number")
       ->check(check_sigma2)->capture_default_str();

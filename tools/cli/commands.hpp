@@ -30,5 +30,6 @@ void add_synth(CLI::App& app, Commands& commands);          ///< rmorph synth --
 void add_build(CLI::App& app, Commands& commands);          ///< rmorph build EXAMPLE.ply... --out MODEL.glb
 void add_fit(CLI::App& app, Commands& commands);            ///< rmorph fit --model MODEL.glb SCAN --out FIT.glb
 void add_correspond(CLI::App& app, Commands& commands);     ///< rmorph correspond --model MODEL.glb SCAN --out WARPED.ply
+void add_convert(CLI::App& app, Commands& commands);        ///< rmorph convert IN OUT [--draco]
 
 }  // namespace rmorph::cli

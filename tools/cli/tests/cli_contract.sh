@@ -43,6 +43,20 @@ printf "${ply_header}0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n" >"$work/nan.ply"
 expect 1 1 "nan.ply: vertex 1 has a NaN coordinate" -- "$rmorph" info "$work/nan.ply"
 printf "${ply_header}0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n" >"$work/index.ply"
 expect 1 1 "index.ply: .*9" -- "$rmorph" info "$work/index.ply"
+# Other mesh formats: a good OBJ and STL are described; a bad OBJ and a truncated STL are named.
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' >"$work/tri.obj"
+expect 0 - "OBJ mesh" -- "$rmorph" info "$work/tri.obj"
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n' >"$work/bad.obj"
+expect 1 1 "bad.obj: line 4: face refers to vertex 4 but there are 3" -- "$rmorph" info "$work/bad.obj"
+printf 'solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n' >"$work/tri.stl"
+expect 0 - "STL mesh" -- "$rmorph" info "$work/tri.stl"
+head -c 60 "$work/tri.stl" >"$work/cut.stl"
+expect 1 1 "cut.stl: line" -- "$rmorph" info "$work/cut.stl"
+# A GLB rmorph writes for a mesh is described as a glTF mesh; convert round-trips formats.
+expect 0 - "wrote" -- "$rmorph" convert "$work/tri.obj" "$work/tri.glb"
+expect 0 - "glTF mesh" -- "$rmorph" info "$work/tri.glb"
+expect 1 1 "tri.xyz: cannot write" -- "$rmorph" convert "$work/tri.obj" "$work/tri.xyz"
+[ ! -e "$work/tri.xyz" ] || fail "a failed convert left an output file"
 # A PLY renamed .glb is still read as what it is; a GLB that is a mesh, not a model, is refused.
 printf 'glTF garbage that is not a model at all.......' >"$work/garbage.glb"
 expect 1 1 "garbage.glb" -- "$rmorph" info "$work/garbage.glb"
@@ -80,7 +94,7 @@ expect 0 - "wrote" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_000
   --report "$work/fit.json" --iterations 10
 grep -q '"alpha"' "$work/fit.json" || fail "fit --report lacks the coefficients"
 expect 0 - "wrote" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_0001.ply" --out "$work/done.glb" --complete
-[ -s "$work/fit.glb" ] || fail "fit wrote no GLB"
+expect 0 - "vertices" -- "$rmorph" info "$work/fit.glb"
 expect 2 - "Usage" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_0001.ply" --out "$work/x.glb" --sigma2 -1
 expect 1 1 "nan.ply: vertex 1 has a NaN coordinate" -- "$rmorph" fit --model "$work/built.glb" "$work/nan.ply" --out "$work/x.glb"
 [ ! -e "$work/x.glb" ] || fail "a failed fit left an output file"
