@@ -17,6 +17,10 @@ add_library(rmorph::core ALIAS rmorph_core)
 target_include_directories(rmorph_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
 target_link_libraries(rmorph_core PUBLIC rmorph::eigen PRIVATE rmorph_options)
 target_compile_features(rmorph_core PUBLIC cxx_std_20)
+if(NOT EMSCRIPTEN)
+  find_package(Threads REQUIRED)  # model: EM and s̄ + Cα on std::thread natively
+  target_link_libraries(rmorph_core PUBLIC Threads::Threads)
+endif()
 
 add_library(rmorph_io STATIC
   src/io/file.cpp

@@ -11,6 +11,8 @@
 
 #include "rmorph/model/morphable_model.hpp"
 #include "rmorph/model/ppca.hpp"
+#include "rmorph/synth/face_class.hpp"
+#include "rmorph/synth/scan.hpp"
 #include "rmorph/synth/simple_face.hpp"
 #include "model/ppca_data.hpp"
 
@@ -44,7 +46,6 @@ TEST_CASE("EM without missing data converges to the PCA subspace and variances",
   EmOptions o;
   o.components = 3;
   o.tolerance = 1e-14;
-  o.parameter_tolerance = 1e-12;
   o.max_iterations = 3000;
   auto em = fit_ppca(data, o);
   REQUIRE(em.ok());
@@ -205,54 +206,88 @@ TEST_CASE("uses: caricature, anti-face, morph, polymorph, sampling", "[model][eq
   CHECK(s1.positions != s3.positions);
 }
 
-TEST_CASE("regularized model (σ² by CV) completes held-out partial faces better than the plain one, with lower df",
-          "[model][em][eq8]") {
-  // Built on core/synth/simple_face.hpp faces with 2 mm normal noise and holes cut per example (random
-  // vertical bands of 20 % of the columns), standing in for `rmorph synth` scans.
-  synth::SimpleFaceOptions fo{20, 20, 0.002, 0.0};
-  synth::Rng rng(77);
-  std::vector<mesh::Mesh> faces;
-  for (std::uint64_t s = 0; s < 24; ++s) {
-    mesh::Mesh f = synth::random_simple_face(500 + s, fo);
-    f.valid = MaskX::Ones(f.num_vertices());
-    const auto c0 = static_cast<Eigen::Index>(rng.uniform() * 16);
-    for (Eigen::Index v = 0; v < f.num_vertices(); ++v)
-      if (v % 20 >= c0 && v % 20 < c0 + 4) f.valid[v] = 0;
-    faces.push_back(f);
-  }
-  auto data = example_data(faces, false);
+namespace {
+
+/// A face-class example with real holes: the true face of a simulated scan (synth::make_scan), in
+/// reference topology, with Gaussian noise of `noise_m` per coordinate; a reference vertex is observed
+/// when a scan vertex samples a reference triangle it is a corner of, so the scan's holes (eyes, nostrils,
+/// under the chin, cut boundaries, dropouts) become missing vertices.
+struct SynthExample {
+  mesh::Mesh truth;    // complete, noise-free
+  mesh::Mesh partial;  // noisy, with valid = observed
+};
+
+SynthExample synth_example(const synth::FaceClass& fc, std::uint64_t seed, double noise_m, double missing) {
+  synth::ScanOptions so;
+  so.min_vertices = 1500;
+  so.max_vertices = 2000;
+  so.missing = missing;
+  auto scan = synth::make_scan(fc, so, seed);
+  REQUIRE(scan.ok());
+  SynthExample e;
+  e.truth = scan->face;
+  e.partial = scan->face;
+  e.partial.valid = MaskX::Zero(fc.num_vertices());
+  for (std::int32_t t : scan->ref_triangle)
+    for (int c = 0; c < 3; ++c) e.partial.valid[fc.reference.triangles(c, t)] = 1;
+  synth::Rng rng(seed ^ 0x5eedULL);
+  for (Eigen::Index i = 0; i < e.partial.positions.size(); ++i)
+    e.partial.positions.data()[i] += static_cast<float>(noise_m * rng.gaussian());
+  return e;
+}
+
+}  // namespace
+
+TEST_CASE("on synth face-class data with holes the CV-regularized model completes held-out faces better, "
+          "with lower df", "[model][em][eq8][synth]") {
+  // The paper's "less complex but as powerful": 30 noisy training faces (12 true modes, k = m − 1 = 29
+  // components) with scan holes; 8 held-out, very partial faces are completed from their observed vertices
+  // and compared with the noise-free truth on the missing ones.
+  auto fc = synth::procedural_face_class({24, 24});
+  REQUIRE(fc.ok());
+  const double noise = 2e-3;  // 2 mm per coordinate
+  std::vector<mesh::Mesh> train;
+  for (std::uint64_t s = 0; s < 30; ++s) train.push_back(synth_example(*fc, 100 + s, noise, 0.25).partial);
+  auto data = example_data(train, false);
   REQUIRE(data.ok());
-  EmOptions o;
-  o.max_iterations = 60;
-  auto em = fit_ppca(*data, o);
+  CAPTURE(data->missing_fraction());
+  CHECK(data->missing_fraction() > 0.05);
+  CHECK(data->missing_fraction() < 0.6);
+  auto em = fit_ppca(*data);
   REQUIRE(em.ok());
   check_non_decreasing(em->log_likelihood);
-  CrossValidationOptions cv;
-  cv.em = o;
-  cv.em.max_iterations = 30;
-  auto s2 = estimate_sigma2_cv(*data, cv);
+  CAPTURE(em->iterations, em->converged);
+  auto s2 = estimate_sigma2_cv(*data);  // 10-fold
   REQUIRE(s2.ok());
-  CAPTURE(*s2);
+  CAPTURE(*s2, noise * noise);
   CHECK(*s2 > 0.0);
   MorphableModel mm;
   mm.shape = em->model;
-  mm.triangles = faces[0].triangles;
+  mm.triangles = fc->reference.triangles;
   double err_reg = 0.0, err_plain = 0.0;
-  for (std::uint64_t s = 0; s < 6; ++s) {
-    mesh::Mesh truth = synth::random_simple_face(900 + s, fo);
-    mesh::Mesh partial = truth;
-    partial.valid = synth::demo_hole_mask(truth);
-    auto r = Reconstructor::create(mm, partial);
+  Eigen::Index hidden = 0;
+  for (std::uint64_t s = 0; s < 8; ++s) {
+    // A scan with 60 % of its vertices in holes and cuts, of which every 10th vertex is kept: a very
+    // partial example (as from sparse feature points), where eq. 8's fit at σ² = 0 overfits the noise.
+    SynthExample e = synth_example(*fc, 900 + s, noise, 0.6);
+    for (Eigen::Index v = 0; v < e.partial.num_vertices(); ++v)
+      if (v % 10 != 0) e.partial.valid[v] = 0;
+    auto r = Reconstructor::create(mm, e.partial);
     REQUIRE(r.ok());
     const mesh::Mesh reg = r->at(*s2, 0.0), plain = r->at(0.0, 0.0);
-    for (Eigen::Index v = 0; v < truth.num_vertices(); ++v) {
-      if (partial.valid[v] != 0) continue;
-      err_reg += (reg.positions.col(v) - truth.positions.col(v)).squaredNorm();
-      err_plain += (plain.positions.col(v) - truth.positions.col(v)).squaredNorm();
+    for (Eigen::Index v = 0; v < e.truth.num_vertices(); ++v) {
+      if (e.partial.valid[v] != 0) continue;
+      ++hidden;
+      err_reg += (reg.positions.col(v) - e.truth.positions.col(v)).squaredNorm();
+      err_plain += (plain.positions.col(v) - e.truth.positions.col(v)).squaredNorm();
     }
   }
+  REQUIRE(hidden > 0);
+  const double rms_reg = std::sqrt(err_reg / static_cast<double>(hidden));
+  const double rms_plain = std::sqrt(err_plain / static_cast<double>(hidden));
   const double df_reg = degrees_of_freedom(mm.shape, *s2), df_plain = degrees_of_freedom(mm.shape, 0.0);
-  CAPTURE(err_reg, err_plain, df_reg, df_plain);
-  CHECK(err_reg < err_plain);
+  CAPTURE(rms_reg, rms_plain, df_reg, df_plain);
+  CHECK(rms_reg < rms_plain);
   CHECK(df_reg < df_plain);
+  CHECK(df_plain == Approx(29.0).epsilon(1e-9));
 }

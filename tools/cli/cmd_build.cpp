@@ -6,6 +6,7 @@
 // given value.
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <nlohmann/json.hpp>
@@ -52,13 +53,69 @@ struct Attribute {
   int iterations = 0;
   bool converged = true;
   std::string method;
+  std::function<Status(const model::ExampleData&, Attribute*)> build;  // how the model was learnt
 };
+
+/// Held-out completion, for the report: a model learnt (as the written one) from all but the last ⌈m/10⌉
+/// examples completes each of those from its observed vertices minus a hidden run of 20 % of them (a
+/// contiguous stretch of the vertex order, a hole-like band on most registered meshes), at the attribute's
+/// σ² and at σ² = 0; the errors are RMS distances on the hidden vertices (model unit), where the truth is
+/// known. df is the written model's at both σ². hidden_vertices = 0 (and no entry in the report) with fewer
+/// than 3 examples.
+struct Completion {
+  double rms_regularized = 0.0;
+  double rms_plain = 0.0;
+  Eigen::Index hidden_vertices = 0;
+};
+
+StatusOr<Completion> completion(const model::ExampleData& data, const Attribute& a) {
+  const Eigen::Index m = data.count();
+  const Eigen::Index t = std::max<Eigen::Index>(1, (m + 9) / 10);
+  if (m - t < 2) return Completion{};  // too few examples: the report leaves the check out
+  std::vector<Eigen::Index> train, test;
+  for (Eigen::Index j = 0; j < m; ++j) (j < m - t ? train : test).push_back(j);
+  Attribute held;
+  RMORPH_RETURN_IF_ERROR(a.build(data.subset(train), &held));
+  const model::LinearModel& lm = held.model;
+  Completion c;
+  double e_reg = 0.0, e_plain = 0.0;
+  for (std::size_t i = 0; i < test.size(); ++i) {
+    const Eigen::Index j = test[i];
+    std::vector<Eigen::Index> seen;
+    for (Eigen::Index v = 0; v < data.num_vertices(); ++v)
+      if (data.is_observed(v, j)) seen.push_back(v);
+    const auto count = static_cast<Eigen::Index>(seen.size());
+    const Eigen::Index len = count / 5;
+    if (len == 0 || count - len < 1) continue;
+    const auto start = static_cast<Eigen::Index>(std::fmod(0.618034 * static_cast<double>(i + 1), 1.0) * count);
+    MaskX mask = data.coordinate_mask(j);
+    std::vector<Eigen::Index> hidden;
+    for (Eigen::Index h = 0; h < len; ++h) {
+      const Eigen::Index v = seen[static_cast<std::size_t>((start + h) % count)];
+      mask.segment<3>(3 * v).setZero();
+      hidden.push_back(v);
+    }
+    const VectorXf x = data.values.col(j);
+    RMORPH_ASSIGN_OR_RETURN(model::PartialInference p, model::PartialInference::create(lm, mask, x));
+    const VectorXf reg = model::synthesize(lm, p.coefficients(a.model.sigma2));
+    const VectorXf plain = model::synthesize(lm, p.coefficients(0.0));
+    for (Eigen::Index v : hidden) {
+      e_reg += (reg.segment<3>(3 * v) - x.segment<3>(3 * v)).squaredNorm();
+      e_plain += (plain.segment<3>(3 * v) - x.segment<3>(3 * v)).squaredNorm();
+    }
+    c.hidden_vertices += len;
+  }
+  if (c.hidden_vertices == 0) return c;
+  c.rms_regularized = std::sqrt(e_reg / static_cast<double>(c.hidden_vertices));
+  c.rms_plain = std::sqrt(e_plain / static_cast<double>(c.hidden_vertices));
+  return c;
+}
 
 StatusOr<Attribute> learn(const model::ExampleData& data, const BuildArgs& args, const std::string& sigma2,
                           const char* name, ProgressSink* bar, const CancelToken* cancel) {
   model::EmOptions em;
   em.components = args.components;
-  auto build = [&](const model::ExampleData& d, Attribute* a) -> Status {
+  auto build = [em, bar, cancel](const model::ExampleData& d, Attribute* a) -> Status {  // kept by the report
     const int m = static_cast<int>(d.count());
     if (d.missing_fraction() == 0.0 && (em.components < 0 || em.components == m - 1)) {
       RMORPH_ASSIGN_OR_RETURN(a->model, model::build_pca(d.values));
@@ -73,6 +130,7 @@ StatusOr<Attribute> learn(const model::ExampleData& data, const BuildArgs& args,
   };
   Attribute a;
   a.method = sigma2;
+  a.build = build;
   if (sigma2 == "heldout") {
     // The last ⌈m/10⌉ examples are held out; the model written is built from the others.
     const Eigen::Index m = data.count();
@@ -96,7 +154,7 @@ StatusOr<Attribute> learn(const model::ExampleData& data, const BuildArgs& args,
   return a;
 }
 
-nlohmann::json describe(const Attribute& a) {
+nlohmann::json describe(const Attribute& a, const std::optional<Completion>& completion_result) {
   nlohmann::json j;
   j["sigma2"] = a.model.sigma2;
   j["sigma2_method"] = a.method;
@@ -107,6 +165,16 @@ nlohmann::json describe(const Attribute& a) {
   std::vector<double> var(static_cast<std::size_t>(a.model.w.size()));
   for (Eigen::Index i = 0; i < a.model.w.size(); ++i) var[static_cast<std::size_t>(i)] = a.model.w[i] * a.model.w[i];
   j["variances"] = var;
+  if (completion_result && completion_result->hidden_vertices > 0) {
+    nlohmann::json c;
+    c["method"] = "last tenth held out, 20 % of each one's observed vertices hidden as one run in vertex order";
+    c["hidden_vertices"] = completion_result->hidden_vertices;
+    c["regularized"] = {{"sigma2", a.model.sigma2}, {"df", model::degrees_of_freedom(a.model, a.model.sigma2)},
+                        {"rms_error", completion_result->rms_regularized}};
+    c["plain"] = {{"sigma2", 0.0}, {"df", model::degrees_of_freedom(a.model, 0.0)},
+                  {"rms_error", completion_result->rms_plain}};
+    j["completion"] = c;
+  }
   j["em_iterations"] = a.iterations;
   j["em_converged"] = a.converged;
   j["log_likelihood"] = a.log_likelihood;
@@ -150,6 +218,12 @@ int run_build(const BuildArgs& args, const CLI::App& command) {
   auto shape = learn(*shape_data, args, args.sigma2, "shape", &bar, &cancel);
   if (!shape.ok()) return fail(shape.status().with_context("shape"));
   mm.shape = shape->model;
+  std::optional<Completion> shape_completion, texture_completion;
+  if (!args.report.empty()) {
+    auto c = completion(*shape_data, *shape);
+    if (!c.ok()) return fail(c.status().with_context("shape completion check"));
+    shape_completion = *c;
+  }
   std::optional<Attribute> texture;
   if (textured) {
     auto texture_data = model::example_data(meshes, true);
@@ -157,6 +231,11 @@ int run_build(const BuildArgs& args, const CLI::App& command) {
     auto t = learn(*texture_data, args, args.sigma2_texture, "texture", &bar, &cancel);
     if (!t.ok()) return fail(t.status().with_context("texture"));
     texture = std::move(*t);
+    if (!args.report.empty()) {
+      auto c = completion(*texture_data, *texture);
+      if (!c.ok()) return fail(c.status().with_context("texture completion check"));
+      texture_completion = *c;
+    }
     mm.texture = texture->model;
   }
   bar.finish();
@@ -170,8 +249,8 @@ int run_build(const BuildArgs& args, const CLI::App& command) {
     j["examples"] = m;
     j["vertices"] = mm.num_vertices();
     j["missing_fraction"] = shape_data->missing_fraction();
-    j["shape"] = describe(*shape);
-    if (texture) j["texture"] = describe(*texture);
+    j["shape"] = describe(*shape, shape_completion);
+    if (texture) j["texture"] = describe(*texture, texture_completion);
     if (const Status st = io::write_file_atomic(args.report, j.dump(2) + "\n"); !st.ok()) return fail(st);
   }
   std::fprintf(stderr, "rmorph: wrote %s (%d of %d examples in the model, %lld shape components, sigma2 %.4g, "
@@ -193,7 +272,7 @@ void add_build(CLI::App& app, Commands& commands) {
       ->check(check_sigma2)->capture_default_str();
   sub->add_option("--components", args->components, "components k (default m - 1)")->check(CLI::Range(1, 100000));
   sub->add_option("--folds", args->folds, "cross-validation folds")->check(CLI::Range(2, 1000))->capture_default_str();
-  sub->add_option("--report", args->report, "write a JSON report (sigma2, df, variances, log-likelihood)");
+  sub->add_option("--report", args->report, "write a JSON report (sigma2, df, variances, log-likelihood, held-out completion error regularized vs plain; one more model build)");
   commands.push_back({sub, [args, sub] { return run_build(*args, *sub); }});
 }
 

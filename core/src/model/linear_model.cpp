@@ -10,6 +10,8 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <thread>
+#include <vector>
 
 namespace rmorph::model {
 
@@ -91,11 +93,34 @@ VectorXd coefficients(const LinearModel& model, const VectorXf& x, double sigma2
   return alpha;
 }
 
-VectorXf synthesize(const LinearModel& model, const VectorXd& alpha) {
-  assert(alpha.size() <= model.components());
+void synthesize_to(const LinearModel& model, const VectorXd& alpha, Eigen::Map<VectorXf> out) {
+  assert(alpha.size() <= model.components() && out.size() == model.dim());
   const Eigen::Index k = std::min<Eigen::Index>(alpha.size(), model.components());
-  VectorXf out = model.mean;
-  if (k > 0) out.noalias() += model.basis.leftCols(k) * alpha.head(k).cast<float>();
+  const Eigen::Index d = model.dim();
+  const VectorXf a = alpha.head(k).cast<float>();
+  auto rows = [&](Eigen::Index r0, Eigen::Index r1) {
+    out.segment(r0, r1 - r0) = model.mean.segment(r0, r1 - r0);
+    if (k > 0) out.segment(r0, r1 - r0).noalias() += model.basis.block(r0, 0, r1 - r0, k) * a;
+  };
+#ifndef __EMSCRIPTEN__
+  // One pass over C (d·k floats) is memory-bound; two or more cores draw more bandwidth than one.
+  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int parts = d * k >= (Eigen::Index{1} << 20) ? std::min(hw, 8) : 1;
+  if (parts > 1) {
+    std::vector<std::thread> pool;
+    auto bound = [&](int p) { return p == parts ? d : (d / 3) * p / parts * 3; };  // whole vertices per part
+    for (int p = 1; p < parts; ++p) pool.emplace_back([&, p] { rows(bound(p), bound(p + 1)); });
+    rows(0, bound(1));
+    for (auto& t : pool) t.join();
+    return;
+  }
+#endif
+  rows(0, d);
+}
+
+VectorXf synthesize(const LinearModel& model, const VectorXd& alpha) {
+  VectorXf out(model.dim());
+  synthesize_to(model, alpha, Eigen::Map<VectorXf>(out.data(), out.size()));
   return out;
 }
 

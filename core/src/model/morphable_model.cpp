@@ -81,8 +81,13 @@ StatusOr<MorphableModel> build_model(const std::vector<mesh::Mesh>& examples, co
 
 mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const VectorXd& beta) {
   mesh::Mesh out;
-  out.positions = unflatten(synthesize(model.shape, alpha));
-  if (model.has_texture()) out.colors = unflatten(synthesize(model.texture, beta));
+  const Eigen::Index n = model.num_vertices();
+  out.positions.resize(3, n);
+  synthesize_to(model.shape, alpha, Eigen::Map<VectorXf>(out.positions.data(), 3 * n));
+  if (model.has_texture()) {
+    out.colors.resize(3, n);
+    synthesize_to(model.texture, beta, Eigen::Map<VectorXf>(out.colors.data(), 3 * n));
+  }
   out.triangles = model.triangles;
   return out;
 }

@@ -20,6 +20,8 @@
 #include <limits>
 #include <numbers>
 #include <string>
+#include <thread>
+#include <utility>
 
 namespace rmorph::model {
 
@@ -73,20 +75,46 @@ Status ExampleData::check() const {
 
 namespace {
 
-constexpr Eigen::Index kRowBlock = 2048;  // rows per blocked pass (a multiple of 3)
+constexpr Eigen::Index kVertexBlock = 1024;  // vertices per blocked pass (3072 rows)
 
-/// Missing coordinate indices of example j.
-std::vector<Eigen::Index> missing_rows(const ExampleData& data, Eigen::Index j) {
-  std::vector<Eigen::Index> out;
-  if (data.observed.size() == 0) return out;
-  for (Eigen::Index v = 0; v < data.num_vertices(); ++v) {
-    if (data.observed(v, j) == 0) {
-      out.push_back(3 * v);
-      out.push_back(3 * v + 1);
-      out.push_back(3 * v + 2);
-    }
+/// Runs fn(part) for part ∈ [0, parts), in parallel natively (std::thread), serially under Emscripten.
+template <class F>
+void run_parts(int parts, const F& fn) {
+#ifdef __EMSCRIPTEN__
+  for (int p = 0; p < parts; ++p) fn(p);
+#else
+  std::vector<std::thread> pool;
+  for (int p = 1; p < parts; ++p) pool.emplace_back([&fn, p] { fn(p); });
+  fn(0);
+  for (auto& t : pool) t.join();
+#endif
+}
+
+int thread_count(int requested) {
+#ifdef __EMSCRIPTEN__
+  (void)requested;
+  return 1;
+#else
+  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return std::clamp(requested > 0 ? requested : hw, 1, 64);
+#endif
+}
+
+/// [begin, end) of part p of `parts` equal slices of [0, count).
+std::pair<Eigen::Index, Eigen::Index> slice(Eigen::Index count, int parts, int p) {
+  return {count * p / parts, count * (p + 1) / parts};
+}
+
+/// Rows [3·v0, 3·v1) of the data minus the offset, missing entries 0 (float64).
+MatrixXd centred_rows(const ExampleData& data, const VectorXd& offset, Eigen::Index v0, Eigen::Index v1) {
+  const Eigen::Index r0 = 3 * v0, rows = 3 * (v1 - v0);
+  MatrixXd y = data.values.middleRows(r0, rows).cast<double>().colwise() - offset.segment(r0, rows);
+  if (data.observed.size() != 0) {
+    for (Eigen::Index j = 0; j < data.count(); ++j)
+      for (Eigen::Index v = v0; v < v1; ++v)
+        if (data.observed(v, j) == 0) y.col(j).segment<3>(3 * (v - v0)).setZero();
   }
-  return out;
+  return y;
 }
 
 }  // namespace
@@ -94,6 +122,7 @@ std::vector<Eigen::Index> missing_rows(const ExampleData& data, Eigen::Index j) 
 StatusOr<PpcaEm> PpcaEm::create(const ExampleData& data, const EmOptions& options) {
   RMORPH_RETURN_IF_ERROR(data.check());
   const Eigen::Index d = data.dim();
+  const Eigen::Index n = data.num_vertices();
   const Eigen::Index m = data.count();
   if (m < 2) return invalid_argument("EM needs at least 2 examples, got " + std::to_string(m));
   const Eigen::Index k = options.components < 0 ? m - 1 : options.components;
@@ -104,14 +133,17 @@ StatusOr<PpcaEm> PpcaEm::create(const ExampleData& data, const EmOptions& option
   if (options.max_iterations < 1 || !(options.tolerance >= 0.0) || !(options.sigma2_floor > 0.0)) {
     return invalid_argument("EM: max_iterations must be >= 1, tolerance >= 0 and sigma2_floor > 0");
   }
+  if (n * m >= std::numeric_limits<std::int32_t>::max()) return invalid_argument("EM: too many vertices × examples");
+  Eigen::initParallel();
   PpcaEm em;
   em.data_ = &data;
   em.options_ = options;
+  em.threads_ = thread_count(options.threads);
   // Offset: the observed mean per coordinate (a coordinate never observed gets 0).
   em.offset_ = VectorXd::Zero(d);
   VectorXd seen = VectorXd::Zero(d);
   for (Eigen::Index j = 0; j < m; ++j) {
-    for (Eigen::Index v = 0; v < data.num_vertices(); ++v) {
+    for (Eigen::Index v = 0; v < n; ++v) {
       if (!data.is_observed(v, j)) continue;
       em.offset_.segment<3>(3 * v) += data.values.col(j).segment<3>(3 * v).cast<double>();
       seen.segment<3>(3 * v).array() += 1.0;
@@ -119,20 +151,28 @@ StatusOr<PpcaEm> PpcaEm::create(const ExampleData& data, const EmOptions& option
   }
   em.offset_ = em.offset_.cwiseQuotient(seen.cwiseMax(1.0));
   em.mean_ = VectorXd::Zero(d);
-  // Initial C: PCA of the mean-imputed data Y (missing = offset), via the m×m Gram YᵀY, blocked.
-  // Rows [r0, r0 + rows) of Y, centred on the offset, missing entries 0.
-  auto imputed_rows = [&](Eigen::Index r0, Eigen::Index rows) {
-    MatrixXd y = data.values.middleRows(r0, rows).cast<double>().colwise() - em.offset_.segment(r0, rows);
-    for (Eigen::Index j = 0; j < m; ++j)
-      for (Eigen::Index r = 0; r < rows; ++r)
-        if (!data.is_observed((r0 + r) / 3, j)) y(r, j) = 0.0;
-    return y;
-  };
+  em.observed_coordinates_ = seen.sum();
+  em.missing_coordinates_ = static_cast<double>(d) * static_cast<double>(m) - em.observed_coordinates_;
+  // State changes along the vertex order (CSR by vertex).
+  em.event_start_.assign(static_cast<std::size_t>(n + 2), 0);
+  if (data.observed.size() != 0) {
+    for (Eigen::Index v = 0; v <= n; ++v) {
+      em.event_start_[static_cast<std::size_t>(v)] = static_cast<std::int32_t>(em.event_example_.size());
+      for (Eigen::Index j = 0; j < m; ++j) {
+        const bool before = v == 0 || data.observed(v - 1, j) != 0;
+        const bool now = v == n || data.observed(v, j) != 0;
+        if (before != now) em.event_example_.push_back(static_cast<std::int32_t>(j));
+      }
+    }
+  }
+  em.event_start_[static_cast<std::size_t>(n + 1)] = static_cast<std::int32_t>(em.event_example_.size());
+  if (data.observed.size() == 0) std::fill(em.event_start_.begin(), em.event_start_.end(), 0);
+
+  // Initial C: PCA of the mean-imputed data Y (missing = offset) via the m×m Gram YᵀY, blocked.
   MatrixXd gram = MatrixXd::Zero(m, m);
   double total = 0.0;
-  for (Eigen::Index r0 = 0; r0 < d; r0 += kRowBlock) {
-    const Eigen::Index rows = std::min(kRowBlock, d - r0);
-    const MatrixXd y = imputed_rows(r0, rows);
+  for (Eigen::Index v0 = 0; v0 < n; v0 += kVertexBlock) {
+    const MatrixXd y = centred_rows(data, em.offset_, v0, std::min(n, v0 + kVertexBlock));
     gram.selfadjointView<Eigen::Lower>().rankUpdate(y.transpose());
     total += y.squaredNorm();
   }
@@ -141,19 +181,16 @@ StatusOr<PpcaEm> PpcaEm::create(const ExampleData& data, const EmOptions& option
   if (eig.info() != Eigen::Success) return internal_error("EM: initial eigen-decomposition failed");
   const VectorXd lambda = (eig.eigenvalues().reverse() / static_cast<double>(m)).cwiseMax(0.0);
   const MatrixXd v = eig.eigenvectors().rowwise().reverse().leftCols(k);
-  const double observed_count = 3.0 * static_cast<double>(data.observed.size() == 0
-                                                              ? data.num_vertices() * m
-                                                              : data.observed.cast<Eigen::Index>().sum());
-  const double mean_variance = total / observed_count;
+  const double mean_variance = total / em.observed_coordinates_;
   em.floor_ = options.sigma2_floor * std::max(mean_variance, std::numeric_limits<double>::min());
   const double discarded = lambda.tail(lambda.size() - k).sum() / static_cast<double>(d - k > 0 ? d - k : 1);
   em.sigma2_ = std::max({discarded, 1e-2 * mean_variance, em.floor_});
   // C = Y V / √m = U Λ^{1/2}, the PCA of the imputed data (EM then corrects the scale to (Λ − σ²)^{1/2}).
   em.basis_.resize(d, k);
-  for (Eigen::Index r0 = 0; r0 < d; r0 += kRowBlock) {
-    const Eigen::Index rows = std::min(kRowBlock, d - r0);
-    const MatrixXd y = imputed_rows(r0, rows);
-    em.basis_.middleRows(r0, rows).noalias() = y * v / std::sqrt(static_cast<double>(m));
+  const MatrixXd vs = v / std::sqrt(static_cast<double>(m));
+  for (Eigen::Index v0 = 0; v0 < n; v0 += kVertexBlock) {
+    const Eigen::Index v1 = std::min(n, v0 + kVertexBlock);
+    em.basis_.middleRows(3 * v0, 3 * (v1 - v0)) = centred_rows(data, em.offset_, v0, v1) * vs;
   }
   return em;
 }
@@ -161,141 +198,240 @@ StatusOr<PpcaEm> PpcaEm::create(const ExampleData& data, const EmOptions& option
 EmStepReport PpcaEm::step() {
   const ExampleData& data = *data_;
   const Eigen::Index d = data.dim();
+  const Eigen::Index n = data.num_vertices();
   const Eigen::Index m = data.count();
   const Eigen::Index k = basis_.cols();
+  const Eigen::Index k1 = k + 1;
   const double s2 = sigma2_;
+  const bool any_missing = !event_example_.empty();
+  auto events = [&](Eigen::Index v) {
+    return std::pair{event_start_[static_cast<std::size_t>(v)], event_start_[static_cast<std::size_t>(v + 1)]};
+  };
+  auto missing_at = [&](Eigen::Index v, Eigen::Index j) { return v < n && data.observed(v, j) == 0; };
+  // Per example a (k+1)² slot: first the Gram of its missing rows (k×k, lower), then E[α̃α̃ᵀ].
+  std::vector<double> slots(any_missing ? static_cast<std::size_t>(m * k1 * k1) : 0, 0.0);
+  auto slot = [&](Eigen::Index j) { return slots.data() + j * k1 * k1; };
 
-  // Pass 1 (blocked over rows): Bp = Cᵀ r̃ⱼ for all j (r̃ = x − x̄ on observed rows, 0 on missing) and ‖r̃ⱼ‖².
-  MatrixXd proj = MatrixXd::Zero(k, m);
-  VectorXd rnorm2 = VectorXd::Zero(m);
-  double observed_sq = 0.0;  // Σ over observed (x − offset)², for E‖x‖² of the M-step
-  for (Eigen::Index r0 = 0; r0 < d; r0 += kRowBlock) {
-    const Eigen::Index rows = std::min(kRowBlock, d - r0);
-    MatrixXd y = data.values.middleRows(r0, rows).cast<double>().colwise() - offset_.segment(r0, rows);
-    for (Eigen::Index j = 0; j < m; ++j)
-      for (Eigen::Index r = 0; r < rows; ++r)
-        if (!data.is_observed((r0 + r) / 3, j)) y(r, j) = 0.0;
-    observed_sq += y.squaredNorm();
-    for (Eigen::Index j = 0; j < m; ++j)
-      for (Eigen::Index r = 0; r < rows; ++r)
-        if (data.is_observed((r0 + r) / 3, j)) y(r, j) -= mean_[r0 + r];
-    proj.noalias() += basis_.middleRows(r0, rows).transpose() * y;
-    rnorm2 += y.colwise().squaredNorm().transpose();
+  // Phase 1, two independent jobs run side by side:
+  //  (a) the sweep: a running prefix Gram P = Σ_{rows < r} c_r c_rᵀ; where example j turns missing its slot
+  //      gets −P, where it turns observed +P, so the slot ends as Σ over its runs = C_mᵀC_m; P ends as CᵀC;
+  //  (b) blocked over rows: Cᵀr̃ⱼ for all j (r̃ = x − x̄ on observed rows, 0 on missing), ‖r̃ⱼ‖², Σ‖x − offset‖².
+  MatrixXd full_gram = MatrixXd::Zero(k, k);
+  auto sweep = [&]() {
+    Eigen::Index from = 0;  // rows [3·from, 3·v) not yet in P
+    for (Eigen::Index v = 0; v <= n; ++v) {
+      const auto [e0, e1] = events(v);
+      if (e0 == e1 && v < n && v - from < kVertexBlock) continue;
+      if (v > from) {
+        full_gram.selfadjointView<Eigen::Lower>().rankUpdate(
+            basis_.middleRows(3 * from, 3 * (v - from)).transpose());
+        from = v;
+      }
+      for (auto e = e0; e < e1; ++e) {
+        const Eigen::Index j = event_example_[static_cast<std::size_t>(e)];
+        Eigen::Map<MatrixXd> g(slot(j), k, k);
+        const double sign = missing_at(v, j) ? -1.0 : 1.0;
+        for (Eigen::Index c = 0; c < k; ++c) g.col(c).tail(k - c) += sign * full_gram.col(c).tail(k - c);
+      }
+    }
+  };
+  const int workers = threads_;
+  const int pass_parts = std::max(1, workers - 1);
+  std::vector<MatrixXd> proj_part(static_cast<std::size_t>(pass_parts), MatrixXd::Zero(k, m));
+  std::vector<VectorXd> rnorm_part(static_cast<std::size_t>(pass_parts), VectorXd::Zero(m));
+  std::vector<double> osq_part(static_cast<std::size_t>(pass_parts), 0.0);
+  auto pass1 = [&](int p) {
+    const auto [va, vb] = slice(n, pass_parts, p);
+    for (Eigen::Index v0 = va; v0 < vb; v0 += kVertexBlock) {
+      const Eigen::Index v1 = std::min(vb, v0 + kVertexBlock);
+      MatrixXd y = centred_rows(data, offset_, v0, v1);
+      osq_part[static_cast<std::size_t>(p)] += y.squaredNorm();
+      for (Eigen::Index j = 0; j < m; ++j)
+        for (Eigen::Index v = v0; v < v1; ++v)
+          if (data.is_observed(v, j)) y.col(j).segment<3>(3 * (v - v0)) -= mean_.segment<3>(3 * v);
+      proj_part[static_cast<std::size_t>(p)].noalias() +=
+          basis_.middleRows(3 * v0, y.rows()).transpose() * y;
+      rnorm_part[static_cast<std::size_t>(p)] += y.colwise().squaredNorm().transpose();
+    }
+  };
+  if (workers == 1) {
+    sweep();
+    pass1(0);
+  } else {
+    run_parts(workers, [&](int p) { p == 0 ? sweep() : pass1(p - 1); });
+  }
+  MatrixXd proj = proj_part[0];
+  VectorXd rnorm2 = rnorm_part[0];
+  double observed_sq = osq_part[0];
+  for (int p = 1; p < pass_parts; ++p) {
+    proj += proj_part[static_cast<std::size_t>(p)];
+    rnorm2 += rnorm_part[static_cast<std::size_t>(p)];
+    observed_sq += osq_part[static_cast<std::size_t>(p)];
   }
 
-  // E-step per example, with the missing-row parts of the M-step's statistics.
-  const MatrixXd full_gram = basis_.transpose() * basis_;  // CᵀC
-  MatrixXd a = MatrixXd::Zero(k + 1, k + 1);                // Σ E[α̃α̃ᵀ]
-  MatrixXd b = MatrixXd::Zero(d, k + 1);                    // Σ E[(x − offset) α̃ᵀ]
-  MatrixXd alpha(k, m);                                     // ᾱⱼ
-  double expected_sq = observed_sq;                          // Σ E‖x − offset‖²
-  double ll = 0.0;
+  // Phase 2, E-step per example (parallel over examples): Mⱼ = CᵀC − C_mᵀC_m + σ²I, ᾱⱼ, Σⱼ = σ²Mⱼ⁻¹,
+  // the observed-data log-likelihood, and E[α̃α̃ᵀ] (into the slot, and summed into A).
+  MatrixXd alpha1(k1, m);  // [ᾱⱼ; 1]
+  std::vector<MatrixXd> a_part(static_cast<std::size_t>(workers), MatrixXd::Zero(k1, k1));
+  std::vector<double> ll_part(static_cast<std::size_t>(workers), 0.0);
   const double log2pi = std::log(2.0 * std::numbers::pi);
-  for (Eigen::Index j = 0; j < m; ++j) {
-    const std::vector<Eigen::Index> miss = missing_rows(data, j);
-    const auto nm = static_cast<Eigen::Index>(miss.size());
-    MatrixXd cm(nm, k);
-    for (Eigen::Index r = 0; r < nm; ++r) cm.row(r) = basis_.row(miss[static_cast<std::size_t>(r)]);
-    MatrixXd gram_o(k, k);
-    if (2 * nm <= d) {
-      gram_o = full_gram;  // C_oᵀC_o = CᵀC − C_mᵀC_m
-      if (nm > 0) gram_o.selfadjointView<Eigen::Lower>().rankUpdate(cm.transpose(), -1.0);
-    } else {
-      gram_o.setZero();
-      std::vector<char> is_missing(static_cast<std::size_t>(d), 0);
-      for (Eigen::Index r : miss) is_missing[static_cast<std::size_t>(r)] = 1;
-      MatrixXd co(d - nm, k);
-      Eigen::Index o = 0;
-      for (Eigen::Index r = 0; r < d; ++r)
-        if (!is_missing[static_cast<std::size_t>(r)]) co.row(o++) = basis_.row(r);
-      gram_o.selfadjointView<Eigen::Lower>().rankUpdate(co.transpose());
+  run_parts(workers, [&](int p) {
+    const auto [ja, jb] = slice(m, workers, p);
+    MatrixXd mj(k, k), t(k1, k1);
+    for (Eigen::Index j = ja; j < jb; ++j) {
+      mj = full_gram;
+      if (any_missing) mj -= Eigen::Map<const MatrixXd>(slot(j), k, k);  // lower triangles
+      mj.diagonal().array() += s2;
+      const Eigen::LLT<MatrixXd> llt(mj);
+      const VectorXd mean_alpha = llt.solve(proj.col(j));
+      t.topLeftCorner(k, k) = llt.solve(MatrixXd::Identity(k, k));
+      const double d_o = 3.0 * static_cast<double>(data.observed.size() == 0
+                                                        ? n
+                                                        : data.observed.col(j).cast<Eigen::Index>().sum());
+      const double logdet = 2.0 * llt.matrixLLT().diagonal().array().log().sum();
+      const double quad = std::max(rnorm2[j] - proj.col(j).dot(mean_alpha), 0.0) / s2;
+      ll_part[static_cast<std::size_t>(p)] +=
+          -0.5 * (d_o * log2pi + (d_o - static_cast<double>(k)) * std::log(s2) + logdet + quad);
+      t.topLeftCorner(k, k) *= s2;  // Σⱼ
+      t.topLeftCorner(k, k).noalias() += mean_alpha * mean_alpha.transpose();
+      t.topRightCorner(k, 1) = mean_alpha;
+      t.bottomLeftCorner(1, k) = mean_alpha.transpose();
+      t(k, k) = 1.0;
+      a_part[static_cast<std::size_t>(p)] += t;
+      if (any_missing) Eigen::Map<MatrixXd>(slot(j), k1, k1) = t;
+      alpha1.col(j).head(k) = mean_alpha;
+      alpha1(k, j) = 1.0;
     }
-    MatrixXd mj = gram_o.selfadjointView<Eigen::Lower>();
-    mj.diagonal().array() += s2;
-    const Eigen::LLT<MatrixXd> llt(mj);
-    const VectorXd mean_alpha = llt.solve(proj.col(j));
-    const MatrixXd minv = llt.solve(MatrixXd::Identity(k, k));
-    const MatrixXd cov = s2 * minv;  // Σⱼ
-    alpha.col(j) = mean_alpha;
-    // Observed-data log-likelihood of example j (matrix determinant lemma, Woodbury).
-    const double d_o = static_cast<double>(d - nm);
-    const double logdet = 2.0 * llt.matrixLLT().diagonal().array().log().sum();
-    const double quad = std::max(rnorm2[j] - proj.col(j).dot(mean_alpha), 0.0) / s2;
-    ll += -0.5 * (d_o * log2pi + (d_o - static_cast<double>(k)) * std::log(s2) + logdet + quad);
-    // A.
-    a.topLeftCorner(k, k) += cov + mean_alpha * mean_alpha.transpose();
-    a.topRightCorner(k, 1) += mean_alpha;
-    a.bottomLeftCorner(1, k) += mean_alpha.transpose();
-    a(k, k) += 1.0;
-    // Missing rows: B gets c_iᵀΣⱼ (the x̂ᵢᾱ̃ᵀ part comes in pass 2); E‖x‖² gets c_iᵀΣⱼc_i + σ².
-    if (nm > 0) {
-      const MatrixXd cms = cm * cov;
-      for (Eigen::Index r = 0; r < nm; ++r) b.row(miss[static_cast<std::size_t>(r)]).head(k) += cms.row(r);
-      expected_sq += cms.cwiseProduct(cm).sum() + static_cast<double>(nm) * s2;
-    }
+  });
+  MatrixXd a = a_part[0];
+  double ll = ll_part[0];
+  for (int p = 1; p < workers; ++p) {
+    a += a_part[static_cast<std::size_t>(p)];
+    ll += ll_part[static_cast<std::size_t>(p)];
   }
+  const MatrixXd a_inv = a.llt().solve(MatrixXd::Identity(k1, k1));
 
-  // Pass 2 (blocked): B += X̂ α̃̄ᵀ with X̂ the data, imputed on missing rows by x̄ + Cᾱ.
-  MatrixXd alpha1(k + 1, m);
-  alpha1.topRows(k) = alpha;
-  alpha1.row(k).setOnes();
-  for (Eigen::Index r0 = 0; r0 < d; r0 += kRowBlock) {
-    const Eigen::Index rows = std::min(kRowBlock, d - r0);
-    MatrixXd xhat = basis_.middleRows(r0, rows) * alpha;
-    xhat.colwise() += mean_.segment(r0, rows);
-    const MatrixXd y = data.values.middleRows(r0, rows).cast<double>().colwise() - offset_.segment(r0, rows);
-    for (Eigen::Index j = 0; j < m; ++j)
-      for (Eigen::Index r = 0; r < rows; ++r) {
-        if (data.is_observed((r0 + r) / 3, j)) {
-          xhat(r, j) = y(r, j);
+  // Phase 3, M-step blocked over rows (parallel over row ranges), in place: row r of B = Σⱼ E[xⱼ α̃ⱼᵀ] is
+  // Σ_{j observes r} (x − offset)ᵣⱼ ᾱ̃ⱼᵀ + c̃ᵣ Sᵣ with c̃ᵣ = [cᵣ x̄ᵣ] and Sᵣ = Σ_{j misses r} E[α̃ⱼα̃ⱼᵀ] (kept
+  // along the vertex order by the same state changes), and E‖x‖² gets c̃ᵣSᵣc̃ᵣᵀ on missing rows. Then
+  // [cᵣ x̄ᵣ] ← Bᵣ A⁻¹ row by row, which needs only this row's old values.
+  std::vector<double> esq_part(static_cast<std::size_t>(workers), 0.0), fit_part(static_cast<std::size_t>(workers), 0.0);
+  run_parts(workers, [&](int p) {
+    const auto [va, vb] = slice(n, workers, p);
+    MatrixXd s = MatrixXd::Zero(k1, k1);
+    Eigen::Index missing_now = 0;
+    if (any_missing && va < vb) {
+      for (Eigen::Index j = 0; j < m; ++j) {
+        if (!missing_at(va, j)) continue;
+        s += Eigen::Map<const MatrixXd>(slot(j), k1, k1);
+        ++missing_now;
+      }
+    }
+    auto apply_events = [&](Eigen::Index v) {
+      const auto [e0, e1] = events(v);
+      for (auto e = e0; e < e1; ++e) {
+        const Eigen::Index j = event_example_[static_cast<std::size_t>(e)];
+        const Eigen::Map<const MatrixXd> t(slot(j), k1, k1);
+        if (missing_at(v, j)) {
+          s += t;
+          ++missing_now;
         } else {
-          expected_sq += xhat(r, j) * xhat(r, j);
+          s -= t;
+          --missing_now;
         }
       }
-    b.middleRows(r0, rows).noalias() += xhat * alpha1.transpose();
+    };
+    double esq = 0.0, fit = 0.0;
+    MatrixXd ct, b, w, cs;
+    for (Eigen::Index v0 = va; v0 < vb; v0 += kVertexBlock) {
+      const Eigen::Index v1 = std::min(vb, v0 + kVertexBlock);
+      const Eigen::Index r0 = 3 * v0, rows = 3 * (v1 - v0);
+      b.noalias() = centred_rows(data, offset_, v0, v1) * alpha1.transpose();
+      if (any_missing) {
+        ct.resize(rows, k1);
+        ct.leftCols(k) = basis_.middleRows(r0, rows);
+        ct.col(k) = mean_.segment(r0, rows);
+        Eigen::Index u = v0;  // start of the current run of constant S
+        for (Eigen::Index v = v0 + 1; v <= v1; ++v) {
+          const bool change = v < n && events(v).first != events(v).second;
+          if (v < v1 && !change) continue;
+          if (missing_now > 0) {
+            const Eigen::Index a0 = 3 * (u - v0), len = 3 * (v - u);
+            cs.noalias() = ct.middleRows(a0, len) * s;
+            b.middleRows(a0, len) += cs;
+            esq += cs.cwiseProduct(ct.middleRows(a0, len)).sum();
+          }
+          if (change && v < vb) apply_events(v);
+          u = v;
+        }
+      }
+      w.noalias() = b * a_inv;
+      fit += w.cwiseProduct(b).sum();
+      basis_.middleRows(r0, rows) = w.leftCols(k);
+      mean_.segment(r0, rows) = w.col(k);
+    }
+    esq_part[static_cast<std::size_t>(p)] = esq;
+    fit_part[static_cast<std::size_t>(p)] = fit;
+  });
+  double expected_sq = observed_sq + s2 * missing_coordinates_;  // Σⱼ E‖xⱼ − offset‖²
+  double fit = 0.0;                                              // tr([C x̄]ᵀB)
+  for (int p = 0; p < workers; ++p) {
+    expected_sq += esq_part[static_cast<std::size_t>(p)];
+    fit += fit_part[static_cast<std::size_t>(p)];
   }
-
-  // M-step: [C x̄] = B A⁻¹, σ² = (E‖x‖² − tr([C x̄]ᵀB)) / (d·m).
-  const MatrixXd w = a.llt().solve(b.transpose()).transpose();
-  const double fit = w.cwiseProduct(b).sum();
-  const double new_sigma2 = std::max((expected_sq - fit) / (static_cast<double>(d) * static_cast<double>(m)), floor_);
-  // Rotation-invariant parameter change: σ², the spectrum of CᵀC, and the mean relative to ‖C‖_F.
-  const VectorXd spectrum_old = Eigen::SelfAdjointEigenSolver<MatrixXd>(full_gram, Eigen::EigenvaluesOnly).eigenvalues();
-  const MatrixXd new_gram = w.leftCols(k).transpose() * w.leftCols(k);
-  const VectorXd spectrum_new = Eigen::SelfAdjointEigenSolver<MatrixXd>(new_gram, Eigen::EigenvaluesOnly).eigenvalues();
-  const double c_norm = std::sqrt(std::max(spectrum_new.sum(), 1e-300));
-  const double param_change =
-      std::max({std::abs(new_sigma2 - sigma2_) / sigma2_,
-                (spectrum_new - spectrum_old).norm() / std::max(spectrum_new.norm(), 1e-300),
-                (w.col(k) - mean_).norm() / c_norm});
-  sigma2_ = new_sigma2;
-  basis_ = w.leftCols(k);
-  mean_ = w.col(k);
+  sigma2_ = std::max((expected_sq - fit) / (static_cast<double>(d) * static_cast<double>(m)), floor_);
 
   EmStepReport report;
   report.iteration = ++iteration_;
   report.log_likelihood = ll;
   report.sigma2 = sigma2_;
-  report.relative_change = iteration_ == 1 ? std::numeric_limits<double>::infinity()
-                                           : std::abs(ll - last_ll_) / std::max(std::abs(ll), 1e-300);
-  report.parameter_change = param_change;
-  converged_ = iteration_ > 1 && (report.relative_change <= options_.tolerance ||
-                                  param_change <= options_.parameter_tolerance);
+  const double inf = std::numeric_limits<double>::infinity();
+  report.gain = iteration_ == 1 ? inf : (ll - last_ll_) / observed_coordinates_;
+  report.remaining = inf;
+  if (iteration_ >= 3 && report.gain >= 0.0 && last_gain_ > 0.0) {
+    const double rho = report.gain / last_gain_;
+    if (rho < 1.0) report.remaining = report.gain * rho / (1.0 - rho);
+  }
+  // Converged: the last gain and the extrapolated rest are below the tolerance, or the gain has stalled at
+  // rounding level (|gain| tiny against the tolerance; EM cannot climb further in float64).
+  converged_ = iteration_ >= 2 && ((report.gain <= options_.tolerance && report.remaining <= options_.tolerance) ||
+                                   std::abs(report.gain) <= 1e-3 * options_.tolerance);
   report.converged = converged_;
+  last_gain_ = iteration_ == 1 ? inf : report.gain;
   last_ll_ = ll;
   return report;
 }
 
+namespace {
+/// Eigen-decomposition of CᵀC (descending): C V has orthogonal columns with norms √λ.
+std::pair<VectorXd, MatrixXd> orthogonal_rotation(const MatrixXd& basis) {
+  MatrixXd gram = MatrixXd::Zero(basis.cols(), basis.cols());
+  for (Eigen::Index r0 = 0; r0 < basis.rows(); r0 += 3 * kVertexBlock) {
+    const Eigen::Index rows = std::min<Eigen::Index>(3 * kVertexBlock, basis.rows() - r0);
+    gram.selfadjointView<Eigen::Lower>().rankUpdate(basis.middleRows(r0, rows).transpose());
+  }
+  Eigen::SelfAdjointEigenSolver<MatrixXd> eig(gram);  // reads the lower triangle
+  return {eig.eigenvalues().reverse().cwiseMax(0.0), eig.eigenvectors().rowwise().reverse()};
+}
+}  // namespace
+
 LinearModel PpcaEm::model() const {
   LinearModel out;
   out.mean = (offset_ + mean_).cast<float>();
-  // Rotate C to orthogonal columns: CᵀC = VΛVᵀ, C V has column norms √λ (descending).
-  Eigen::SelfAdjointEigenSolver<MatrixXd> eig(basis_.transpose() * basis_);
-  const VectorXd lambda = eig.eigenvalues().reverse().cwiseMax(0.0);
-  const MatrixXd v = eig.eigenvectors().rowwise().reverse();
-  out.basis = (basis_ * v).cast<float>();
+  const auto [lambda, v] = orthogonal_rotation(basis_);
+  out.basis.resize(basis_.rows(), basis_.cols());
+  for (Eigen::Index r0 = 0; r0 < basis_.rows(); r0 += 3 * kVertexBlock) {
+    const Eigen::Index rows = std::min<Eigen::Index>(3 * kVertexBlock, basis_.rows() - r0);
+    out.basis.middleRows(r0, rows) = (basis_.middleRows(r0, rows) * v).cast<float>();
+  }
   out.w = lambda.cwiseSqrt();
   out.sigma2 = sigma2_;
+  return out;
+}
+
+LinearModel PpcaEm::release_model() {
+  LinearModel out = model();
+  basis_ = MatrixXd();  // the object is spent
   return out;
 }
 
@@ -312,9 +448,9 @@ StatusOr<EmResult> fit_ppca(const ExampleData& data, const EmOptions& options, P
     if (r.converged) break;
   }
   report_progress(progress, "em", 1.0);
-  result.model = em.model();
   result.iterations = em.iterations();
   result.converged = em.converged();
+  result.model = em.release_model();
   return result;
 }
 

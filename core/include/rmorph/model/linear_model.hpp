@@ -51,7 +51,12 @@ VectorXd coefficients(const LinearModel& model, const VectorXf& x, double sigma2
 
 /// x̄ + C α (eq. 5 without noise; eq. 10 for one of shape or texture). α may be shorter than k (the
 /// remaining coefficients are 0).
+/// Natively the rows are split over std::thread workers when d·k is large (the product is memory-bound:
+/// one pass over the float32 C); single-threaded under Emscripten.
 VectorXf synthesize(const LinearModel& model, const VectorXd& alpha);
+
+/// synthesize() into `out` (d floats, preallocated; e.g. a mesh's 3×n positions), no temporary.
+void synthesize_to(const LinearModel& model, const VectorXd& alpha, Eigen::Map<VectorXf> out);
 
 /// The regularized reconstruction of a complete x: synthesize(coefficients(x, σ²)).
 VectorXf reconstruct(const LinearModel& model, const VectorXf& x, double sigma2);

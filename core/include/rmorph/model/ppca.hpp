@@ -49,15 +49,17 @@ struct EmOptions {
   int components = -1;
   /// At most this many EM iterations (default 500).
   int max_iterations = 500;
-  /// Converged when the log-likelihood's relative change |ΔL| / |L| is below this (default 1e-7).
+  /// Converged when the log-likelihood gain of the last iteration, per observed coordinate (nats), and the
+  /// gain still to come estimated from the geometric decay of the gains (EM converges linearly: remaining ≈
+  /// g·ρ/(1 − ρ), ρ = g_t/g_{t−1}) are both below this (default 1e-7). Per coordinate, not relative to |L|:
+  /// L shifts with the length unit and can be near 0, so |ΔL|/|L| is not a sound test.
   double tolerance = 1e-7;
-  /// Also converged when both σ² and C change by less than this, relatively (|Δσ²|/σ², the spectrum of CᵀC, and
-  /// ‖Δx̄‖/‖C‖_F; default 1e-6): near the optimum the log-likelihood can keep creeping while the parameters stand still.
-  double parameter_tolerance = 1e-6;
   /// σ² never falls below `sigma2_floor · (mean observed variance per coordinate)` (default 1e-8). With
   /// k = m − 1 the likelihood grows without bound as σ² → 0 (the paper: "the estimate of σ² given by the
   /// EM-algorithm would be zero"); the floor stops that, and EM converges once σ² sits on it.
   double sigma2_floor = 1e-8;
+  /// Worker threads natively (0 = std::thread::hardware_concurrency()); always 1 under Emscripten.
+  int threads = 0;
 };
 
 /// What one EM iteration did.
@@ -65,8 +67,12 @@ struct EmStepReport {
   int iteration = 0;             ///< 1-based
   double log_likelihood = 0.0;   ///< of the observed data under the parameters *before* this step (nats)
   double sigma2 = 0.0;           ///< σ² after this step, unit²
-  double relative_change = 0.0;  ///< |L_t − L_{t−1}| / |L_t| (infinity at the first iteration)
-  double parameter_change = 0.0; ///< max(|Δσ²|/σ², ‖Δspectrum(CᵀC)‖/‖spectrum‖, ‖Δx̄‖/‖C‖_F) of this step
+  /// (L_t − L_{t−1}) / observed coordinates, nats (infinity at the first iteration; never negative in exact
+  /// arithmetic: EM is monotone).
+  double gain = 0.0;
+  /// Estimated gain still to come per observed coordinate, gain·ρ/(1 − ρ) with ρ the ratio of the last two
+  /// gains (infinity while ρ ≥ 1 or before three iterations).
+  double remaining = 0.0;
   bool converged = false;
 };
 
@@ -74,32 +80,43 @@ struct EmStepReport {
 /// 61(3), 1999, sec. 3.2 and appendix A.5, with the missing-data E-step of Ilin & Raiko, "Practical
 /// approaches to principal component analysis in the presence of missing values", JMLR 11, 2010, sec. 3.
 /// Mean x̄, C and σ² are estimated jointly (the M-step treats [C x̄] as one matrix on the augmented latent
-/// [α; 1]); the missing coordinates are latent too, which makes each step exact EM, so the observed-data
-/// log-likelihood never decreases. Maximum-likelihood normalisation (1/m, not 1/(m − 1)).
-/// Stepped: create(), then step() until a report says converged (or call fit_ppca).
+/// [α; 1]); the missing coordinates are latent too, which makes each step exact EM with one (k+1)×(k+1)
+/// system for all rows, so the observed-data log-likelihood never decreases. Maximum-likelihood
+/// normalisation (1/m, not 1/(m − 1)). Stepped: create(), then step() until a report says converged (or
+/// call fit_ppca). C is held in float64 and updated in place, row block by row block (no second d×k copy).
 class PpcaEm {
  public:
   /// Holds a pointer to `data`, which must outlive the object. Initialises from PCA of the mean-imputed
   /// data. Errors: kInvalidArgument from data.check(), m < 2, or k not in [1, m − 1].
   static StatusOr<PpcaEm> create(const ExampleData& data, const EmOptions& options = {});
 
-  /// One E-step and M-step. Cost per iteration O(d·m·k + Σⱼ |missingⱼ|·k² + m·k³) (the observed-row Gram
-  /// of each example is CᵀC − C_missᵀC_miss when fewer than half its coordinates are missing).
+  /// One E-step and M-step. Cost per iteration O(d·m·k + d·k² + E·k² + m·k³), E the number of places
+  /// (vertex, example) where an example's observed/missing state changes along the vertex order: the
+  /// Gram of each example's missing rows comes from differences of one running prefix Gram at those
+  /// places, so holes (long runs of missing vertices) cost little however large they are. Threads natively.
   EmStepReport step();
   [[nodiscard]] bool converged() const { return converged_; }
   [[nodiscard]] int iterations() const { return iteration_; }
   /// The current parameters as a LinearModel: columns of C rotated to be orthogonal (C = UW), σ² = EM's.
   [[nodiscard]] LinearModel model() const;
+  /// As model(), then frees C (fit_ppca's last call); the object is spent.
+  LinearModel release_model();
 
  private:
   const ExampleData* data_ = nullptr;
   EmOptions options_;
+  int threads_ = 1;
   VectorXd offset_;   ///< d: the observed mean per coordinate, subtracted from the data for precision
   VectorXd mean_;     ///< d: x̄ − offset
-  MatrixXd basis_;    ///< d×k: C
+  MatrixXd basis_;    ///< d×k: C (float64: rounding C to float32 after each M-step breaks monotonicity near σ² → 0)
   double sigma2_ = 0.0;
   double floor_ = 0.0;
+  double observed_coordinates_ = 0.0;
+  double missing_coordinates_ = 0.0;
+  std::vector<std::int32_t> event_start_;  ///< n + 2: CSR offsets of the state changes at vertex v ∈ [0, n]
+  std::vector<std::int32_t> event_example_;  ///< examples whose state at v differs from v − 1 (v = n: missing at n − 1)
   double last_ll_ = 0.0;
+  double last_gain_ = 0.0;
   int iteration_ = 0;
   bool converged_ = false;
 };
