@@ -76,6 +76,9 @@ TEST_CASE("EM recovers a known PPCA with 30 % of vertices missing; held-out and 
     CHECK(data.missing_fraction() == Approx(0.3).margin(0.02));
     EmOptions o;
     o.components = 4;
+    // Capped: with 30 % missing this EM (missing values latent) converges slowly; at 100 iterations it is
+    // not converged by EmOptions::tolerance (the gains still decay geometrically, ρ close to 1), but the
+    // estimates are within the tolerances below.
     o.max_iterations = 100;
     auto em = fit_ppca(data, o);
     REQUIRE(em.ok());

@@ -138,7 +138,8 @@ StatusOr<PpcaEm> PpcaEm::create(const ExampleData& data, const EmOptions& option
   PpcaEm em;
   em.data_ = &data;
   em.options_ = options;
-  em.threads_ = thread_count(options.threads);
+  // Threads pay off on large problems only (each step starts them three times).
+  em.threads_ = d * m * k >= (Eigen::Index{1} << 22) ? thread_count(options.threads) : 1;
   // Offset: the observed mean per coordinate (a coordinate never observed gets 0).
   em.offset_ = VectorXd::Zero(d);
   VectorXd seen = VectorXd::Zero(d);

@@ -58,7 +58,8 @@ struct EmOptions {
   /// k = m − 1 the likelihood grows without bound as σ² → 0 (the paper: "the estimate of σ² given by the
   /// EM-algorithm would be zero"); the floor stops that, and EM converges once σ² sits on it.
   double sigma2_floor = 1e-8;
-  /// Worker threads natively (0 = std::thread::hardware_concurrency()); always 1 under Emscripten.
+  /// Worker threads natively (0 = std::thread::hardware_concurrency()); 1 under Emscripten and when
+  /// d·m·k < 2²² (small problems, where starting threads costs more than it saves).
   int threads = 0;
 };
 
