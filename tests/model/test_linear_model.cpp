@@ -182,3 +182,17 @@ TEST_CASE("eq. 9: held-out σ² recovers the noise of data drawn from the PPCA m
   CHECK(tr / static_cast<double>(d * test.cols()) == Approx(fixed).epsilon(1e-3));
   CHECK_FALSE(estimate_sigma2_heldout(model, MatrixXf(3, 2)).ok());
 }
+
+TEST_CASE("eq. 8 with a model of the mean alone (0 components) infers nothing and keeps the data as residual", "[model][eq8]") {
+  model::LinearModel m;
+  m.mean = VectorXf::Constant(6, 1.0f);
+  m.basis = MatrixXf::Zero(6, 0);
+  VectorXf x = VectorXf::Constant(6, 3.0f);
+  MaskX observed = MaskX::Ones(6);
+  observed[4] = 0;
+  const auto p = model::PartialInference::create(m, observed, x);
+  REQUIRE(p.ok());
+  CHECK(p->coefficients(0.5).size() == 0);
+  CHECK(p->observed_residual2(0.5) == Approx(5 * 4.0));  // five observed coordinates, each 3 − 1
+  CHECK(p->degrees_of_freedom(0.5) == 0.0);
+}

@@ -175,6 +175,12 @@ StatusOr<PartialInference> PartialInference::create(const LinearModel& model, co
   flush();
   if (p.observed_count_ == 0) return invalid_argument("partial inference: no coordinate is observed");
   gram = gram.selfadjointView<Eigen::Lower>();
+  if (k == 0) {  // a model of the mean alone: nothing to infer (Eigen's solver does not take 0×0)
+    p.eigenvalues_.resize(0);
+    p.eigenvectors_.resize(0, 0);
+    p.projection_.resize(0);
+    return p;
+  }
 
   Eigen::SelfAdjointEigenSolver<MatrixXd> eig(gram);  // C'ᵀC' = V'W'²V'ᵀ
   if (eig.info() != Eigen::Success) return internal_error("partial inference: eigen-decomposition failed");
