@@ -157,8 +157,10 @@ StatusOr<PartialInference> PartialInference::create(const LinearModel& model, co
   Eigen::Index filled = 0;
   auto flush = [&]() {
     if (filled == 0) return;
-    gram.selfadjointView<Eigen::Lower>().rankUpdate(rows.topRows(filled).transpose());
-    ctd.noalias() += rows.topRows(filled).transpose() * diff.head(filled);
+    if (k > 0) {  // Eigen's products bind a reference to the data of an empty matrix (UB)
+      gram.selfadjointView<Eigen::Lower>().rankUpdate(rows.topRows(filled).transpose());
+      ctd.noalias() += rows.topRows(filled).transpose() * diff.head(filled);
+    }
     filled = 0;
   };
   for (Eigen::Index r = 0; r < d; ++r) {
