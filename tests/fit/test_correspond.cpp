@@ -20,7 +20,12 @@ TEST_CASE("correspond: fit + flow against closest points, zero flow, fit only an
       fit::CorrespondMethod::kClosestMean, fit::CorrespondMethod::kReferenceFlow, fit::CorrespondMethod::kZeroFlow,
       fit::CorrespondMethod::kFitOnly, fit::CorrespondMethod::kFitFlow};
   std::vector<std::vector<double>> mean_err(methods.size());
-  for (const std::uint64_t seed : {71u, 72u, 73u}) {
+#if defined(__SANITIZE_ADDRESS__)
+  const std::vector<std::uint64_t> seeds = {72};  // sanitizers run ~10x slower: one scan there
+#else
+  const std::vector<std::uint64_t> seeds = {71, 72, 73};
+#endif
+  for (const std::uint64_t seed : seeds) {
     const auto scan = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.3, 15, 1000), seed);
     for (std::size_t m = 0; m < methods.size(); ++m) {
       fit::CorrespondOptions o;

@@ -46,7 +46,12 @@ TEST_CASE("fit: unseen scans with 50 % missing are completed far better than by 
   // Issue 6: RMS of the completed region ≤ 1/3 of the mean face's there; observed region within 1.5× the
   // scan noise (0.2 mm, the generator's default).
   const auto& model = noisy_model();
-  for (const std::uint64_t seed : {11u, 12u, 13u}) {
+#if defined(__SANITIZE_ADDRESS__)
+  const std::vector<std::uint64_t> seeds = {11};  // sanitizers run ~10x slower: one scan there
+#else
+  const std::vector<std::uint64_t> seeds = {11, 12, 13};
+#endif
+  for (const std::uint64_t seed : seeds) {
     const auto scan = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.5, 15, 1000), seed);
     const auto r = fit::fit(model, scan.mesh);
     REQUIRE(r.ok());
