@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "json_util.hpp"
 #include "rmorph/fit/correspond.hpp"
 #include "rmorph/io/file.hpp"
 #include "rmorph/io/model_file.hpp"
@@ -53,13 +54,6 @@ model::MorphableModel reference_model(const mesh::Mesh& reference) {
   return m;
 }
 
-nlohmann::json pose_json(const fit::Pose& p) {
-  std::vector<double> r, t;
-  for (int i = 0; i < 3; ++i)
-    for (int k = 0; k < 3; ++k) r.push_back(p.rotation(i, k));
-  for (int i = 0; i < 3; ++i) t.push_back(p.translation[i]);
-  return {{"scale", p.scale}, {"rotation", r}, {"translation", t}};
-}
 
 int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
   if (args.model.empty() == args.reference.empty()) return usage_error(command, "give exactly one of --model and --reference");
@@ -111,10 +105,10 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
     j["method"] = fit::method_name(options.method);
     j["vertices"] = c->warped.num_vertices();
     j["found_fraction"] = c->found_fraction;
-    j["pose"] = pose_json(c->pose);  // model → scan: x_scan = scale·R·x_model + t
+    j["pose"] = similarity_json(c->pose);  // model → scan: x_scan = scale·R·x_model + t
     if (c->fit.alignment) {
       const auto& a = *c->fit.alignment;
-      j["alignment"] = {{"scan_to_model", pose_json(a.transform)}, {"rms", a.rms}, {"overlap", a.overlap},
+      j["alignment"] = {{"scan_to_model", similarity_json(a.transform)}, {"rms", a.rms}, {"overlap", a.overlap},
                         {"start", a.start >= 0 ? a.start_names[static_cast<std::size_t>(a.start)] : ""},
                         {"scan_unit", a.scan_unit.unit}};
     }

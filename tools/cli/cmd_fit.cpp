@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "json_util.hpp"
 #include "rmorph/fit/completion.hpp"
 #include "rmorph/fit/fit.hpp"
 #include "rmorph/io/file.hpp"
@@ -63,17 +64,6 @@ double scan_meters_per_unit(const std::string& unit, const model::MorphableModel
   return best;
 }
 
-nlohmann::json pose_json(const fit::Pose& p) {
-  nlohmann::json j;
-  j["scale"] = p.scale;
-  std::vector<double> r, t;
-  for (int i = 0; i < 3; ++i)
-    for (int k = 0; k < 3; ++k) r.push_back(p.rotation(i, k));
-  for (int i = 0; i < 3; ++i) t.push_back(p.translation[i]);
-  j["rotation"] = r;  // row-major 3×3
-  j["translation"] = t;
-  return j;
-}
 
 std::vector<double> to_vector(const VectorXd& v) { return {v.data(), v.data() + v.size()}; }
 
@@ -135,8 +125,8 @@ int run_fit(const FitArgs& args) {
     j["alpha"] = to_vector(result.alpha);
     j["beta"] = to_vector(result.beta);
     j["alpha_reconstruction"] = to_vector(rec->shape_coefficients(sigma2));
-    j["pose"] = pose_json(result.pose);  // model → scan: x_scan = scale·R·x_model + t (scan units)
-    j["initial_pose"] = pose_json(result.initial_pose);
+    j["pose"] = similarity_json(result.pose);  // model → scan: x_scan = scale·R·x_model + t (scan units)
+    j["initial_pose"] = similarity_json(result.initial_pose);
     j["matched_fraction"] = result.matched_fraction;
     j["observed_rms"] = result.observed_rms;  // approximation → scan over matched vertices, scan units
     j["reconstruction_observed_rms"] = rec->observed_rms(sigma2);  // model unit

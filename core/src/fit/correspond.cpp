@@ -9,11 +9,7 @@
 namespace rmorph::fit {
 namespace {
 
-double meters_per_model_unit(const std::string& unit) {
-  if (unit == "cm") return 0.01;
-  if (unit == "mm") return 0.001;
-  return 1.0;
-}
+
 
 /// Bilinear sample of a row-major field at (x, y), clamped to the grid.
 double bilinear(const std::vector<float>& f, int w, int h, double x, double y) {
@@ -48,6 +44,8 @@ StatusOr<Correspondence> correspond(const model::MorphableModel& model, const me
                          method == CorrespondMethod::kZeroFlow;
   FitOptions fo = options.fit;
   if (!model_fit) fo.max_components = 0;  // the pose alone: rigid alignment refined on the mean
+  const double mpu = meters_per_unit(model.unit);
+  if (mpu == 0.0) return invalid_argument("correspond: the model's unit \"" + model.unit + "\" is not m, cm or mm");
   Correspondence out;
   RMORPH_ASSIGN_OR_RETURN(out.fit, fit(model, scan, fo, scan_name, progress, cancel));
   out.pose = out.fit.pose;
@@ -74,7 +72,7 @@ StatusOr<Correspondence> correspond(const model::MorphableModel& model, const me
   if (method != CorrespondMethod::kZeroFlow) {
     flow::FlowOptions flo = options.flow;
     if (flo.channel_weights.empty()) {
-      const double mm = 0.001 / meters_per_model_unit(model.unit);  // 1 mm in model units
+      const double mm = 0.001 / mpu;  // 1 mm in model units
       const double wc = options.color_weight * options.color_weight / (0.05 * 0.05);
       flo.channel_weights = {1.0 / (mm * mm), wc, wc, wc};
     }
@@ -87,7 +85,7 @@ StatusOr<Correspondence> correspond(const model::MorphableModel& model, const me
   // Step 6: every reference vertex to ψ⁻¹(p + v(p)) on the scan.
   const Eigen::Matrix2Xd p = param::project_vertices(target, frame);
   const Eigen::Matrix3Xd cyl = param::cylinder_coordinates(target, frame);
-  const double occlusion = options.occlusion_mm * 0.001 / meters_per_model_unit(model.unit);
+  const double occlusion = options.occlusion_mm * 0.001 / mpu;
   const int w = frame.width, h = frame.height;
   out.warped.positions = Matrix3Xf::Zero(3, n);
   out.warped.triangles = model.triangles;

@@ -21,13 +21,7 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-/// Metres per unit of a model's unit name ("m", "cm", "mm"), or 0 for another name.
-double model_meters_per_unit(const std::string& unit) {
-  if (unit == "m") return 1.0;
-  if (unit == "cm") return 0.01;
-  if (unit == "mm") return 0.001;
-  return 0.0;
-}
+
 
 std::uint64_t splitmix64(std::uint64_t& state) {
   std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
@@ -148,7 +142,7 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
     // 30 coarse ICP iterations per start rather than 12: on partial scans (half the face missing) a
     // mirrored start can lead after 12 and lose after 30 (measured on synth scans, tests/fit).
     ao.coarse_iterations = std::max(ao.coarse_iterations, 30);
-    const double mpu = model_meters_per_unit(model.unit);
+    const double mpu = meters_per_unit(model.unit);
     if (mpu == 0.0) return invalid_argument("fit: the model's unit \"" + model.unit + "\" is not m, cm or mm");
     if (!ao.reference_unit.units_per_metre) ao.reference_unit.units_per_metre = 1.0 / mpu;
     auto aligned = align::align_to_reference(scan, mean, ao, progress, cancel);
@@ -409,6 +403,13 @@ StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& sc
                         " components, rms " + std::to_string(rep.rms));
   }
   return fitter.finish();
+}
+
+double meters_per_unit(const std::string& unit) {
+  if (unit == "m") return 1.0;
+  if (unit == "cm") return 0.01;
+  if (unit == "mm") return 0.001;
+  return 0.0;
 }
 
 mesh::Mesh to_scan_frame(const mesh::Mesh& mesh, const Pose& pose) { return pose.apply(mesh); }

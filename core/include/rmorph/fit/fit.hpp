@@ -177,6 +177,9 @@ StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& sc
                         const std::string& scan_name = "scan", ProgressSink* progress = nullptr,
                         const CancelToken* cancel = nullptr);
 
+/// Metres per unit of a model's unit name ("m", "cm", "mm"), or 0 for any other name.
+double meters_per_unit(const std::string& unit);
+
 /// `mesh` (model frame) mapped into the scan's frame by `pose`; normals are not stored, so only positions change.
 mesh::Mesh to_scan_frame(const mesh::Mesh& mesh, const Pose& pose);
 
