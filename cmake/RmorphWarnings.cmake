@@ -7,7 +7,11 @@ target_compile_options(rmorph_options INTERFACE
 if(EMSCRIPTEN)
   # Eigen 3.4 does not vectorise for wasm itself; clang's auto-vectoriser does with SIMD128
   # (TOOLCHAIN.md: s̄ + Cα 4.3 ms with it, 19.7 ms without).
-  target_compile_options(rmorph_options INTERFACE -msimd128)
+  # -fno-slp-vectorize: clang 14's SLP vectoriser miscompiles an in-place fixed-size product such as
+  # `v = R * v` (Vector3d) with SIMD128: the result reads already-overwritten lanes (found by the
+  # alignment test under node; reproduced in isolation; tests/common/test_toolchain.cpp guards it). The
+  # loop vectoriser, which does the long loops, stays on.
+  target_compile_options(rmorph_options INTERFACE -msimd128 -fno-slp-vectorize)
   target_link_options(rmorph_options INTERFACE -msimd128)
 endif()
 if(RMORPH_SANITIZE AND NOT EMSCRIPTEN)

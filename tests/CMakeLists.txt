@@ -4,6 +4,7 @@
 set(RMORPH_TEST_SOURCES
   catch_main.cpp
   common/test_status.cpp
+  common/test_toolchain.cpp
   mesh/test_mesh.cpp
   model/test_linear_model.cpp
   model/test_morphable_model.cpp
