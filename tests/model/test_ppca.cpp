@@ -34,7 +34,9 @@ double largest_angle(const MatrixXd& a, const MatrixXd& b) {
 void check_non_decreasing(const std::vector<double>& ll) {
   for (std::size_t t = 1; t < ll.size(); ++t) {
     CAPTURE(t, ll[t - 1], ll[t]);
-    CHECK(ll[t] >= ll[t - 1] - 1e-9 * std::abs(ll[t - 1]));
+    // Tolerance 1e-8 relative: rounding of the log-likelihood at convergence (seen up to 3.4e-9 under
+    // wasm, where the missing-row Grams are prefix-sum differences); a real EM fault is far larger.
+    CHECK(ll[t] >= ll[t - 1] - 1e-8 * std::abs(ll[t - 1]));
   }
 }
 

@@ -393,10 +393,12 @@ EmStepReport PpcaEm::step() {
     const double rho = report.gain / last_gain_;
     if (rho < 1.0) report.remaining = report.gain * rho / (1.0 - rho);
   }
-  // Converged: the last gain and the extrapolated rest are below the tolerance, or the gain has stalled at
-  // rounding level (|gain| tiny against the tolerance; EM cannot climb further in float64).
+  // Converged: the last gain and the extrapolated rest are below the tolerance; or the gain has stalled at
+  // rounding level (|gain| tiny against the tolerance), or is negative: EM cannot decrease the likelihood
+  // in exact arithmetic, so a drop means rounding (the missing-row Grams are differences of prefix sums
+  // and carry about 1e-9 relative error) has taken over and further iterations only wander.
   converged_ = iteration_ >= 2 && ((report.gain <= options_.tolerance && report.remaining <= options_.tolerance) ||
-                                   std::abs(report.gain) <= 1e-3 * options_.tolerance);
+                                   std::abs(report.gain) <= 1e-3 * options_.tolerance || report.gain < 0.0);
   report.converged = converged_;
   last_gain_ = iteration_ == 1 ? inf : report.gain;
   last_ll_ = ll;
