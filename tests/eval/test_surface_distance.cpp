@@ -1,4 +1,5 @@
-// Point-to-triangle distance and the grid index against brute force.
+// Point-to-triangle distance and the surface index (grid near the surface, hierarchy farther) against
+// brute force.
 #include <cmath>
 #include <catch2/catch.hpp>
 
@@ -17,7 +18,7 @@ TEST_CASE("closest point on a triangle: face, edge and vertex regions", "[eval]"
   CHECK((mesh::closest_point_on_triangle(Vector3d(1, 1, 0), a, b, c) - Vector3d(0.5, 0.5, 0)).norm() < 1e-12);
 }
 
-TEST_CASE("the grid index finds the same distance as brute force", "[eval]") {
+TEST_CASE("the surface index finds the same distance and point as brute force, near and far", "[eval]") {
   synth::SimpleFaceOptions fo;
   fo.columns = 24;
   fo.rows = 24;
@@ -36,7 +37,15 @@ TEST_CASE("the grid index finds the same distance as brute force", "[eval]") {
                                                          face.positions.col(c[2]).cast<double>());
       best = std::min(best, (x - p).norm());
     }
-    CHECK(index->closest(p).distance == Approx(best).margin(1e-12));
+    const mesh::ClosestPoint cp = index->closest(p);
+    CHECK(cp.distance == Approx(best).margin(1e-12));
+    // The reported point is at that distance and is the triangle's barycentric combination.
+    REQUIRE(cp.triangle >= 0);
+    CHECK((cp.point - p).norm() == Approx(cp.distance).margin(1e-12));
+    const auto tc = face.triangles.col(cp.triangle);
+    Vector3d from_bary = Vector3d::Zero();
+    for (int k = 0; k < 3; ++k) from_bary += cp.barycentric[k] * face.positions.col(tc[k]).cast<double>();
+    CHECK((from_bary - cp.point).norm() < 1e-12);
     // A radius above the true distance finds the same point; one below it finds nothing.
     CHECK(index->closest(p, best * 1.01 + 1e-9).distance == Approx(best).margin(1e-12));
     if (best > 1e-6) {

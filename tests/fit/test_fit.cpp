@@ -162,6 +162,23 @@ TEST_CASE("fit: the stepped form equals the one-off form, and bad input is refus
   REQUIRE(once.ok());
   CHECK(stepped->alpha == once->alpha);
   CHECK(stepped->pose.matrix() == once->pose.matrix());
+  // A model prepared once gives the same fit, bit for bit, for each of several scans in turn.
+  const auto prepared = fit::PreparedModel::create(model);
+  REQUIRE(prepared.ok());
+  const auto scan2 = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.3, 5, 1000), 10);
+  for (const auto* s : {&scan, &scan2, &scan}) {
+    const auto with = fit::fit(*prepared, s->mesh, o);
+    const auto without = fit::fit(model, s->mesh, o);
+    REQUIRE(with.ok());
+    REQUIRE(without.ok());
+    CHECK(with->alpha == without->alpha);
+    CHECK(with->pose.matrix() == without->pose.matrix());
+  }
+  model::MorphableModel inches = model;
+  inches.unit = "inch";
+  CHECK(fit::PreparedModel::create(inches).status().code() == StatusCode::kInvalidArgument);
+  CHECK(fit::Fitter::create(std::shared_ptr<const fit::PreparedModel>{}, scan.mesh).status().code() ==
+        StatusCode::kInvalidArgument);
 
   fit::FitOptions bad;
   bad.iterations = 0;

@@ -2,15 +2,18 @@
 // most 1 s natively, 3 s in the wasm build). A plain timing program (no Google Benchmark) so that the same
 // source runs natively and under node: `rmorph_bench_fit [repetitions]`.
 //
-// Reported: the median wall time of fit::fit with default options over the repetitions, and as the ratio
-// against a baseline run in the same process: one dense pass over the model (s̄ + Cα for every vertex and
-// its closest point on the scan), i.e. what one iteration of a non-stochastic fit would cost at least.
+// Reported: the median wall time of fit::fit with default options over the repetitions, per scan with a
+// model prepared once (fit::PreparedModel, as the page, batch fitting and the learning loop use it), and
+// as the ratio against a baseline run in the same process: one dense pass over the model (s̄ + Cα for
+// every vertex and its closest point on the scan), i.e. what one iteration of a non-stochastic fit would
+// cost at least. Also: the preparation alone, the one-off fit that includes it, and the set-up's parts.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <vector>
 
+#include "rmorph/align/align.hpp"
 #include "rmorph/fit/fit.hpp"
 #include "rmorph/model/linear_model.hpp"
 #include "rmorph/model/morphable_model.hpp"
@@ -33,7 +36,7 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 }  // namespace
 
 int main(int argc, char** argv) {
-  const int reps = argc > 1 ? std::max(1, std::atoi(argv[1])) : 5;
+  const int reps = argc > 1 ? std::max(1, std::atoi(argv[1])) : 7;
   synth::ProceduralClassOptions co;
   co.columns = 224;
   co.rows = 224;  // 50,176 vertices
@@ -74,12 +77,24 @@ int main(int argc, char** argv) {
               static_cast<long long>(model->num_vertices()), static_cast<long long>(model->shape.components()),
               static_cast<long long>(scan->mesh.num_vertices()));
 
-  std::vector<double> fit_s, base_s, create_s, steps_s, finish_s;
+  std::vector<double> fit_s, base_s, create_s, steps_s, finish_s, index_s, align_s, prepare_s, oneoff_s;
+  int align_iterations = 0;
   double rms = 0, matched = 0;
   for (int r = 0; r < reps; ++r) {
+    // The model is prepared once (as the page, batch fitting and the learning loop do); a fit per scan.
     auto t = Clock::now();
-    const auto result = fit::fit(*model, scan->mesh);
+    const auto prepared = fit::PreparedModel::create(*model);
+    prepare_s.push_back(since(t));
+    if (!prepared.ok()) {
+      std::fprintf(stderr, "%s\n", prepared.status().message().c_str());
+      return 1;
+    }
+    t = Clock::now();
+    const auto result = fit::fit(*prepared, scan->mesh);
     fit_s.push_back(since(t));
+    t = Clock::now();
+    (void)fit::fit(*model, scan->mesh);  // one-off: preparation included
+    oneoff_s.push_back(since(t));
     if (!result.ok()) {
       std::fprintf(stderr, "%s\n", result.status().message().c_str());
       return 1;
@@ -87,7 +102,7 @@ int main(int argc, char** argv) {
     // The same fit in its three parts (set-up, iterations, dense final matching), for the report.
     {
       auto u = Clock::now();
-      auto fitter = fit::Fitter::create(*model, scan->mesh);
+      auto fitter = fit::Fitter::create(*prepared, scan->mesh);
       create_s.push_back(since(u));
       u = Clock::now();
       while (!fitter->done()) (void)fitter->step();
@@ -96,6 +111,20 @@ int main(int argc, char** argv) {
       (void)fitter->finish();
       finish_s.push_back(since(u));
     }
+    // The landmark-free alignment inside the set-up, alone (the options fit::Fitter::create uses).
+    {
+      align::AlignOptions ao = fit::FitOptions{}.align;
+      ao.coarse_iterations = std::max(ao.coarse_iterations, 30);
+      ao.reference_unit.units_per_metre = 1.0;
+      const mesh::Mesh mean = model::mean_mesh(*model);
+      auto u = Clock::now();
+      auto aligner = align::Aligner::create(mean, ao);
+      index_s.push_back(since(u));
+      u = Clock::now();
+      (void)aligner->align(scan->mesh);
+      align_s.push_back(since(u));
+    }
+    if (result->alignment) align_iterations = result->alignment->iterations;
     rms = result->observed_rms;
     matched = result->matched_fraction;
 
@@ -114,7 +143,11 @@ int main(int argc, char** argv) {
   const double f = median(fit_s), b = median(base_s);
   std::printf("fit: median %.3f s over %d runs (matched %.2f, RMS %.3f scan units); baseline dense pass: median %.3f s; "
               "ratio fit/baseline %.2f\n", f, reps, matched, rms, b, f / b);
+  std::printf("the model's preparation (once per model): median %.3f s; one-off fit including it: median %.3f s\n",
+              median(prepare_s), median(oneoff_s));
   std::printf("parts: set-up %.3f s, %d iterations %.3f s, final matching and outputs %.3f s (medians)\n",
               median(create_s), fit::FitOptions{}.iterations, median(steps_s), median(finish_s));
+  std::printf("in the set-up: the reference's index %.3f s, alignment (8 starts, %d ICP iterations of the winner) %.3f s\n",
+              median(index_s), align_iterations, median(align_s));
   return 0;
 }

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <numeric>
 #include <string>
 
 namespace rmorph::align {
@@ -102,13 +103,22 @@ StatusOr<UnitGuess> guess_unit(const mesh::Mesh& mesh, const UnitOptions& option
   return g;
 }
 
-StatusOr<Aligner> Aligner::create(const mesh::Mesh& reference, const AlignOptions& options) {
+namespace {
+
+/// The checks of Aligner::create and Aligner::align on the options (the unit overrides included).
+Status check_align_options(const AlignOptions& options) {
   const IcpOptions& o = options.icp;
   if (!(o.trim_fraction > 0.0 && o.trim_fraction <= 1.0)) return invalid_argument("align: trim fraction must be in (0, 1]");
   if (o.max_points < 10 || options.coarse_points < 10) {
     return invalid_argument("align: max points and coarse points must be at least 10");
   }
-  if (o.max_iterations < 0 || options.coarse_iterations < 0) return invalid_argument("align: iterations must be >= 0");
+  if (o.max_iterations < 0 || options.coarse_iterations < 0 || options.screen_iterations < 0) {
+    return invalid_argument("align: iterations must be >= 0");
+  }
+  if (options.survivors < 1) return invalid_argument("align: survivors must be >= 1");
+  if (!(o.adaptive_gate >= 0.0) || !std::isfinite(o.adaptive_gate) || !(o.min_gate > 0.0) || !std::isfinite(o.min_gate)) {
+    return invalid_argument("align: adaptive gate must be >= 0 and min gate > 0");
+  }
   if (!(o.max_scale_change >= 1.0) || !std::isfinite(o.max_scale_change)) {
     return invalid_argument("align: max scale change must be >= 1");
   }
@@ -118,6 +128,13 @@ StatusOr<Aligner> Aligner::create(const mesh::Mesh& reference, const AlignOption
   }
   RMORPH_RETURN_IF_ERROR(check_unit_options(options.scan_unit, "align: scan unit:"));
   RMORPH_RETURN_IF_ERROR(check_unit_options(options.reference_unit, "align: reference unit:"));
+  return ok_status();
+}
+
+}  // namespace
+
+StatusOr<Aligner> Aligner::create(const mesh::Mesh& reference, const AlignOptions& options) {
+  RMORPH_RETURN_IF_ERROR(check_align_options(options));
   Aligner a;
   a.options_ = options;
   RMORPH_ASSIGN_OR_RETURN(auto index, mesh::SurfaceIndex::build(reference));
@@ -133,14 +150,18 @@ StatusOr<Aligner> Aligner::create(const mesh::Mesh& reference, const AlignOption
 }
 
 double Aligner::trimmed_rms(const Eigen::Matrix3Xd& points, const Similarity& t) const {
-  const double dmax = options_.icp.max_distance * diagonal_;
+  return trimmed_rms(options_.icp, points, t);
+}
+
+double Aligner::trimmed_rms(const IcpOptions& o, const Eigen::Matrix3Xd& points, const Similarity& t) const {
+  const double dmax = o.max_distance * diagonal_;
   std::vector<double> d2(static_cast<std::size_t>(points.cols()));
   for (Eigen::Index i = 0; i < points.cols(); ++i) {
     const mesh::ClosestPoint cp = index_->closest(t.apply(Vector3d(points.col(i))), dmax);
     d2[static_cast<std::size_t>(i)] = cp.triangle < 0 ? dmax * dmax : cp.distance * cp.distance;
   }
   const std::size_t keep = std::max<std::size_t>(
-      1, static_cast<std::size_t>(std::floor(options_.icp.trim_fraction * static_cast<double>(d2.size()))));
+      1, static_cast<std::size_t>(std::floor(o.trim_fraction * static_cast<double>(d2.size()))));
   std::nth_element(d2.begin(), d2.begin() + static_cast<std::ptrdiff_t>(keep - 1), d2.end());
   double s = 0.0;
   for (std::size_t i = 0; i < keep; ++i) s += d2[i];
@@ -148,9 +169,16 @@ double Aligner::trimmed_rms(const Eigen::Matrix3Xd& points, const Similarity& t)
 }
 
 StatusOr<IcpResult> Aligner::refine(const Eigen::Matrix3Xd& points, const Similarity& start, int iterations,
-                                    double scale_lo, double scale_hi, const CancelToken* cancel) const {
-  const IcpOptions& o = options_.icp;
+                                    double scale_lo, double scale_hi, const CancelToken* cancel, double gate) const {
+  return refine(options_.icp, points, start, iterations, scale_lo, scale_hi, cancel, gate);
+}
+
+StatusOr<IcpResult> Aligner::refine(const IcpOptions& o, const Eigen::Matrix3Xd& points, const Similarity& start,
+                                    int iterations, double scale_lo, double scale_hi, const CancelToken* cancel,
+                                    double gate) const {
   const double dmax = o.max_distance * diagonal_;
+  const double gmin = std::min(dmax, o.min_gate * diagonal_);
+  gate = gate > 0.0 ? std::clamp(gate, gmin, dmax) : dmax;
   const Eigen::Index m = points.cols();
   IcpResult res;
   res.transform = start;
@@ -168,7 +196,7 @@ StatusOr<IcpResult> Aligner::refine(const Eigen::Matrix3Xd& points, const Simila
     pairs.clear();
     for (Eigen::Index i = 0; i < m; ++i) {
       const Vector3d y = t.apply(Vector3d(points.col(i)));
-      const mesh::ClosestPoint cp = index_->closest(y, dmax);
+      const mesh::ClosestPoint cp = index_->closest(y, gate);
       if (cp.triangle < 0) continue;
       Vector3d n = Vector3d::Zero();
       for (int k = 0; k < 3; ++k) n += cp.barycentric[k] * normals_.col(reference_.triangles(k, cp.triangle)).cast<double>();
@@ -181,6 +209,9 @@ StatusOr<IcpResult> Aligner::refine(const Eigen::Matrix3Xd& points, const Simila
     if (keep < 7) break;
     std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(keep - 1), pairs.end(),
                      [](const Pair& a, const Pair& b) { return a.d2 < b.d2; });
+    // The next step searches within adaptive_gate × this step's trim distance (the step moves points by
+    // far less than that once it is near; a point beyond it would be trimmed).
+    if (o.adaptive_gate > 0.0) gate = std::clamp(o.adaptive_gate * std::sqrt(pairs[keep - 1].d2), gmin, dmax);
     Vector3d c = Vector3d::Zero();
     for (std::size_t i = 0; i < keep; ++i) c += pairs[i].y;
     c /= static_cast<double>(keep);
@@ -235,26 +266,34 @@ StatusOr<IcpResult> Aligner::refine(const Eigen::Matrix3Xd& points, const Simila
       break;
     }
   }
-  res.rms = trimmed_rms(points, res.transform);
+  res.rms = trimmed_rms(o, points, res.transform);
+  res.gate = gate;
   return res;
 }
 
 StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, ProgressSink* progress, const CancelToken* cancel) const {
+  return align(scan, options_, progress, cancel);
+}
+
+StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions& options, ProgressSink* progress,
+                                     const CancelToken* cancel) const {
+  RMORPH_RETURN_IF_ERROR(check_align_options(options));
+  const IcpOptions& icp = options.icp;
   const Eigen::Matrix3Xd all = observed_points(scan);
   if (all.cols() < 10) return invalid_argument("align: the scan has fewer than 10 observed finite vertices");
   AlignReport rep;
   rep.reference_unit = unit_;
-  RMORPH_ASSIGN_OR_RETURN(rep.scan_unit, guess_unit(scan, options_.scan_unit));
+  RMORPH_ASSIGN_OR_RETURN(rep.scan_unit, guess_unit(scan, options.scan_unit));
   // Samples: evenly spaced over the observed vertices.
-  const Eigen::Index m = std::min<Eigen::Index>(all.cols(), options_.icp.max_points);
+  const Eigen::Index m = std::min<Eigen::Index>(all.cols(), icp.max_points);
   Eigen::Matrix3Xd pts(3, m);
   for (Eigen::Index k = 0; k < m; ++k) pts.col(k) = all.col(k * all.cols() / m);
-  const Eigen::Index mc = std::min<Eigen::Index>(m, options_.coarse_points);
+  const Eigen::Index mc = std::min<Eigen::Index>(m, options.coarse_points);
   Eigen::Matrix3Xd coarse_pts(3, mc);
   for (Eigen::Index k = 0; k < mc; ++k) coarse_pts.col(k) = pts.col(k * m / mc);
 
   const double s0 = unit_.units_per_metre / rep.scan_unit.units_per_metre;
-  const double lo = s0 / options_.icp.max_scale_change, hi = s0 * options_.icp.max_scale_change;
+  const double lo = s0 / icp.max_scale_change, hi = s0 * icp.max_scale_change;
   Vector3d c_scan;
   Eigen::Matrix3d axes_scan;
   principal_axes(all, c_scan, axes_scan);
@@ -267,9 +306,9 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, ProgressSink* progr
     s.translation = centroid_ - s0 * (r * c_scan);
     return s;
   };
-  if (options_.landmarks) {
-    const Landmarks& l = *options_.landmarks;
-    RMORPH_ASSIGN_OR_RETURN(Similarity s, umeyama(l.scan, l.reference, l.weights, {options_.icp.estimate_scale}));
+  if (options.landmarks) {
+    const Landmarks& l = *options.landmarks;
+    RMORPH_ASSIGN_OR_RETURN(Similarity s, umeyama(l.scan, l.reference, l.weights, {icp.estimate_scale}));
     starts.push_back(s);
     rep.start_names.emplace_back("landmarks");
   } else {
@@ -284,28 +323,46 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, ProgressSink* progr
       rep.start_names.emplace_back(names[static_cast<std::size_t>(k)]);
     }
   }
-  const double slo = options_.landmarks ? starts[0].scale / options_.icp.max_scale_change : lo;
-  const double shi = options_.landmarks ? starts[0].scale * options_.icp.max_scale_change : hi;
-  const bool refine_all = !options_.landmarks || options_.refine_landmarks;
-  const int coarse = refine_all ? options_.coarse_iterations : 0;
+  const double slo = options.landmarks ? starts[0].scale / icp.max_scale_change : lo;
+  const double shi = options.landmarks ? starts[0].scale * icp.max_scale_change : hi;
+  const bool refine_all = !options.landmarks || options.refine_landmarks;
+  const int coarse = refine_all ? options.coarse_iterations : 0;
 
-  const double total = static_cast<double>(starts.size()) + 1.0;
+  // Successive halving: every start is screened with a few iterations, the best few continue.
+  const int screen = std::min(coarse, options.screen_iterations);
+  const std::size_t keep = std::min(starts.size(), static_cast<std::size_t>(options.survivors));
+  const double total = static_cast<double>(starts.size() + keep) + 1.0;
   std::vector<IcpResult> results;
   for (std::size_t k = 0; k < starts.size(); ++k) {
     report_progress(progress, "align", static_cast<double>(k) / total, rep.start_names[k]);
-    RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(coarse_pts, starts[k], coarse, slo, shi, cancel));
+    RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, coarse_pts, starts[k], screen, slo, shi, cancel, 0.0));
     rep.start_rms.push_back(r.rms);
     results.push_back(r);
   }
-  std::size_t best = 0;
-  for (std::size_t k = 1; k < results.size(); ++k) {
-    if (results[k].rms < results[best].rms) best = k;
+  std::vector<std::size_t> order(starts.size());
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return results[a].rms < results[b].rms; });
+  for (std::size_t i = 0; i < keep; ++i) {
+    const std::size_t k = order[i];
+    rep.survivors.push_back(static_cast<int>(k));
+    report_progress(progress, "align", static_cast<double>(starts.size() + i) / total, rep.start_names[k]);
+    if (coarse > screen) {
+      RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, coarse_pts, results[k].transform, coarse - screen, slo, shi, cancel,
+                                                  results[k].gate));
+      r.iterations += results[k].iterations;
+      results[k] = r;
+    }
+  }
+  std::size_t best = order[0];
+  for (std::size_t i = 1; i < keep; ++i) {
+    if (results[order[i]].rms < results[best].rms) best = order[i];
   }
   report_progress(progress, "align", (total - 1.0) / total, "refining " + rep.start_names[best]);
   IcpResult fin = results[best];
-  fin.rms = trimmed_rms(pts, fin.transform);
+  fin.rms = trimmed_rms(icp, pts, fin.transform);
   if (refine_all) {
-    RMORPH_ASSIGN_OR_RETURN(fin, refine(pts, results[best].transform, options_.icp.max_iterations, slo, shi, cancel));
+    RMORPH_ASSIGN_OR_RETURN(fin, refine(icp, pts, results[best].transform, icp.max_iterations, slo, shi, cancel,
+                                        results[best].gate));
     fin.iterations += results[best].iterations;
   }
   rep.transform = fin.transform;
@@ -313,7 +370,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, ProgressSink* progr
   rep.iterations = fin.iterations;
   rep.converged = fin.converged;
   rep.start = static_cast<int>(best);
-  const double od = options_.overlap_distance * diagonal_;
+  const double od = options.overlap_distance * diagonal_;
   Eigen::Index near = 0;
   for (Eigen::Index i = 0; i < m; ++i) {
     near += index_->closest(fin.transform.apply(Vector3d(pts.col(i))), od).triangle >= 0;

@@ -39,6 +39,15 @@ const char* method_name(CorrespondMethod method) {
 StatusOr<Correspondence> correspond(const model::MorphableModel& model, const mesh::Mesh& scan,
                                     const CorrespondOptions& options, const std::string& scan_name,
                                     ProgressSink* progress, const CancelToken* cancel) {
+  RMORPH_ASSIGN_OR_RETURN(auto prepared, PreparedModel::create(model));
+  return correspond(std::move(prepared), scan, options, scan_name, progress, cancel);
+}
+
+StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepared, const mesh::Mesh& scan,
+                                    const CorrespondOptions& options, const std::string& scan_name,
+                                    ProgressSink* progress, const CancelToken* cancel) {
+  if (!prepared) return invalid_argument("correspond: no prepared model");
+  const model::MorphableModel& model = prepared->model();
   const CorrespondMethod method = options.method;
   const bool model_fit = method == CorrespondMethod::kFitFlow || method == CorrespondMethod::kFitOnly ||
                          method == CorrespondMethod::kZeroFlow;
@@ -47,7 +56,7 @@ StatusOr<Correspondence> correspond(const model::MorphableModel& model, const me
   const double mpu = meters_per_unit(model.unit);
   if (mpu == 0.0) return invalid_argument("correspond: the model's unit \"" + model.unit + "\" is not m, cm or mm");
   Correspondence out;
-  RMORPH_ASSIGN_OR_RETURN(out.fit, fit(model, scan, fo, scan_name, progress, cancel));
+  RMORPH_ASSIGN_OR_RETURN(out.fit, fit(prepared, scan, fo, scan_name, progress, cancel));
   out.pose = out.fit.pose;
   const Eigen::Index n = model.num_vertices();
   if (method == CorrespondMethod::kFitOnly || method == CorrespondMethod::kClosestMean) {

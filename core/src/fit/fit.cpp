@@ -72,10 +72,38 @@ Status validate(const FitOptions& o) {
   return ok_status();
 }
 
+StatusOr<std::shared_ptr<const PreparedModel>> PreparedModel::create(const model::MorphableModel& model) {
+  RMORPH_RETURN_IF_ERROR(model.check());
+  const double mpu = meters_per_unit(model.unit);
+  if (mpu == 0.0) return invalid_argument("fit: the model's unit \"" + model.unit + "\" is not m, cm or mm");
+  auto p = std::shared_ptr<PreparedModel>(new PreparedModel());
+  p->model_ = &model;
+  const mesh::Mesh mean = model::mean_mesh(model);
+  p->mean_normals_ = mesh::vertex_normals(mean);
+  p->model_center_ = mean.positions.cast<double>().rowwise().mean();
+  p->model_diagonal_ = mesh::bounds(mean).diagonal();
+  if (!(p->model_diagonal_ > 0)) return invalid_argument("fit: the model's mean shape has zero size");
+  align::AlignOptions ao;
+  ao.reference_unit.units_per_metre = 1.0 / mpu;
+  RMORPH_ASSIGN_OR_RETURN(align::Aligner aligner, align::Aligner::create(mean, ao));
+  p->aligner_.emplace(std::move(aligner));
+  p->basis_rows_ = model.shape.basis;
+  return std::shared_ptr<const PreparedModel>(std::move(p));
+}
+
 StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options,
                                 const std::string& scan_name, ProgressSink* progress, const CancelToken* cancel) {
   RMORPH_RETURN_IF_ERROR(validate(options));
-  RMORPH_RETURN_IF_ERROR(model.check());
+  RMORPH_ASSIGN_OR_RETURN(auto prepared, PreparedModel::create(model));
+  return create(std::move(prepared), scan, options, scan_name, progress, cancel);
+}
+
+StatusOr<Fitter> Fitter::create(std::shared_ptr<const PreparedModel> prepared, const mesh::Mesh& scan,
+                                const FitOptions& options, const std::string& scan_name, ProgressSink* progress,
+                                const CancelToken* cancel) {
+  RMORPH_RETURN_IF_ERROR(validate(options));
+  if (!prepared) return invalid_argument("fit: no prepared model");
+  const model::MorphableModel& model = prepared->model();
   if (model.shape.components() == 0 && options.max_components != 0) {
     return invalid_argument("fit: the model has no shape components (set max_components = 0 to fit the pose alone)");
   }
@@ -86,6 +114,7 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
     if (!s.ok()) return s.with_context(scan_name);
   }
   Fitter f;
+  f.prepared_ = prepared;
   f.model_ = &model;
   f.scan_ = &scan;
   f.options_ = options;
@@ -126,12 +155,6 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
     }
   }
 
-  const mesh::Mesh mean = model::mean_mesh(model);
-  f.mean_normals_ = mesh::vertex_normals(mean);
-  f.model_center_ = mean.positions.cast<double>().rowwise().mean();
-  f.model_diagonal_ = mesh::bounds(mean).diagonal();
-  if (!(f.model_diagonal_ > 0)) return invalid_argument("fit: the model's mean shape has zero size");
-
   f.sigma2_floor_ = options.sigma2_data > 0 ? options.sigma2_data : model.shape.sigma2;
   if (!(f.sigma2_floor_ > 0)) f.sigma2_floor_ = 1e-8 * std::max(model::variance_sum(model.shape), 1e-30);
 
@@ -142,10 +165,7 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
     // 30 coarse ICP iterations per start rather than 12: on partial scans (half the face missing) a
     // mirrored start can lead after 12 and lose after 30 (measured on synth scans, tests/fit).
     ao.coarse_iterations = std::max(ao.coarse_iterations, 30);
-    const double mpu = meters_per_unit(model.unit);
-    if (mpu == 0.0) return invalid_argument("fit: the model's unit \"" + model.unit + "\" is not m, cm or mm");
-    if (!ao.reference_unit.units_per_metre) ao.reference_unit.units_per_metre = 1.0 / mpu;
-    auto aligned = align::align_to_reference(scan, mean, ao, progress, cancel);
+    auto aligned = prepared->aligner_->align(scan, ao, progress, cancel);
     if (!aligned.ok()) return aligned.status().with_context(scan_name);
     f.initial_pose_ = aligned->transform.inverse();  // scan → model, inverted
     f.alignment_ = std::move(*aligned);
@@ -154,7 +174,6 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
   const int k_all = static_cast<int>(model.shape.components());
   const int k_max = options.max_components < 0 ? k_all : std::min(k_all, options.max_components);
   f.alpha_ = VectorXd::Zero(k_max);
-  f.basis_rows_ = model.shape.basis.leftCols(k_max);
   f.components_ = std::min(k_max, options.components_first);
   f.rng_state_ = options.seed;
   return f;
@@ -163,8 +182,9 @@ StatusOr<Fitter> Fitter::create(const model::MorphableModel& model, const mesh::
 Vector3d Fitter::model_point(Eigen::Index vertex, int components) const {
   const auto& s = model_->shape;
   Vector3d x = s.mean.segment<3>(3 * vertex).cast<double>();
-  const Eigen::Index k = basis_rows_.cols();
-  const float* r0 = basis_rows_.data() + 3 * vertex * k;  // rows 3v, 3v+1, 3v+2, each k floats
+  const auto& rows = prepared_->basis_rows_;
+  const Eigen::Index k = rows.cols();
+  const float* r0 = rows.data() + 3 * vertex * k;  // rows 3v, 3v+1, 3v+2, each k floats
   for (int i = 0; i < components; ++i) {
     const double a = alpha_[i];
     x[0] += a * r0[i];
@@ -224,7 +244,7 @@ StatusOr<FitStepReport> Fitter::step() {
   rep.samples = static_cast<int>(count);
 
   const double s = pose_.scale;
-  const double gate_first = options_.max_distance_first * model_diagonal_ * s;
+  const double gate_first = options_.max_distance_first * prepared_->model_diagonal_ * s;
   double gate = gate_first;
   if (robust_scale_ >= 0) {
     gate = std::min(gate_first, std::max(options_.gate_robust_factor * robust_scale_, 3.0 * std::sqrt(sigma2_floor_) * s));
@@ -239,7 +259,7 @@ StatusOr<FitStepReport> Fitter::step() {
     std::swap(pick[static_cast<std::size_t>(i)], pick[static_cast<std::size_t>(j)]);
   }
 
-  const Vector3d center = pose_.apply(model_center_);
+  const Vector3d center = pose_.apply(prepared_->model_center_);
   const int p = c + 7;  // α (c), ω (3), δt (3), δ log s (1)
   MatrixXd jac(count, p);
   VectorXd res(count);
@@ -248,14 +268,14 @@ StatusOr<FitStepReport> Fitter::step() {
     const Eigen::Index v = pick[static_cast<std::size_t>(i)];
     const Vector3d x = model_point(v, c);
     const Vector3d y = pose_.apply(x);
-    const Vector3d nm = pose_.rotation * mean_normals_.col(v).cast<double>();
+    const Vector3d nm = pose_.rotation * prepared_->mean_normals_.col(v).cast<double>();
     const Match mt = match(y, nm, gate);
     if (!mt.ok) continue;
     const Vector3d& nrm = mt.normal;
     res[m] = nrm.dot(y - mt.point);
     const Vector3d a = s * (pose_.rotation.transpose() * nrm);  // ∂r/∂x_model
-    const Eigen::Index kb = basis_rows_.cols();
-    const float* r0 = basis_rows_.data() + 3 * v * kb;
+    const Eigen::Index kb = prepared_->basis_rows_.cols();
+    const float* r0 = prepared_->basis_rows_.data() + 3 * v * kb;
     for (int j = 0; j < c; ++j) jac(m, j) = a[0] * r0[j] + a[1] * r0[kb + j] + a[2] * r0[2 * kb + j];
     jac.row(m).segment<3>(c) = (y - center).cross(nrm).transpose();
     jac.row(m).segment<3>(c + 3) = nrm.transpose();
@@ -269,7 +289,7 @@ StatusOr<FitStepReport> Fitter::step() {
                   "initial one?)");
   }
   std::vector<double> rv(res.data(), res.data() + m);
-  const double scale_r = std::max(1.4826 * median_abs(rv), 1e-12 * model_diagonal_ * s);
+  const double scale_r = std::max(1.4826 * median_abs(rv), 1e-12 * prepared_->model_diagonal_ * s);
   robust_scale_ = scale_r;
   rep.robust_scale = scale_r;
   rep.rms = std::sqrt(res.head(m).squaredNorm() / static_cast<double>(m));
@@ -298,9 +318,9 @@ StatusOr<FitStepReport> Fitter::step() {
   // The prior: ‖α‖² (Hessian 2I → I with the data term's ½ convention both sides), and the pose prior.
   const Vector3d w_cur = rotation_log(pose_.rotation * initial_pose_.rotation.transpose());
   const double sr = options_.prior_rotation_deg * kPi / 180.0;
-  const double st = options_.prior_translation * model_diagonal_ * initial_pose_.scale;
+  const double st = options_.prior_translation * prepared_->model_diagonal_ * initial_pose_.scale;
   const double ss = options_.prior_log_scale;
-  const Vector3d d_center = center - initial_pose_.apply(model_center_);
+  const Vector3d d_center = center - initial_pose_.apply(prepared_->model_center_);
   const double d_logs = std::log(s / initial_pose_.scale);
   for (int i = 0; i < c; ++i) h(i, i) += 1.0;
   g.head(c) += alpha_.head(c);
@@ -338,7 +358,7 @@ StatusOr<FitStepReport> Fitter::step() {
 StatusOr<FitResult> Fitter::finish() const {
   const Eigen::Index n = model_->num_vertices();
   const double s = pose_.scale;
-  const double gate_first = options_.max_distance_first * model_diagonal_ * s;
+  const double gate_first = options_.max_distance_first * prepared_->model_diagonal_ * s;
   const double gate = robust_scale_ >= 0
       ? std::min(gate_first, std::max(options_.gate_robust_factor * robust_scale_, 3.0 * std::sqrt(sigma2_floor_) * s))
       : gate_first;
@@ -362,7 +382,7 @@ StatusOr<FitResult> Fitter::finish() const {
   for (Eigen::Index v = 0; v < n; ++v) {
     const Vector3d x = model_point(v, c);
     const Vector3d y = pose_.apply(x);
-    const Match mt = match(y, pose_.rotation * mean_normals_.col(v).cast<double>(), gate);
+    const Match mt = match(y, pose_.rotation * prepared_->mean_normals_.col(v).cast<double>(), gate);
     if (!mt.ok) {
       r.warped.positions.col(v) = x.cast<float>();  // placeholder; the vertex is marked missing
       continue;
@@ -392,9 +412,8 @@ StatusOr<FitResult> Fitter::finish() const {
   return r;
 }
 
-StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options,
-                        const std::string& scan_name, ProgressSink* progress, const CancelToken* cancel) {
-  RMORPH_ASSIGN_OR_RETURN(Fitter fitter, Fitter::create(model, scan, options, scan_name, progress, cancel));
+namespace {
+StatusOr<FitResult> run_to_end(Fitter& fitter, ProgressSink* progress, const CancelToken* cancel) {
   while (!fitter.done()) {
     if (is_cancelled(cancel)) return cancelled("fit cancelled");
     RMORPH_ASSIGN_OR_RETURN(const FitStepReport rep, fitter.step());
@@ -403,6 +422,19 @@ StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& sc
                         " components, rms " + std::to_string(rep.rms));
   }
   return fitter.finish();
+}
+}  // namespace
+
+StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options,
+                        const std::string& scan_name, ProgressSink* progress, const CancelToken* cancel) {
+  RMORPH_ASSIGN_OR_RETURN(Fitter fitter, Fitter::create(model, scan, options, scan_name, progress, cancel));
+  return run_to_end(fitter, progress, cancel);
+}
+
+StatusOr<FitResult> fit(std::shared_ptr<const PreparedModel> prepared, const mesh::Mesh& scan, const FitOptions& options,
+                        const std::string& scan_name, ProgressSink* progress, const CancelToken* cancel) {
+  RMORPH_ASSIGN_OR_RETURN(Fitter fitter, Fitter::create(std::move(prepared), scan, options, scan_name, progress, cancel));
+  return run_to_end(fitter, progress, cancel);
 }
 
 double meters_per_unit(const std::string& unit) {

@@ -101,7 +101,118 @@ StatusOr<SurfaceIndex> SurfaceIndex::build(const mesh::Mesh& mesh) {
     each_cell(t, [&](std::size_t c) { s.items_[static_cast<std::size_t>(count[c]++)] = static_cast<std::int32_t>(t); });
   }
   s.stamp_.assign(s.tris_.size(), 0);
+  s.build_bvh();
   return s;
+}
+
+void SurfaceIndex::build_bvh() {
+  const std::size_t nt = tris_.size();
+  std::vector<Eigen::Vector3f> lo(nt), hi(nt), mid(nt);
+  for (std::size_t t = 0; t < nt; ++t) {
+    const auto& c = tris_[t];
+    lo[t] = positions_.col(c[0]).cwiseMin(positions_.col(c[1])).cwiseMin(positions_.col(c[2]));
+    hi[t] = positions_.col(c[0]).cwiseMax(positions_.col(c[1])).cwiseMax(positions_.col(c[2]));
+    mid[t] = 0.5f * (lo[t] + hi[t]);
+  }
+  bvh_tris_.resize(nt);
+  std::iota(bvh_tris_.begin(), bvh_tris_.end(), 0);
+  nodes_.clear();
+  nodes_.reserve(2 * nt);
+  constexpr std::int32_t kLeaf = 4;  // triangles per leaf at most
+  struct Task {
+    std::int32_t node, first, count;
+  };
+  std::vector<Task> todo;
+  nodes_.push_back({});
+  todo.push_back({0, 0, static_cast<std::int32_t>(nt)});
+  while (!todo.empty()) {
+    const Task task = todo.back();
+    todo.pop_back();
+    Eigen::Vector3f a = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), b = -a;
+    Eigen::Vector3f ca = a, cb = b;  // bounds of the centroids
+    for (std::int32_t i = task.first; i < task.first + task.count; ++i) {
+      const auto t = static_cast<std::size_t>(bvh_tris_[static_cast<std::size_t>(i)]);
+      a = a.cwiseMin(lo[t]);
+      b = b.cwiseMax(hi[t]);
+      ca = ca.cwiseMin(mid[t]);
+      cb = cb.cwiseMax(mid[t]);
+    }
+    Node& node = nodes_[static_cast<std::size_t>(task.node)];
+    for (int k = 0; k < 3; ++k) {
+      node.lo[k] = a[k];
+      node.hi[k] = b[k];
+    }
+    Eigen::Index axis = 0;
+    const float extent = (cb - ca).maxCoeff(&axis);
+    if (task.count <= kLeaf || !(extent > 0.0f)) {
+      node.first = task.first;
+      node.count = task.count;
+      continue;
+    }
+    // Median split on the longest axis of the centroids.
+    const std::int32_t half = task.count / 2;
+    auto* base = bvh_tris_.data() + task.first;
+    std::nth_element(base, base + half, base + task.count, [&](std::int32_t x, std::int32_t y) {
+      return mid[static_cast<std::size_t>(x)][axis] < mid[static_cast<std::size_t>(y)][axis];
+    });
+    const auto child = static_cast<std::int32_t>(nodes_.size());
+    node.first = child;
+    node.count = 0;
+    nodes_.push_back({});
+    nodes_.push_back({});
+    todo.push_back({child, task.first, half});
+    todo.push_back({child + 1, task.first + half, task.count - half});
+  }
+}
+
+void SurfaceIndex::bvh_closest(const Vector3d& p, double& best2, ClosestPoint& best) const {
+  const auto box2 = [&](const Node& n) {
+    double d = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double e = std::max({static_cast<double>(n.lo[k]) - p[k], 0.0, p[k] - static_cast<double>(n.hi[k])});
+      d += e * e;
+    }
+    return d;
+  };
+  // Depth-first, nearer child first; a box no nearer than the best found is skipped. Median splits halve
+  // the count, so the depth is at most log2(triangles) < 32 and the stack (one entry more per level)
+  // holds at most 33 entries.
+  constexpr int kStack = 64;
+  std::int32_t stack[kStack];
+  int top = 0;
+  stack[top++] = 0;
+  const auto test = [&](std::int32_t t) {
+    const Eigen::Vector3i& tri = tris_[static_cast<std::size_t>(t)];
+    Vector3d w;
+    const Vector3d q = closest_point_on_triangle(p, positions_.col(tri[0]).cast<double>(),
+                                                 positions_.col(tri[1]).cast<double>(),
+                                                 positions_.col(tri[2]).cast<double>(), &w);
+    const double d2 = (q - p).squaredNorm();
+    if (d2 < best2) {
+      best2 = d2;
+      best.triangle = source_[static_cast<std::size_t>(t)];
+      best.barycentric = w;
+      best.point = q;
+    }
+  };
+  while (top > 0) {
+    const Node& n = nodes_[static_cast<std::size_t>(stack[--top])];
+    if (box2(n) >= best2) continue;
+    if (n.count > 0) {
+      for (std::int32_t i = n.first; i < n.first + n.count; ++i) test(bvh_tris_[static_cast<std::size_t>(i)]);
+      continue;
+    }
+    const double d0 = box2(nodes_[static_cast<std::size_t>(n.first)]);
+    const double d1 = box2(nodes_[static_cast<std::size_t>(n.first + 1)]);
+    // Push the farther first so the nearer is visited next.
+    if (d0 <= d1) {
+      if (d1 < best2) stack[top++] = n.first + 1;
+      if (d0 < best2) stack[top++] = n.first;
+    } else {
+      if (d0 < best2) stack[top++] = n.first;
+      if (d1 < best2) stack[top++] = n.first + 1;
+    }
+  }
 }
 
 ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const {
@@ -170,6 +281,19 @@ ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const
     side(p.z(), lo_.z(), cz, nz_);
     if (best2 < std::numeric_limits<double>::infinity() && std::sqrt(best2) <= margin) break;
     if (margin >= max_distance) break;
+    // Not settled within the first shells: the point is farther from the surface than about a cell, where
+    // the shells grow as (2k+1)³; the hierarchy finishes the search (from the best found so far).
+    if (k >= 1) {
+      const double bound = max_distance * max_distance;
+      if (!(best2 <= bound)) {
+        // Nothing yet: search within max_distance (inclusive, as the shells are).
+        best2 = std::nextafter(bound, std::numeric_limits<double>::infinity());
+        best.triangle = -1;
+      }
+      bvh_closest(p, best2, best);
+      if (best.triangle < 0) best2 = std::numeric_limits<double>::infinity();
+      break;
+    }
   }
   if (best2 > max_distance * max_distance) {
     best = ClosestPoint{};

@@ -65,6 +65,14 @@ struct IcpOptions {
   /// directions determined on flat or cylindrical parts. Larger values slow convergence (the point-to-
   /// point term converges linearly) and bias the result towards the closest points.
   double point_weight = 0.01;
+  /// From an iteration's second step on, closest points are only searched within this multiple of the
+  /// previous step's trim distance (the distance of the last kept pair), clamped to
+  /// [min_gate, max_distance] (default 3; 0 searches max_distance every step). Far points cost a long
+  /// search and are trimmed anyway; near convergence this makes a step several times cheaper.
+  double adaptive_gate = 3.0;
+  /// Lower bound of the adaptive gate, fraction of the reference's diagonal (default 0.01: 3 mm on a 0.3 m
+  /// face, over ten times scanner noise).
+  double min_gate = 0.01;
 };
 
 /// Corresponding landmark points, when a user has them: 3×k each, k >= 3, same order.
@@ -81,6 +89,11 @@ struct AlignOptions {
   /// ICP iterations given to every start before the best one is refined with icp.max_iterations
   /// (default 12).
   int coarse_iterations = 12;
+  /// Successive halving of the starts: every start first gets screen_iterations (default 6, at most
+  /// coarse_iterations); only the `survivors` with the smallest trimmed RMS (default 3) go on to
+  /// coarse_iterations. A start that is wrong by 90° or 180° is far behind after a few steps.
+  int screen_iterations = 6;
+  int survivors = 3;
   /// Scan points used in the coarse iterations, a subset of the icp.max_points samples (default 500):
   /// enough to rank the starts, a sixth of the cost.
   int coarse_points = 500;
@@ -102,7 +115,8 @@ struct AlignReport {
   bool converged = false;      ///< the final refinement met the tolerance before max_iterations
   int start = -1;              ///< index of the winning start in start_names
   std::vector<std::string> start_names;  ///< the starts tried, in order
-  std::vector<double> start_rms;         ///< their trimmed RMS after the coarse iterations
+  std::vector<double> start_rms;         ///< their trimmed RMS after the screening iterations
+  std::vector<int> survivors;            ///< indices of the starts that went on to coarse_iterations
   UnitGuess scan_unit;
   UnitGuess reference_unit;
 };
@@ -113,6 +127,7 @@ struct IcpResult {
   double rms = 0.0;      ///< trimmed RMS distance (reference units)
   int iterations = 0;
   bool converged = false;
+  double gate = 0.0;     ///< the search distance the next step would use (reference units)
 };
 
 /// The reference side of alignment, built once and reused for many scans: the closest-point index, the
@@ -130,25 +145,39 @@ class Aligner {
   /// matched): "identity" (the scan's own axes, most scanners give +Y up), "yaw 90", "yaw 180", "yaw 270"
   /// (rotations about +Y), and "pca", "pca flip xy", "pca flip xz", "pca flip yz" (the scan's principal
   /// axes onto the reference's, with the four sign patterns of det +1). Every start gets
-  /// coarse_iterations of ICP on coarse_points of the samples; the one with the smallest trimmed RMS is
-  /// refined on all samples. With landmarks, the one
+  /// screen_iterations of ICP on coarse_points of the samples, the `survivors` best continue to
+  /// coarse_iterations, and the one with the smallest trimmed RMS is refined on all samples. With
+  /// landmarks, the one
   /// start "landmarks". Progress phase "align"; cancel between iterations. Errors: kInvalidArgument for a
   /// scan with fewer than 10 observed finite vertices or bad landmarks (see `umeyama`), kCancelled.
   StatusOr<AlignReport> align(const mesh::Mesh& scan, ProgressSink* progress = nullptr,
                               const CancelToken* cancel = nullptr) const;
+  /// The same with other options for this one scan (e.g. its landmarks); the reference's unit stays the
+  /// one create() settled (options.reference_unit is not read). Errors as create's for bad options.
+  StatusOr<AlignReport> align(const mesh::Mesh& scan, const AlignOptions& options, ProgressSink* progress = nullptr,
+                              const CancelToken* cancel = nullptr) const;
 
   /// Trimmed point-to-plane ICP of the points (3×m, scan frame) from `start` for at most `iterations`
-  /// steps with the scale kept within [lo, hi] (see IcpOptions). Errors: kCancelled.
+  /// steps with the scale kept within [lo, hi] (see IcpOptions). `gate` is the first step's search
+  /// distance (reference units; 0: max_distance), e.g. a previous run's IcpResult::gate when continuing
+  /// it. Errors: kCancelled.
   StatusOr<IcpResult> refine(const Eigen::Matrix3Xd& points, const Similarity& start, int iterations,
-                             double scale_lo, double scale_hi, const CancelToken* cancel = nullptr) const;
+                             double scale_lo, double scale_hi, const CancelToken* cancel = nullptr,
+                             double gate = 0.0) const;
 
   /// The trimmed RMS distance (reference units) of the points under `transform` (pairs beyond
   /// max_distance counted at max_distance).
   [[nodiscard]] double trimmed_rms(const Eigen::Matrix3Xd& points, const Similarity& transform) const;
 
   [[nodiscard]] double reference_diagonal() const { return diagonal_; }
+  [[nodiscard]] const AlignOptions& options() const { return options_; }
 
  private:
+  StatusOr<IcpResult> refine(const IcpOptions& icp, const Eigen::Matrix3Xd& points, const Similarity& start,
+                             int iterations, double scale_lo, double scale_hi, const CancelToken* cancel,
+                             double gate) const;
+  [[nodiscard]] double trimmed_rms(const IcpOptions& icp, const Eigen::Matrix3Xd& points,
+                                   const Similarity& transform) const;
   Aligner() = default;
   AlignOptions options_;
   mesh::Mesh reference_;

@@ -68,5 +68,9 @@ struct Correspondence {
 StatusOr<Correspondence> correspond(const model::MorphableModel& model, const mesh::Mesh& scan,
                                     const CorrespondOptions& options = {}, const std::string& scan_name = "scan",
                                     ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
+/// The same with a model prepared once for many scans (fit::PreparedModel).
+StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepared, const mesh::Mesh& scan,
+                                    const CorrespondOptions& options = {}, const std::string& scan_name = "scan",
+                                    ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
 
 }  // namespace rmorph::fit

@@ -25,6 +25,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -72,7 +73,8 @@ struct FitOptions {
   /// shape (core/align: unit guess, several starts, trimmed ICP with scale), inverted; the model's unit is
   /// taken from the model, the scan's guessed unless `align.scan_unit` says it.
   std::optional<Pose> initial_pose;
-  align::AlignOptions align;  ///< options of that alignment
+  /// Options of that alignment (coarse_iterations at least 30; reference_unit is not read: the model's).
+  align::AlignOptions align;
 };
 
 /// Checks ranges; kInvalidArgument naming the option.
@@ -111,10 +113,39 @@ struct FitResult {
   std::vector<FitStepReport> steps;
 };
 
+/// The part of fitting that depends on the model alone, built once and shared by any number of fits (the
+/// page's refits, batch fitting, the learning loop's examples): the shape basis copied row-major (a
+/// vertex's 3×k block contiguous, which the per-sample evaluation and Jacobian read), the mean shape's
+/// normals, centroid and size, and the alignment reference (the mean's surface index). Building it costs
+/// about 0.4 s at 50,000 vertices × 100 components, mostly the first touch of the copy's 60 MB. Holds a
+/// pointer to the model, which must outlive it.
+class PreparedModel {
+ public:
+  /// Errors: kInvalidArgument for a model whose unit is not m, cm or mm, whose mean shape has zero size
+  /// or no triangle to align to.
+  static StatusOr<std::shared_ptr<const PreparedModel>> create(const model::MorphableModel& model);
+  [[nodiscard]] const model::MorphableModel& model() const { return *model_; }
+
+ private:
+  friend class Fitter;
+  PreparedModel() = default;
+  const model::MorphableModel* model_ = nullptr;
+  /// C_s row-major (3n × k, float32 as the model's): the one copy of the basis a fit reads.
+  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> basis_rows_;
+  Matrix3Xf mean_normals_;                    // model frame, of the mean shape
+  Vector3d model_center_ = Vector3d::Zero();  // centroid of the mean shape, model frame
+  double model_diagonal_ = 1.0;               // of the mean shape, model unit
+  std::optional<align::Aligner> aligner_;     // reference: the mean shape, in the model's unit
+};
+
 /// Stepped form (the page runs one step per message so it can show progress and be cancelled).
 /// Holds pointers to the model and scan, which must outlive it.
 class Fitter {
  public:
+  /// The same with a model prepared once (see PreparedModel); the fit keeps the preparation alive.
+  static StatusOr<Fitter> create(std::shared_ptr<const PreparedModel> prepared, const mesh::Mesh& scan,
+                                 const FitOptions& options = {}, const std::string& scan_name = "scan",
+                                 ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
   /// Errors: kInvalidArgument for bad options, a model without shape components, or a scan with no
   /// triangles with three valid, finite vertices (the message names the scan as `scan_name`); the
   /// alignment's errors; kCancelled. The initial alignment (when no initial pose is given) runs here and
@@ -153,13 +184,7 @@ class Fitter {
   Matrix3Xf scan_normals_;
   std::vector<std::uint8_t> boundary_edges_;   // per scan triangle, bit j: edge opposite corner j is on the boundary
   std::vector<std::uint8_t> boundary_vertex_;  // per scan vertex
-  Matrix3Xf mean_normals_;                     // model frame, of the mean shape
-  /// The first k_max columns of C_s in row-major order (3n × k_max): a vertex's 3×k block is contiguous,
-  /// which the per-sample evaluation and Jacobian read (the column-major C would cost a cache miss per
-  /// component). The one copy of the basis the fit keeps, float32 as the model's.
-  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> basis_rows_;
-  Vector3d model_center_ = Vector3d::Zero();   // centroid of the mean shape, model frame
-  double model_diagonal_ = 1.0;                // of the mean shape, model unit
+  std::shared_ptr<const PreparedModel> prepared_;
   double sigma2_floor_ = 0.0;
   Pose pose_;
   Pose initial_pose_;
@@ -176,6 +201,10 @@ class Fitter {
 StatusOr<FitResult> fit(const model::MorphableModel& model, const mesh::Mesh& scan, const FitOptions& options = {},
                         const std::string& scan_name = "scan", ProgressSink* progress = nullptr,
                         const CancelToken* cancel = nullptr);
+/// The same with a model prepared once for many scans.
+StatusOr<FitResult> fit(std::shared_ptr<const PreparedModel> prepared, const mesh::Mesh& scan,
+                        const FitOptions& options = {}, const std::string& scan_name = "scan",
+                        ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
 
 /// Metres per unit of a model's unit name ("m", "cm", "mm"), or 0 for any other name.
 double meters_per_unit(const std::string& unit);

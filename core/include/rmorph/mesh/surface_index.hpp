@@ -1,5 +1,8 @@
 // Closest points on a triangle mesh: exact point-to-triangle distance (Ericson, Real-Time Collision
-// Detection, 2005, sec. 5.1.5) accelerated by a uniform grid of the triangles, searched in growing shells.
+// Detection, 2005, sec. 5.1.5) accelerated by a uniform grid of the triangles (cells of two mean edge
+// lengths) for queries near the surface, and a bounding-volume hierarchy (axis-aligned boxes, median
+// splits, nearest child first) for queries farther than the grid's first shells, whose shell search would
+// visit (2k+1)³ mostly empty cells.
 // Used by alignment (ICP), fitting (point-to-surface residuals) and evaluation.
 #pragma once
 
@@ -43,6 +46,17 @@ class SurfaceIndex {
   int nx_ = 1, ny_ = 1, nz_ = 1;
   std::vector<int> start_;
   std::vector<std::int32_t> items_;
+  /// BVH node: box [lo, hi]; count > 0: a leaf of bvh_tris_[first, first + count); count == 0: children
+  /// at first and first + 1.
+  struct Node {
+    float lo[3], hi[3];
+    std::int32_t first, count;
+  };
+  std::vector<Node> nodes_;
+  std::vector<std::int32_t> bvh_tris_;  // indices into tris_
+  void build_bvh();
+  /// Refines (best2, best) with the BVH: only triangles strictly nearer than sqrt(best2) are taken.
+  void bvh_closest(const Vector3d& p, double& best2, ClosestPoint& best) const;
   mutable std::vector<std::uint32_t> stamp_;
   mutable std::uint32_t query_ = 0;
 };
