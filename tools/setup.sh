@@ -10,6 +10,7 @@ packages=(
   libeigen3-dev libtinygltf-dev nlohmann-json3-dev libstb-dev libdraco-dev draco
   libcli11-dev catch2 libtinyobjloader-dev libbenchmark-dev
   emscripten
+  clang-14 libclang-rt-14-dev
   chromium
 )
 # Benchmark-only peers, opt-in (`tools/setup.sh --bench` or RMORPH_SETUP_BENCH=1): OpenCV for
