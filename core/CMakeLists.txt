@@ -25,6 +25,12 @@ add_library(rmorph::core ALIAS rmorph_core)
 target_include_directories(rmorph_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
 target_link_libraries(rmorph_core PUBLIC rmorph::eigen PRIVATE rmorph_options)
 target_compile_features(rmorph_core PUBLIC cxx_std_20)
+if(EMSCRIPTEN)
+  # The SLP vectoriser stays on for the dense products of linear_model.cpp (s̄ + Cα, the σ² slider's path):
+  # without it a 150,528 × 199 float product ran about 2× slower in wasm. The file holds no fixed-size
+  # in-place product, the pattern clang 14 miscompiles (cmake/RmorphWarnings.cmake).
+  set_source_files_properties(src/model/linear_model.cpp PROPERTIES COMPILE_OPTIONS -fslp-vectorize)
+endif()
 if(NOT EMSCRIPTEN)
   find_package(Threads REQUIRED)  # model: EM and s̄ + Cα on std::thread natively
   target_link_libraries(rmorph_core PUBLIC Threads::Threads)
