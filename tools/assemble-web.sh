@@ -7,6 +7,7 @@
 # Inputs (paths relative to the repository root):
 #   web/*                                              the page (HTML, CSS, ES modules)
 #   node_modules/three/build/three.module.js (+ three.core.js), examples/jsm/controls/OrbitControls.js
+#   node_modules/draco3d/draco_decoder_nodejs.js + draco_decoder.wasm  (Draco scans, loaded on demand)
 #   $RMORPH_WASM_BUILD/wasm/rmorph_web.js + .wasm      the page's ES6 wasm module (default build/wasm-release)
 #   wasm/rmorph.js                                     the JS layer over it
 #   $RMORPH_NATIVE_BUILD/assets/default_model.glb, default_example.ply  (default build/native-release)
@@ -33,12 +34,14 @@ need() { # need FILE HINT
 three="node_modules/three"
 need "$three/build/three.module.js" "run: npm ci"
 need "$three/examples/jsm/controls/OrbitControls.js" "run: npm ci"
+need "node_modules/draco3d/draco_decoder_nodejs.js" "run: npm ci"
+need "node_modules/draco3d/draco_decoder.wasm" "run: npm ci"
 need "$wasm_build/wasm/rmorph_web.js" "run: cmake --preset wasm-release && cmake --build --preset wasm-release"
 need "$wasm_build/wasm/rmorph_web.wasm" "run: cmake --build --preset wasm-release"
 need "wasm/rmorph.js" "the wasm JS layer"
 need "$native_build/assets/default_model.glb" "run: cmake --preset native-release && cmake --build --preset native-release"
 need "$native_build/assets/default_example.ply" "run: cmake --build --preset native-release"
-for f in index.html app.js worker.js viewer.js style.css; do need "web/$f" "the page's sources"; done
+for f in index.html app.js worker.js viewer.js plots.js colormap.js style.css; do need "web/$f" "the page's sources"; done
 if [[ $missing -ne 0 ]]; then
   echo "assemble-web: not assembled; set RMORPH_WASM_BUILD / RMORPH_NATIVE_BUILD to use other build dirs" >&2
   exit 1
@@ -58,6 +61,12 @@ cp "$three/build/three.module.js" "$out/vendor/three/"
 if [[ -f "$three/build/three.core.js" ]]; then cp "$three/build/three.core.js" "$out/vendor/three/"; fi
 cp "$three/examples/jsm/controls/OrbitControls.js" "$out/vendor/three/addons/controls/"
 cp "$three/LICENSE" "$out/vendor/three/LICENSE" 2>/dev/null || true
+# The Draco decoder (npm draco3d; the worker loads it only when a Draco glTF arrives). Its "nodejs" build
+# is a classic script that also runs in a worker; the worker evaluates it (module workers have no
+# importScripts).
+mkdir -p "$out/vendor/draco"
+cp node_modules/draco3d/draco_decoder_nodejs.js "$out/vendor/draco/draco_decoder.js"
+cp node_modules/draco3d/draco_decoder.wasm "$out/vendor/draco/"
 cp "$wasm_build/wasm/rmorph_web.js" "$wasm_build/wasm/rmorph_web.wasm" "$out/"
 cp wasm/rmorph.js "$out/"
 cp "$native_build/assets/default_model.glb" "$native_build/assets/default_example.ply" "$out/"

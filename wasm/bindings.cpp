@@ -15,9 +15,17 @@ EMSCRIPTEN_BINDINGS(rmorph) {
       .function("df", &ModelHandle::df)
       .function("setExample", &ModelHandle::set_example)
       .function("reconstruct", &ModelHandle::reconstruct)
+      .function("reconstructArrays", &ModelHandle::reconstruct_arrays)
       .function("observedRms", &ModelHandle::observed_rms)
       .function("exportGlb", &ModelHandle::export_glb)
-      .function("modelGlb", &ModelHandle::model_glb);
+      .function("modelGlb", &ModelHandle::model_glb)
+      .function("fitBegin", &ModelHandle::fit_begin)
+      .function("fitStep", &ModelHandle::fit_step)
+      .function("fitFinish", &ModelHandle::fit_finish)
+      .function("fitAbort", &ModelHandle::fit_abort)
+      .function("coefficients", &ModelHandle::coefficients)
+      .function("caricature", &ModelHandle::caricature)
+      .function("complete", &ModelHandle::complete);
   emscripten::function("readPly", &rmorph::wasm::read_ply);
   emscripten::function("readScan", &rmorph::wasm::read_scan);
   emscripten::function("scanFormat", &rmorph::wasm::scan_format);

@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "conversions.hpp"
+#include "rmorph/fit/completion.hpp"
 #include "rmorph/io/model_file.hpp"
 #include "rmorph/io/ply.hpp"
 #include "rmorph/model/linear_model.hpp"
@@ -16,6 +17,7 @@ val ModelHandle::load(const val& bytes, const std::string& name) {
   auto model = io::model_from_glb(bytes_from_js(bytes), name);
   if (!model.ok()) return error_to_js(model.status());
   example_.reset();  // it points into the model it replaces
+  fit_abort();
   model_ = std::make_unique<model::MorphableModel>(std::move(model).value());
   return val::undefined();
 }
@@ -58,6 +60,7 @@ val ModelHandle::set_example(const val& mesh) {
   auto r = model::Reconstructor::create(*model_, *example);
   if (!r.ok()) return error_to_js(r.status());
   example_ = std::move(r).value();
+  example_mesh_ = std::move(example).value();
   return val::undefined();
 }
 
@@ -72,6 +75,25 @@ val ModelHandle::reconstruct(double sigma2_shape, double sigma2_texture) const {
   if (Status s = check_sigma2(sigma2_shape); !s.ok()) return error_to_js(s);
   if (Status s = check_sigma2(sigma2_texture); !s.ok()) return error_to_js(s);
   return mesh_to_js(example_->at(sigma2_shape, sigma2_texture));
+}
+
+val ModelHandle::reconstruct_arrays(double sigma2_shape, double sigma2_texture) const {
+  if (!example_) return error_to_js(invalid_argument("no example is set (call setExample first)"));
+  if (Status s = check_sigma2(sigma2_shape); !s.ok()) return error_to_js(s);
+  if (Status s = check_sigma2(sigma2_texture); !s.ok()) return error_to_js(s);
+  const mesh::Mesh m = example_->at(sigma2_shape, sigma2_texture);
+  val out = val::object();
+  out.set("positions", val(emscripten::typed_memory_view(static_cast<std::size_t>(m.positions.size()), m.positions.data()))
+                           .call<val>("slice"));
+  out.set("colors", m.has_colors() ? val(emscripten::typed_memory_view(static_cast<std::size_t>(m.colors.size()),
+                                                                        m.colors.data()))
+                                         .call<val>("slice")
+                                   : val::null());
+  // Normals here (area-weighted, core/mesh): about 10× cheaper than three.js's computeVertexNormals.
+  const Matrix3Xf normals = mesh::vertex_normals(m);
+  out.set("normals", val(emscripten::typed_memory_view(static_cast<std::size_t>(normals.size()), normals.data()))
+                         .call<val>("slice"));
+  return out;
 }
 
 val ModelHandle::observed_rms(double sigma2_shape) const {
@@ -94,6 +116,137 @@ val ModelHandle::model_glb() const {
   auto glb = io::model_to_glb(*model_);
   if (!glb.ok()) return error_to_js(glb.status());
   return bytes_to_js(*glb);
+}
+
+namespace {
+val floats_to_js(const VectorXd& v) {
+  const VectorXf f = v.cast<float>();
+  return val(emscripten::typed_memory_view(static_cast<std::size_t>(f.size()), f.data())).call<val>("slice");
+}
+val doubles_to_js(const VectorXd& v) {
+  return val(emscripten::typed_memory_view(static_cast<std::size_t>(v.size()), v.data())).call<val>("slice");
+}
+VectorXd doubles_from_js(const val& array) {
+  if (array.isUndefined() || array.isNull()) return VectorXd();
+  const std::vector<double> d = emscripten::convertJSArrayToNumberVector<double>(array);
+  return Eigen::Map<const VectorXd>(d.data(), static_cast<Eigen::Index>(d.size()));
+}
+bool present(const val& v) { return !v.isUndefined() && !v.isNull(); }
+}  // namespace
+
+val ModelHandle::fit_begin(const val& scan, const std::string& name, const val& options, const val& progress) {
+  if (!model_) return not_loaded();
+  fit_abort();
+  auto m = mesh_from_js(scan);
+  if (!m.ok()) return error_to_js(m.status().with_context(name));
+  fit::FitOptions o;
+  if (present(options)) {
+    if (present(options["iterations"])) o.iterations = options["iterations"].as<int>();
+    if (present(options["seed"])) o.seed = static_cast<std::uint64_t>(options["seed"].as<double>());
+    if (present(options["unitsPerMetre"])) o.align.scan_unit.units_per_metre = options["unitsPerMetre"].as<double>();
+  }
+  if (Status s = fit::validate(o); !s.ok()) return error_to_js(s);
+  fit_scan_ = std::make_unique<mesh::Mesh>(std::move(m).value());
+  CallbackProgress sink([&progress](std::string_view phase, double fraction, std::string_view message) {
+    if (progress.typeOf().as<std::string>() == "function") {
+      progress(std::string(phase), fraction, std::string(message));
+    }
+  });
+  auto f = fit::Fitter::create(*model_, *fit_scan_, o, name, &sink, nullptr);
+  if (!f.ok()) {
+    fit_scan_.reset();
+    return error_to_js(f.status());
+  }
+  fitter_.emplace(std::move(f).value());
+  val out = val::object();
+  out.set("iterations", o.iterations);
+  out.set("alignment", val::null());
+  return out;
+}
+
+val ModelHandle::fit_step() {
+  if (!fitter_) return error_to_js(invalid_argument("no fit is in progress"));
+  auto r = fitter_->step();
+  if (!r.ok()) return error_to_js(r.status());
+  val out = val::object();
+  out.set("iteration", fitter_->iteration());
+  out.set("done", fitter_->done());
+  out.set("components", r->components);
+  out.set("samples", r->samples);
+  out.set("matched", r->matched);
+  out.set("rms", r->rms);
+  return out;
+}
+
+val ModelHandle::fit_finish() {
+  if (!fitter_) return error_to_js(invalid_argument("no fit is in progress"));
+  auto r = fitter_->finish();
+  const std::unique_ptr<mesh::Mesh> scan = std::move(fit_scan_);
+  fitter_.reset();
+  if (!r.ok()) return error_to_js(r.status());
+  fit::FitResult& fr = *r;
+  // The warped scan becomes the example: eq. 8 on its observed (matched) vertices.
+  auto rec = model::Reconstructor::create(*model_, fr.warped);
+  if (!rec.ok()) return error_to_js(rec.status().with_context("the fitted scan"));
+  example_ = std::move(rec).value();
+  example_mesh_ = fr.warped;
+  const double s = fr.pose.scale;
+  VectorXd distance = fr.distance / s;  // scan units → model units
+  for (Eigen::Index i = 0; i < distance.size(); ++i) {
+    if (!std::isfinite(distance[i])) distance[i] = -1.0;
+  }
+  const Matrix3Xf in_model = fr.pose.inverse().apply(scan->positions);
+  val out = val::object();
+  out.set("approximation", mesh_to_js(fr.approximation));
+  out.set("warped", mesh_to_js(fr.warped));
+  out.set("scan", val(emscripten::typed_memory_view(static_cast<std::size_t>(in_model.size()), in_model.data()))
+                      .call<val>("slice"));
+  out.set("distance", floats_to_js(distance));
+  out.set("matchedFraction", fr.matched_fraction);
+  out.set("observedRms", fr.observed_rms / s);
+  out.set("poseScale", s);
+  out.set("alpha", doubles_to_js(fr.alpha));
+  out.set("beta", doubles_to_js(fr.beta));
+  return out;
+}
+
+void ModelHandle::fit_abort() {
+  fitter_.reset();
+  fit_scan_.reset();
+}
+
+val ModelHandle::coefficients(double sigma2_shape, double sigma2_texture) const {
+  if (!example_) return error_to_js(invalid_argument("no example is set (call setExample first)"));
+  if (Status s = check_sigma2(sigma2_shape); !s.ok()) return error_to_js(s);
+  if (Status s = check_sigma2(sigma2_texture); !s.ok()) return error_to_js(s);
+  val out = val::object();
+  out.set("alpha", doubles_to_js(example_->shape_coefficients(sigma2_shape)));
+  out.set("beta", doubles_to_js(example_->texture_coefficients(sigma2_texture)));
+  return out;
+}
+
+val ModelHandle::caricature(const val& alpha, const val& beta, double factor) const {
+  if (!model_) return not_loaded();
+  if (!std::isfinite(factor)) return error_to_js(invalid_argument("the caricature factor must be finite"));
+  const VectorXd a = doubles_from_js(alpha), b = doubles_from_js(beta);
+  if (a.size() > model_->shape.components() || b.size() > model_->texture.components()) {
+    return error_to_js(invalid_argument("more coefficients than the model has components"));
+  }
+  if (!a.allFinite() || !b.allFinite()) return error_to_js(invalid_argument("coefficients must be finite"));
+  return mesh_to_js(model::caricature(*model_, a, b, factor));
+}
+
+val ModelHandle::complete(double sigma2_shape, double sigma2_texture) const {
+  if (!example_) return error_to_js(invalid_argument("no example is set (call setExample first)"));
+  if (Status s = check_sigma2(sigma2_shape); !s.ok()) return error_to_js(s);
+  if (Status s = check_sigma2(sigma2_texture); !s.ok()) return error_to_js(s);
+  auto c = fit::complete(example_mesh_, example_->at(sigma2_shape, sigma2_texture));
+  if (!c.ok()) return error_to_js(c.status());
+  val out = val::object();
+  out.set("mesh", mesh_to_js(c->mesh));
+  out.set("observed", val(emscripten::typed_memory_view(static_cast<std::size_t>(c->observed.size()), c->observed.data()))
+                          .call<val>("slice"));
+  return out;
 }
 
 val read_ply(const val& bytes, const std::string& name) {

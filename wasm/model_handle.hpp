@@ -9,6 +9,8 @@
 #include <optional>
 #include <string>
 
+#include "rmorph/fit/fit.hpp"
+#include "rmorph/mesh/mesh.hpp"
 #include "rmorph/model/morphable_model.hpp"
 
 namespace rmorph::wasm {
@@ -27,15 +29,50 @@ class ModelHandle {
   emscripten::val set_example(const emscripten::val& mesh);
   /// MeshData or { error }.
   emscripten::val reconstruct(double sigma2_shape, double sigma2_texture) const;
+  /// Only the arrays the viewer updates: { positions, colors (or null), normals (area-weighted unit
+  /// vertex normals) } of `reconstruct` (no triangles copied: the slider's hot path), or { error }.
+  emscripten::val reconstruct_arrays(double sigma2_shape, double sigma2_texture) const;
   /// number or { error }.
   emscripten::val observed_rms(double sigma2_shape) const;
   /// Uint8Array or { error }.
   emscripten::val export_glb(const emscripten::val& mesh) const;
   emscripten::val model_glb() const;
 
+  // --- Fitting a scan in any topology (core/fit), stepped so the worker can report progress ------------
+  /// Starts a fit of `scan` (MeshData in its own frame and unit). `options`: { iterations?, seed?,
+  /// unitsPerMetre? } (defaults: FitOptions'; the scan's unit guessed). `progress` (a JS function
+  /// (phase, fraction, message) or undefined) receives the alignment's reports during this call.
+  /// Returns { iterations, alignment: { rms, overlap, start } | null } or { error }.
+  emscripten::val fit_begin(const emscripten::val& scan, const std::string& name, const emscripten::val& options,
+                            const emscripten::val& progress);
+  /// One Gauss–Newton step: { iteration, iterations, components, samples, matched, rms (scan units) } or
+  /// { error }.
+  emscripten::val fit_step();
+  /// The fit's outcome, and the current example becomes the scan resampled into model topology (so
+  /// `reconstruct` gives eq. 8 at any σ² on its observed part). Returns { approximation, warped (MeshData,
+  /// model frame and unit), scan (the scan's positions mapped into the model frame: Float32Array 3·m),
+  /// distance (Float32Array n, closest distance of each approximation vertex to the scan in MODEL units;
+  /// -1 where unmatched), matchedFraction, observedRms (model units), poseScale, alpha, beta
+  /// (Float64Array) } or { error }. Ends the fit session either way.
+  emscripten::val fit_finish();
+  /// Drops a fit in progress (nothing to do when none is).
+  void fit_abort();
+
+  // --- The current example's coefficients and the explore helpers of morphable_model.hpp ---------------
+  /// { alpha, beta } (Float64Array) of the reconstruction at σ² (eq. 8), or { error }.
+  emscripten::val coefficients(double sigma2_shape, double sigma2_texture) const;
+  /// model::caricature(α, β, factor) (α, β Float64Array, zero-padded): MeshData or { error }.
+  emscripten::val caricature(const emscripten::val& alpha, const emscripten::val& beta, double factor) const;
+  /// The completion (fit::complete) of the current example by its reconstruction at σ²:
+  /// { mesh: MeshData, observed: Uint8Array n } or { error }.
+  emscripten::val complete(double sigma2_shape, double sigma2_texture) const;
+
  private:
   std::unique_ptr<model::MorphableModel> model_;  // stable address for the Reconstructor
   std::optional<model::Reconstructor> example_;
+  mesh::Mesh example_mesh_;  // the example given to the Reconstructor (model topology, `valid` mask)
+  std::unique_ptr<mesh::Mesh> fit_scan_;  // stable address for the Fitter
+  std::optional<fit::Fitter> fitter_;
 };
 
 /// MeshData or { error }.

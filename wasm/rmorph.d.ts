@@ -47,14 +47,78 @@ export interface Model {
    * default the model's), every vertex valid. Throws if no example is set or σ² < 0.
    */
   reconstruct(sigma2Shape: number, sigma2Texture?: number): MeshData;
+  /** positions and colors of reconstruct() and area-weighted vertex normals, no triangles copied: the slider's hot path. */
+  reconstructArrays(sigma2Shape: number, sigma2Texture?: number): { positions: Float32Array, colors: Float32Array | null, normals: Float32Array };
   /** RMS distance (model unit) between the example and its reconstruction over the observed vertices. */
   observedRms(sigma2Shape: number): number;
   /** The mesh as a GLB (POSITION, NORMAL, COLOR_0; metres), e.g. the current reconstruction. */
   exportGlb(mesh: MeshData): Uint8Array;
   /** The model itself as an rmorph model GLB. */
   modelGlb(): Uint8Array;
+  /**
+   * Starts fitting a scan in any topology, frame and unit (core/fit Fitter::create: the landmark-free
+   * alignment runs in this call and reports to `onProgress(phase, fraction, message)`). Throws on a scan
+   * with no usable triangle or a failed alignment (the message names `name`).
+   */
+  fitBegin(scan: MeshData, name?: string, options?: FitOptions,
+           onProgress?: (phase: string, fraction: number, message: string) => void): { iterations: number };
+  /** One Gauss–Newton step of the fit in progress; rms in scan units. */
+  fitStep(): FitStep;
+  /**
+   * Ends the fit: its outcome, and the current example becomes the scan resampled into the model's
+   * topology (`warped`), so reconstruct() gives eq. 8 at any σ² on the observed part.
+   */
+  fitFinish(): FitOutcome;
+  /** Drops a fit in progress. */
+  fitAbort(): void;
+  /** Coefficients α̂(σ²), β̂(σ²) of the current example's reconstruction (eq. 8). */
+  coefficients(sigma2Shape: number, sigma2Texture?: number): { alpha: Float64Array, beta: Float64Array };
+  /** instance(factor·α, factor·β) (eq. 10; shorter vectors zero-padded): caricature 2, anti-face −1. */
+  caricature(alpha: Float64Array, beta: Float64Array, factor?: number): MeshData;
+  /**
+   * The current example completed by its reconstruction at σ² (core/fit complete): observed vertices
+   * kept, missing ones from the model, blended at the border; `observed` is the provenance (1 = data).
+   */
+  complete(sigma2Shape: number, sigma2Texture?: number): { mesh: MeshData, observed: Uint8Array };
   /** Frees the wasm memory; the object is unusable afterwards. */
   delete(): void;
+}
+
+export interface FitOptions {
+  /** Gauss–Newton steps (default 40). */
+  iterations?: number;
+  /** Seed of the random vertex subsets (default 1). */
+  seed?: number;
+  /** The scan's units per metre (1000 for mm); guessed from its size when absent. */
+  unitsPerMetre?: number;
+}
+
+export interface FitStep {
+  iteration: number;
+  done: boolean;
+  components: number;
+  samples: number;
+  matched: number;
+  /** RMS point-to-plane residual before the step, scan units. */
+  rms: number;
+}
+
+export interface FitOutcome {
+  /** The SND approximation instance(α, β), model frame and unit. */
+  approximation: MeshData;
+  /** The scan resampled into model topology (model frame and unit), `valid` 0 where nothing matched. */
+  warped: MeshData;
+  /** The scan's own positions mapped into the model's frame and unit (its triangles are the caller's). */
+  scan: Float32Array;
+  /** n: closest distance of each approximation vertex to the scan, model unit; -1 where unmatched. */
+  distance: Float32Array;
+  matchedFraction: number;
+  /** RMS distance approximation → scan over the matched vertices, model unit. */
+  observedRms: number;
+  /** Scale of the model → scan similarity (scan units per model unit). */
+  poseScale: number;
+  alpha: Float64Array;
+  beta: Float64Array;
 }
 
 export interface Rmorph {

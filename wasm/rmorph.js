@@ -48,11 +48,38 @@ class Model {
     checkSigma2(sigma2Texture, 'sigma2Texture');
     return unwrap(this.#live().reconstruct(sigma2Shape, sigma2Texture));
   }
+  /** { positions, colors, normals } of reconstruct() without the triangles (the slider's hot path). */
+  reconstructArrays(sigma2Shape, sigma2Texture = this.#info.sigma2Texture) {
+    checkSigma2(sigma2Shape, 'sigma2Shape');
+    checkSigma2(sigma2Texture, 'sigma2Texture');
+    return unwrap(this.#live().reconstructArrays(sigma2Shape, sigma2Texture));
+  }
   observedRms(sigma2Shape) {
     checkSigma2(sigma2Shape, 'sigma2Shape');
     return unwrap(this.#live().observedRms(sigma2Shape));
   }
   exportGlb(mesh) { return unwrap(this.#live().exportGlb(mesh)); }
+  /** Starts fitting a scan in any topology (its own frame and unit); the alignment runs in this call. */
+  fitBegin(scan, name = 'scan', options = {}, onProgress = undefined) {
+    return unwrap(this.#live().fitBegin(scan, name, options, onProgress));
+  }
+  fitStep() { return unwrap(this.#live().fitStep()); }
+  fitFinish() { return unwrap(this.#live().fitFinish()); }
+  fitAbort() { this.#live().fitAbort(); }
+  coefficients(sigma2Shape, sigma2Texture = this.#info.sigma2Texture) {
+    checkSigma2(sigma2Shape, 'sigma2Shape');
+    checkSigma2(sigma2Texture, 'sigma2Texture');
+    return unwrap(this.#live().coefficients(sigma2Shape, sigma2Texture));
+  }
+  caricature(alpha, beta, factor = 1) {
+    if (typeof factor !== 'number' || !Number.isFinite(factor)) throw new RangeError(`factor must be a finite number, got ${factor}`);
+    return unwrap(this.#live().caricature(alpha ?? new Float64Array(0), beta ?? new Float64Array(0), factor));
+  }
+  complete(sigma2Shape, sigma2Texture = this.#info.sigma2Texture) {
+    checkSigma2(sigma2Shape, 'sigma2Shape');
+    checkSigma2(sigma2Texture, 'sigma2Texture');
+    return unwrap(this.#live().complete(sigma2Shape, sigma2Texture));
+  }
   modelGlb() { return unwrap(this.#live().modelGlb()); }
   delete() {
     if (this.#handle !== null) this.#handle.delete();

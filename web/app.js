@@ -1,6 +1,6 @@
-// The page's main thread: wires the controls (index.html), the viewer (viewer.js) and the worker that owns
-// the wasm module (worker.js, through worker-client.js). No wasm runs here: the main thread only shows
-// what the worker sends and sends it what the user asks for.
+// The page's main thread: wires the controls (index.html), the viewer (viewer.js), the plots (plots.js) and
+// the worker that owns the wasm module (worker.js, through worker-client.js). No wasm runs here: the main
+// thread only shows what the worker sends and sends it what the user asks for.
 //
 // Test interface (read-only; browser tests rely on it, so change it with them):
 //   window.rmorphPage.ready       Promise that resolves when the page first becomes ready (default model
@@ -15,15 +15,24 @@
 //     modelName, vertices, shapeComponents, sigma2Model, unit
 //     sliderPosition, sliderMax, sliderDefault
 //     sigma2, df, observedRms   of the reconstruction shown (σ² in unit², RMS in unit; null without example)
-//     exampleName, observedVertices
+//     exampleName, exampleKind ('registered' | 'fitted' | null), observedVertices
 //     reconstructionPositions   Float32Array copy of the shown reconstruction's positions (or null)
+//     explorePositions          Float32Array copy of the explore face's positions (or null)
 //     reconstructRequests, maxInFlight  how many reconstructions were asked for; the most at once (≤ 1)
-//     webgl, frames, view       whether the 3D view works, frames drawn, the view shown
+//     webgl, frames, view, shownPanels, panels (the non-empty ones), coloursOn
+//     fit                 the last fit's { ms, vertices, matchedFraction } or null
+//     heatScaleMm         the heat map's top value (mm), null without
+//     curves              { df: number[], rms: number[] | null } per slider position, or null
+//     timings             { sliderToPositions: number[], sliderToFrame: number[], readyAt } in ms
+//                         (performance.now: slider input → reconstruction event; → frame drawn)
+//     reviewEnabled, reviewNote
 
-import { Viewer } from './viewer.js';
+import { Viewer, PANELS } from './viewer.js';
 import { WorkerClient, CancelledError } from './worker-client.js';
-import { REQUEST, EVENT } from './messages.js';
+import { REQUEST, EVENT, MAX_SCAN_BYTES, MAX_MODEL_BYTES } from './messages.js';
 import { Sigma2Scale, formatSigma2, mmPerUnit } from './sigma2-scale.js';
+import { SliderPlot } from './plots.js';
+import { heatColors, heatScale, provenanceColors } from './colormap.js';
 
 const DEFAULTS = Object.freeze({
   modelUrl: 'default_model.glb',
@@ -31,9 +40,13 @@ const DEFAULTS = Object.freeze({
   wasmUrl: 'rmorph_web.wasm',
 });
 const EXPORT_NAME = 'rmorph-reconstruction.glb';
+/** Shape and texture components that get their own slider. */
+const SHAPE_SLIDERS = 3;
+const TEXTURE_SLIDERS = 2;
 
 const $ = (id) => document.getElementById(id);
 const ui = {
+  viewerArea: document.querySelector('.viewer-area'),
   viewport: $('viewport'),
   scanInput: $('scan-input'),
   modelInput: $('model-input'),
@@ -44,26 +57,57 @@ const ui = {
   df: $('df-value'),
   rms: $('rms-value'),
   view: $('view-select'),
+  colours: $('colours'),
   resetView: $('reset-view'),
   exportGlb: $('export-glb'),
+  exportCompletion: $('export-completion'),
+  exportExplore: $('export-explore'),
+  exportModel: $('export-model'),
   progress: $('progress'),
   cancel: $('cancel'),
   status: $('status'),
   summary: $('model-summary'),
+  legend: $('legend'),
+  legendMid: $('legend-mid'),
+  legendMax: $('legend-max'),
+  provenance: $('provenance'),
+  caricature: $('caricature-slider'),
+  caricatureText: $('caricature-text'),
+  components: $('component-sliders'),
+  randomFace: $('random-face'),
+  useCurrent: $('use-current'),
+  morphTo: $('morph-to'),
+  pinFace: $('pin-face'),
+  morph: $('morph-slider'),
+  morphText: $('morph-text'),
+  reviewBox: $('review-box'),
+  reviewNote: $('review-note'),
+  reviewList: $('review-list'),
+  reviewSave: $('review-save'),
 };
 
 const page = {
   phase: 'loading',
   statusKind: 'info',
-  model: null, // { name, info, scale, triangles }
-  example: null, // { name, observed } or null
-  shown: { sigma2: null, df: null, observedRms: null, positions: null },
+  model: null, // { name, info, scale, triangles, training }
+  example: null, // { name, kind, observed } or null
+  shown: { sigma2: null, df: null, observedRms: null, positions: null, distance: null },
+  completion: null, // { mesh, observed }
+  heat: null, // { maxMm, unitMm }
+  curves: null,
+  explore: { positions: null, seed: 1, touched: false },
+  fit: null,
   inFlight: 0,
   maxInFlight: 0,
   pendingSigma2: null,
+  exploreInFlight: false,
+  explorePending: null,
   reconstructRequests: 0,
   session: 0, // bumped by cancel: replies of an older session are ignored
   idleWaiters: [],
+  inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
+  frameWaitFrom: null,
+  timings: { sliderToPositions: [], sliderToFrame: [], readyAt: null },
 };
 
 function setStatus(text, kind = 'info') {
@@ -86,6 +130,11 @@ function setPhase(phase) {
   ui.scanInput.disabled = !usable;
   ui.modelInput.disabled = !(phase === 'ready' || (phase === 'failed' && page.model !== null));
   ui.exportGlb.disabled = !(usable && page.example !== null);
+  ui.exportCompletion.disabled = !(usable && page.example !== null);
+  ui.exportExplore.disabled = !usable;
+  ui.exportModel.disabled = !usable;
+  for (const el of [ui.caricature, ui.randomFace, ui.useCurrent, ui.morphTo, ui.pinFace, ui.morph,
+    ...ui.components.querySelectorAll('input')]) el.disabled = !usable;
   // Cancel stops work in progress; after a failed start it retries.
   ui.cancel.disabled = !(working || phase === 'failed');
   ui.cancel.textContent = phase === 'failed' ? 'Retry' : 'Cancel';
@@ -93,7 +142,8 @@ function setPhase(phase) {
 }
 
 function checkIdle() {
-  if (page.phase !== 'ready' || page.inFlight > 0 || page.pendingSigma2 !== null || client.busy) return;
+  if (page.phase !== 'ready' || page.inFlight > 0 || page.pendingSigma2 !== null || page.exploreInFlight ||
+      page.explorePending !== null || client.busy) return;
   const waiters = page.idleWaiters.splice(0);
   for (const resolve of waiters) resolve();
 }
@@ -103,12 +153,36 @@ function checkIdle() {
 let viewerNote = null;
 const viewer = new Viewer(ui.viewport, { onMessage: (text) => { viewerNote = text; setStatus(text, 'error'); } });
 viewer.setView(ui.view.value);
+viewer.onFrame = (shown) => {
+  if (page.frameWaitFrom !== null && shown.includes('reconstruction')) {
+    page.timings.sliderToFrame.push(viewer.lastFrameAt - page.frameWaitFrom);
+    page.frameWaitFrom = null;
+  }
+  updateOverlays();
+};
+
+function updateOverlays() {
+  const place = (el, panel, bottom) => {
+    const cell = viewer.cellOf(panel);
+    el.hidden = !cell || !viewer.meshes[panel];
+    if (el.hidden) return;
+    el.style.left = `calc(${100 * cell.left}% + 0.6rem)`;
+    el.style.top = bottom ? `calc(${100 * (cell.top + cell.height)}% - 0.6rem)` : `${100 * cell.top}%`;
+  };
+  place(ui.legend, 'distance', true);
+  place(ui.provenance, 'completion', true);
+}
 
 ui.view.addEventListener('change', () => {
   viewer.setView(ui.view.value);
   viewer.frame('mean');
+  updateOverlays();
 });
 ui.resetView.addEventListener('click', () => viewer.resetView());
+ui.colours.addEventListener('change', () => {
+  viewer.setColoursEnabled(ui.colours.checked);
+  showCompletion();
+});
 
 // --- Worker events -------------------------------------------------------------------------------------
 
@@ -121,15 +195,24 @@ function onEvent(event) {
       break;
     case EVENT.model: onModel(event); break;
     case EVENT.example: onExample(event); break;
+    case EVENT.approximation: onApproximation(event); break;
     case EVENT.reconstruction: onReconstruction(event); break;
+    case EVENT.completion: onCompletion(event); break;
+    case EVENT.curves: onCurves(event); break;
+    case EVENT.explore: onExplore(event); break;
     case EVENT.error: showError(new Error(event.message)); break;
     default: break;
   }
 }
 
-function onModel({ name, info, mean }) {
+const plots = {
+  df: new SliderPlot($('plot-df'), { yLabel: 'df', format: (v) => v.toFixed(1) }),
+  rms: new SliderPlot($('plot-rms'), { yLabel: 'mm', format: (v) => (v < 0.1 ? v.toFixed(3) : v.toFixed(2)) }),
+};
+
+function onModel({ name, info, mean, training }) {
   const scale = new Sigma2Scale(info.sigma2Shape);
-  page.model = { name, info, scale, triangles: mean.triangles };
+  page.model = { name, info, scale, triangles: mean.triangles, training };
   ui.slider.max = String(scale.max);
   ui.slider.value = String(scale.defaultPosition);
   ui.modelTick.value = String(scale.refPosition);
@@ -137,25 +220,115 @@ function onModel({ name, info, mean }) {
   ui.slider.setAttribute('aria-valuetext', formatSigma2(scale.sigma2At(scale.defaultPosition), info.unit));
   ui.sigma2Text.textContent = formatSigma2(scale.sigma2At(scale.defaultPosition), info.unit);
   viewer.setMesh('mean', mean);
+  viewer.setMesh('explore', null);
+  page.explore = { positions: null, seed: 1, touched: false };
   viewer.frame('mean');
-  ui.summary.textContent = `${name}: ${info.vertices} vertices, ${info.shapeComponents} shape and ` +
-    `${info.textureComponents} texture components, model σ² = ${info.sigma2Shape.toExponential(2)} ${info.unit}², ` +
-    `${info.examples} examples.`;
+  buildComponentSliders(info);
+  ui.caricature.value = '1';
+  ui.morph.value = '0';
+  updateExploreTexts();
+  ui.summary.textContent = `${name}: ${info.vertices.toLocaleString('en')} vertices, ${info.shapeComponents} shape and ` +
+    `${info.textureComponents} texture components, estimated σ² = ${info.sigma2Shape.toExponential(2)} ${info.unit}², ` +
+    `learnt from ${info.examples} examples.`;
+  setupReview(training);
 }
 
-function onExample({ name, partial, observed }) {
-  page.example = partial ? { name, observed } : null;
+function onExample({ name, kind, partial, observed }) {
+  page.example = partial ? { name, kind, observed } : null;
   viewer.setMesh('example', partial);
+  page.heat = null;
+  page.completion = null;
+  viewer.setMesh('completion', null);
+  if (!partial) {
+    viewer.setMesh('distance', null);
+    viewer.setMesh('approximation', null);
+  }
 }
 
-function onReconstruction({ sigma2, df, observedRms, positions, colors }) {
-  page.shown = { sigma2, df, observedRms, positions };
+function onApproximation({ mesh, distance }) {
+  viewer.setMesh('approximation', mesh);
+  page.fitDistance = distance;
+}
+
+function onCurves({ df, rms }) {
+  const mm = mmPerUnit(page.model.info.unit);
+  page.curves = { df: Array.from(df), rms: rms ? Array.from(rms, (v) => v * mm) : null };
+  plots.df.setCurve(page.curves.df, page.model.scale.refPosition);
+  plots.rms.setCurve(page.curves.rms, page.model.scale.refPosition);
+  plots.df.setPosition(Number(ui.slider.value));
+  plots.rms.setPosition(Number(ui.slider.value));
+}
+
+function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance }) {
+  const asked = page.inputAt.get(sigma2);
+  if (asked !== undefined) {
+    page.timings.sliderToPositions.push(performance.now() - asked);
+    page.inputAt.clear();
+    page.frameWaitFrom = asked;
+  }
+  page.shown = { sigma2, df, observedRms, positions, distance };
   const unit = page.model.info.unit;
+  const mm = mmPerUnit(unit);
   ui.df.textContent = `df = ${df.toFixed(2)}`;
-  ui.rms.textContent = observedRms === null ? 'no example' : `${(observedRms * mmPerUnit(unit)).toFixed(3)} mm`;
-  if (!positions) viewer.setMesh('reconstruction', null);
-  else if (!viewer.updateVertices('reconstruction', positions, colors)) {
-    viewer.setMesh('reconstruction', { positions, colors, triangles: page.model.triangles });
+  ui.rms.textContent = observedRms === null ? 'no example' : `${(observedRms * mm).toFixed(3)} mm`;
+  const position = page.model.scale.positionOf(sigma2);
+  plots.df.setPosition(sigma2 === 0 ? 0 : position);
+  plots.rms.setPosition(sigma2 === 0 ? 0 : position);
+  if (!positions) {
+    viewer.setMesh('reconstruction', null);
+    viewer.setMesh('distance', null);
+  } else {
+    if (!viewer.updateVertices('reconstruction', positions, colors, normals)) {
+      viewer.setMesh('reconstruction', { positions, colors, triangles: page.model.triangles });
+    }
+    showDistance(positions, normals, distance);
+  }
+  if (asked !== undefined) viewer.render(); // draw now, not at the next animation frame
+}
+
+function showDistance(positions, normals, distance) {
+  if (!distance) return;
+  const mm = mmPerUnit(page.model.info.unit);
+  if (!page.heat) page.heat = { maxMm: heatScale(distance, mm) };
+  const colors = heatColors(distance, mm, page.heat.maxMm);
+  ui.legendMid.textContent = formatMm(page.heat.maxMm / 2);
+  ui.legendMax.textContent = `≥ ${formatMm(page.heat.maxMm)}`;
+  if (!viewer.updateVertices('distance', positions, null, normals)) {
+    viewer.setMesh('distance', { positions: Float32Array.from(positions), colors, triangles: page.model.triangles });
+  } else {
+    viewer.setColors('distance', colors);
+  }
+}
+
+function formatMm(v) {
+  return v >= 10 ? v.toFixed(0) : v >= 1 ? v.toFixed(1) : v.toFixed(2);
+}
+
+function onCompletion({ mesh, observed }) {
+  page.completion = mesh ? { mesh, observed } : null;
+  showCompletion();
+}
+
+function showCompletion() {
+  const c = page.completion;
+  if (!c) {
+    viewer.setMesh('completion', null);
+    updateOverlays();
+    return;
+  }
+  const colors = provenanceColors(c.mesh.colors, c.observed, ui.colours.checked);
+  if (!viewer.updateVertices('completion', c.mesh.positions)) {
+    viewer.setMesh('completion', { positions: c.mesh.positions, colors, triangles: c.mesh.triangles });
+  }
+  viewer.setColors('completion', colors);
+  updateOverlays();
+}
+
+function onExplore({ positions, colors }) {
+  page.explore.positions = positions;
+  if (!viewer.updateVertices('explore', positions, colors)) {
+    viewer.setMesh('explore', { positions, colors, triangles: page.model.triangles });
+    updateOverlays();
   }
 }
 
@@ -165,9 +338,14 @@ const client = new WorkerClient(new URL('./worker.js', import.meta.url), onEvent
 
 function readyMessage() {
   const m = page.model;
-  const ex = page.example
-    ? `example ${page.example.name}: ${page.example.observed} of ${m.info.vertices} vertices observed`
-    : 'no example: open a scan';
+  let ex = 'no example: open a scan';
+  if (page.example) {
+    const how = page.example.kind === 'fitted' && page.fit
+      ? `fitted in ${(page.fit.ms / 1000).toFixed(1)} s, ${page.example.observed.toLocaleString('en')} of ` +
+        `${m.info.vertices.toLocaleString('en')} model vertices matched`
+      : `${page.example.observed.toLocaleString('en')} of ${m.info.vertices.toLocaleString('en')} vertices observed`;
+    ex = `example ${page.example.name}: ${how}`;
+  }
   return `Ready — ${m.name} (${m.info.shapeComponents} shape components); ${ex}.` + (viewerNote ? ` (${viewerNote})` : '');
 }
 
@@ -177,8 +355,9 @@ async function runLoad(type, payload, transfer, { failedPhase = 'ready' } = {}) 
   setPhase(page.phase === 'loading' ? 'loading' : 'busy');
   ui.progress.value = 0;
   try {
-    await client.call(type, payload, transfer);
+    const result = await client.call(type, payload, transfer);
     if (session !== page.session) return false;
+    if (type === REQUEST.loadScan) page.fit = result?.kind === 'fitted' ? result : page.fit;
     setPhase('ready');
     setStatus(readyMessage());
     return true;
@@ -219,24 +398,136 @@ function currentSigma2() {
 ui.slider.addEventListener('input', () => {
   if (!page.model) return;
   const sigma2 = currentSigma2();
+  page.inputAt.set(sigma2, performance.now());
   const text = formatSigma2(sigma2, page.model.info.unit);
   ui.sigma2Text.textContent = text;
   ui.slider.setAttribute('aria-valuetext', text);
   requestReconstruction(sigma2);
+  if (page.explore.touched) requestExplore();
 });
 
-async function openFile(input, type) {
-  const file = input.files?.[0];
+// The completion (a graph blend over the whole mesh) follows the slider when it is let go.
+ui.slider.addEventListener('change', () => {
+  if (!page.model || !page.example) return;
+  const session = page.session;
+  client.call(REQUEST.complete, { sigma2: currentSigma2() })
+    .catch((e) => { if (!(e instanceof CancelledError) && session === page.session) showError(e); })
+    .finally(checkIdle);
+});
+
+// --- Explore ----------------------------------------------------------------------------------------------
+
+function buildComponentSliders(info) {
+  ui.components.replaceChildren();
+  const add = (kind, j) => {
+    const id = `${kind}-component-${j}`;
+    const field = document.createElement('div');
+    field.className = 'field compact';
+    const label = document.createElement('label');
+    label.htmlFor = id;
+    label.innerHTML = `${kind === 'shape' ? 'Shape' : 'Colour'} component ${j + 1} <span class="value">+0.0 σ</span>`;
+    const input = document.createElement('input');
+    Object.assign(input, { type: 'range', id, min: '-3', max: '3', step: '0.1', value: '0' });
+    input.dataset.testid = id;
+    input.dataset.kind = kind;
+    input.dataset.index = String(j);
+    input.disabled = page.phase !== 'ready';
+    input.addEventListener('input', () => {
+      label.querySelector('.value').textContent = `${Number(input.value) >= 0 ? '+' : '−'}${Math.abs(Number(input.value)).toFixed(1)} σ`;
+      requestExplore();
+    });
+    field.append(label, input);
+    ui.components.append(field);
+  };
+  for (let j = 0; j < Math.min(SHAPE_SLIDERS, info.shapeComponents); ++j) add('shape', j);
+  for (let j = 0; j < Math.min(TEXTURE_SLIDERS, info.textureComponents); ++j) add('texture', j);
+}
+
+function exploreParams() {
+  const offsets = (kind) => Array.from(ui.components.querySelectorAll(`input[data-kind="${kind}"]`), (el) => Number(el.value));
+  return {
+    sigma2: currentSigma2(),
+    factor: Number(ui.caricature.value),
+    shapeOffsets: offsets('shape'),
+    textureOffsets: offsets('texture'),
+    morphTo: ui.morphTo.value,
+    t: Number(ui.morph.value),
+  };
+}
+
+function updateExploreTexts() {
+  ui.caricatureText.textContent = `×${Number(ui.caricature.value).toFixed(2)}`;
+  ui.morphText.textContent = Number(ui.morph.value).toFixed(2);
+}
+
+/** Asks for the explore face (coalesced like the reconstruction); `extra` = { random, useCurrent, pin }. */
+function requestExplore(extra = {}) {
+  if (!page.model) return;
+  page.explore.touched = true;
+  if (page.exploreInFlight) {
+    page.explorePending = { ...(page.explorePending ?? {}), ...extra };
+    return;
+  }
+  const session = page.session;
+  page.exploreInFlight = true;
+  client.call(REQUEST.explore, { ...exploreParams(), ...extra })
+    .catch((e) => { if (!(e instanceof CancelledError) && session === page.session) showError(e); })
+    .finally(() => {
+      if (session !== page.session) return;
+      page.exploreInFlight = false;
+      const next = page.explorePending;
+      page.explorePending = null;
+      if (next !== null) requestExplore(next);
+      else checkIdle();
+    });
+}
+
+ui.caricature.addEventListener('input', () => { updateExploreTexts(); requestExplore(); });
+ui.morph.addEventListener('input', () => { updateExploreTexts(); requestExplore(); });
+ui.morphTo.addEventListener('change', () => requestExplore());
+ui.randomFace.addEventListener('click', () => {
+  page.explore.seed += 1;
+  requestExplore({ random: page.explore.seed });
+  setStatus(`Random face ${page.explore.seed - 1} (coefficients drawn from N(0, 1)).`);
+});
+ui.useCurrent.addEventListener('click', () => requestExplore({ useCurrent: true }));
+ui.pinFace.addEventListener('click', () => {
+  requestExplore({ pin: true });
+  ui.morphTo.value = 'pinned';
+  setStatus('Pinned this face: morph to it with the slider (then try a random face).');
+});
+
+// --- Files: picker and drag and drop -------------------------------------------------------------------
+
+/** Whether a .glb/.gltf is an rmorph model (asset.extras.rmorph in its JSON) rather than a scan. */
+function isRmorphModel(bytes) {
+  const u8 = new Uint8Array(bytes);
+  const view = new DataView(bytes);
+  let json = '';
+  if (u8.length >= 20 && view.getUint32(0, true) === 0x46546c67) {
+    json = new TextDecoder().decode(u8.subarray(20, 20 + Math.min(view.getUint32(12, true), u8.length - 20)));
+  } else if (u8[0] === 0x7b) {
+    json = new TextDecoder().decode(u8.subarray(0, Math.min(u8.length, 1 << 22)));
+  }
+  return /"rmorph"\s*:\s*\{[^}]*"format"/.test(json);
+}
+
+async function openFile(file, type) {
   if (!file) return;
+  const limit = type === REQUEST.loadModel ? MAX_MODEL_BYTES : MAX_SCAN_BYTES;
+  if (file.size > limit) {
+    showError(new Error(`${file.name}: ${(file.size / 2 ** 20).toFixed(0)} MB is larger than this page opens ` +
+      `(${(limit / 2 ** 20).toFixed(0)} MB); use the rmorph command line for it`));
+    return;
+  }
   let bytes;
   try {
     bytes = await file.arrayBuffer();
   } catch (e) {
     showError(new Error(`${file.name}: could not be read (${e?.message ?? e})`));
     return;
-  } finally {
-    input.value = '';
   }
+  if (type === null) type = /\.(glb|gltf)$/i.test(file.name) && isRmorphModel(bytes) ? REQUEST.loadModel : REQUEST.loadScan;
   const payload = type === REQUEST.loadModel
     ? { bytes, name: file.name, sigma2: null }
     : { bytes, name: file.name, sigma2: currentSigma2() };
@@ -244,28 +535,139 @@ async function openFile(input, type) {
   await runLoad(type, payload, [bytes]).catch(() => {});
 }
 
-ui.modelInput.addEventListener('change', () => openFile(ui.modelInput, REQUEST.loadModel));
-ui.scanInput.addEventListener('change', () => openFile(ui.scanInput, REQUEST.loadScan));
+function takeInput(input, type) {
+  const file = input.files?.[0];
+  input.value = '';
+  return openFile(file, type);
+}
 
-ui.exportGlb.addEventListener('click', async () => {
-  if (!page.model || page.shown.sigma2 === null) return;
+ui.modelInput.addEventListener('change', () => takeInput(ui.modelInput, REQUEST.loadModel));
+ui.scanInput.addEventListener('change', () => takeInput(ui.scanInput, REQUEST.loadScan));
+
+for (const name of ['dragenter', 'dragover']) {
+  ui.viewerArea.addEventListener(name, (e) => {
+    e.preventDefault();
+    if (page.phase === 'ready') ui.viewerArea.classList.add('dropping');
+  });
+}
+ui.viewerArea.addEventListener('dragleave', () => ui.viewerArea.classList.remove('dropping'));
+ui.viewerArea.addEventListener('drop', (e) => {
+  e.preventDefault();
+  ui.viewerArea.classList.remove('dropping');
+  const file = e.dataTransfer?.files?.[0];
+  if (!file) return;
+  if (page.phase !== 'ready') {
+    showError(new Error(`${file.name}: the page is busy; drop it again when the current work is done`));
+    return;
+  }
+  openFile(file, null);
+});
+
+// --- Export -----------------------------------------------------------------------------------------------
+
+function download(bytes, name) {
+  const url = URL.createObjectURL(new Blob([bytes], { type: 'model/gltf-binary' }));
+  const a = document.createElement('a');
+  a.href = url;
+  a.download = name;
+  a.hidden = true;
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 60_000);
+}
+
+async function exportFile(type, payload, name, describe) {
+  if (!page.model) return;
   const session = page.session;
   try {
-    const { bytes } = await client.call(REQUEST.exportGlb, { sigma2: page.shown.sigma2 });
+    const { bytes } = await client.call(type, payload);
     if (session !== page.session) return;
-    const url = URL.createObjectURL(new Blob([bytes], { type: 'model/gltf-binary' }));
-    const a = document.createElement('a');
-    a.href = url;
-    a.download = EXPORT_NAME;
-    a.hidden = true;
-    document.body.append(a);
-    a.click();
-    a.remove();
-    setTimeout(() => URL.revokeObjectURL(url), 60_000);
-    setStatus(`Exported ${EXPORT_NAME} (${(bytes.byteLength / 1024).toFixed(0)} kB, ${formatSigma2(page.shown.sigma2, page.model.info.unit)}).`);
+    download(bytes, name);
+    setStatus(`Exported ${name} (${(bytes.byteLength / 1024).toFixed(0)} kB${describe ? `, ${describe}` : ''}).`);
+  } catch (e) {
+    if (!(e instanceof CancelledError) && session === page.session) showError(e);
+  } finally {
+    checkIdle();
+  }
+}
+
+ui.exportGlb.addEventListener('click', () => {
+  if (page.shown.sigma2 === null) return;
+  exportFile(REQUEST.exportGlb, { sigma2: page.shown.sigma2, what: 'reconstruction' }, EXPORT_NAME,
+    formatSigma2(page.shown.sigma2, page.model.info.unit));
+});
+ui.exportCompletion.addEventListener('click', () => {
+  if (page.shown.sigma2 === null) return;
+  exportFile(REQUEST.exportGlb, { sigma2: page.shown.sigma2, what: 'completion' }, 'rmorph-completion.glb',
+    formatSigma2(page.shown.sigma2, page.model.info.unit));
+});
+ui.exportExplore.addEventListener('click', () => {
+  exportFile(REQUEST.exportGlb, { sigma2: currentSigma2(), what: 'explore', explore: exploreParams() }, 'rmorph-face.glb',
+    `caricature ×${Number(ui.caricature.value).toFixed(2)}`);
+});
+ui.exportModel.addEventListener('click', () => {
+  exportFile(REQUEST.exportModel, {}, page.model.name.replace(/\.glb$/i, '') + '-model.glb', 'the model');
+});
+
+// --- Review (the paper's supervisor) ---------------------------------------------------------------------
+
+function setupReview(training) {
+  ui.reviewList.replaceChildren();
+  if (!training) {
+    ui.reviewBox.disabled = true;
+    ui.reviewNote.textContent = 'Unavailable for this model: its file does not carry the coefficients of the ' +
+      'examples it was learnt from, so there is nothing to review. Train a model with rmorph train to review one.';
+    return;
+  }
+  ui.reviewBox.disabled = false;
+  ui.reviewNote.textContent = `${training.names.length} training examples. Show each one's caricature (×2) and ` +
+    'anti-face (×−1) in the Explore panel; untick the ones that look wrong; save the list for rmorph train --accept.';
+  training.names.forEach((name, i) => {
+    const row = document.createElement('div');
+    row.className = 'review-row';
+    const check = document.createElement('input');
+    Object.assign(check, { type: 'checkbox', checked: true, id: `review-${i}` });
+    check.dataset.name = name;
+    const label = document.createElement('label');
+    label.htmlFor = check.id;
+    label.textContent = name;
+    const show = (factor, text) => {
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.textContent = text;
+      b.addEventListener('click', () => showReviewFace(i, factor));
+      return b;
+    };
+    row.append(check, label, show(2, 'caricature'), show(-1, 'anti-face'));
+    ui.reviewList.append(row);
+  });
+}
+
+async function showReviewFace(i, factor) {
+  const session = page.session;
+  try {
+    const { faces } = await client.call(REQUEST.review, { factor: 2 });
+    if (session !== page.session) return;
+    const f = factor < 0 ? faces[i].anti : faces[i].caricature;
+    onExplore({ positions: f.positions, colors: f.colors });
+    setStatus(`${faces[i].name}: ${factor < 0 ? 'anti-face' : 'caricature'}.`);
   } catch (e) {
     if (!(e instanceof CancelledError) && session === page.session) showError(e);
   }
+}
+
+ui.reviewSave.addEventListener('click', () => {
+  const accepted = Array.from(ui.reviewList.querySelectorAll('input[type="checkbox"]'))
+    .filter((c) => c.checked).map((c) => c.dataset.name);
+  const blob = new Blob([accepted.join('\n') + '\n'], { type: 'text/plain' });
+  const url = URL.createObjectURL(blob);
+  const a = Object.assign(document.createElement('a'), { href: url, download: 'accepted.txt', hidden: true });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 60_000);
+  setStatus(`Saved accepted.txt (${accepted.length} examples): pass it to rmorph train --accept.`);
 });
 
 // --- Start and cancel -----------------------------------------------------------------------------------
@@ -278,6 +680,9 @@ function start() {
   page.session += 1;
   page.inFlight = 0;
   page.pendingSigma2 = null;
+  page.exploreInFlight = false;
+  page.explorePending = null;
+  page.fit = null;
   setPhase('loading');
   client.spawn();
   return runLoad(REQUEST.init, { ...DEFAULTS }, [], { failedPhase: 'failed' });
@@ -289,7 +694,11 @@ ui.cancel.addEventListener('click', () => {
   start().then((ok) => { if (ok) resolveReady(); }, rejectReady);
 });
 
-start().then((ok) => { if (ok) resolveReady(); }, rejectReady);
+start().then((ok) => {
+  if (!ok) return;
+  if (page.timings.readyAt === null) page.timings.readyAt = performance.now();
+  resolveReady();
+}, rejectReady);
 
 // --- Test interface (see the top of this file) ------------------------------------------------------------
 
@@ -320,13 +729,24 @@ window.rmorphPage = Object.freeze({
       df: page.shown.df,
       observedRms: page.shown.observedRms,
       exampleName: page.example?.name ?? null,
+      exampleKind: page.example?.kind ?? null,
       observedVertices: page.example?.observed ?? null,
       reconstructionPositions: page.shown.positions ? Float32Array.from(page.shown.positions) : null,
+      explorePositions: page.explore.positions ? Float32Array.from(page.explore.positions) : null,
       reconstructRequests: page.reconstructRequests,
       maxInFlight: page.maxInFlight,
       webgl: viewer.available,
       frames: viewer.frames,
       view: viewer.view,
+      shownPanels: viewer.shownPanels,
+      panels: PANELS.filter((p) => viewer.meshes[p]),
+      coloursOn: viewer.coloursOn,
+      fit: page.fit ? { ...page.fit } : null,
+      heatScaleMm: page.heat?.maxMm ?? null,
+      curves: page.curves ? { df: [...page.curves.df], rms: page.curves.rms ? [...page.curves.rms] : null } : null,
+      timings: structuredClone(page.timings),
+      reviewEnabled: !ui.reviewBox.disabled,
+      reviewNote: ui.reviewNote.textContent,
     };
   },
 });

@@ -1,7 +1,7 @@
 // The typed messages between the page (app.js, main thread) and the worker that owns the wasm module
 // (worker.js). Every request carries an `id`; the worker answers it with exactly one `done` or `error`
 // carrying the same id, after any events the request caused. Events (`progress`, `model`, `example`,
-// `reconstruction`) describe state changes and may come from any request. Mesh buffers travel as
+// `reconstruction`, ...) describe state changes and may come from any request. Mesh buffers travel as
 // transferables, never copied: the sender gives them up.
 //
 // Requests, main → worker (handled one at a time, in order):
@@ -11,13 +11,30 @@
  * @typedef {{ type: 'loadModel', id: number, bytes: ArrayBuffer, name: string, sigma2: number | null }} LoadModelRequest
  *   Replaces the model by the .glb in `bytes` (transferred); keeps the current one when that fails. The
  *   current example is kept when it fits the new model's topology. `sigma2` null = the new model's σ².
- * @typedef {{ type: 'loadScan', id: number, bytes: ArrayBuffer, name: string, sigma2: number }} LoadScanRequest
- *   Reads a PLY in the model's topology (`valid` property optional) and makes it the example.
+ * @typedef {{ type: 'loadScan', id: number, bytes: ArrayBuffer, name: string, sigma2: number, fit?: boolean }} LoadScanRequest
+ *   Reads a scan (PLY, OBJ, STL, glTF/GLB, Draco too). A PLY in the model's topology (same vertex count
+ *   and triangles; `valid` optional) becomes the example as it is, unless `fit` is true; any other mesh is
+ *   aligned and fitted (core/fit), then its resampling into model topology becomes the example.
+ *   `done.result` is { kind: 'registered' | 'fitted', ms, vertices?, matchedFraction? }.
  * @typedef {{ type: 'reconstruct', id: number, sigma2: number }} ReconstructRequest
  *   Reconstructs the current example at σ²_shape = sigma2 (≥ 0, model unit²).
- * @typedef {{ type: 'exportGlb', id: number, sigma2: number }} ExportGlbRequest
- *   The reconstruction at sigma2 as a GLB; `done.result` is { bytes: ArrayBuffer }.
- * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | ExportGlbRequest} Request
+ * @typedef {{ type: 'complete', id: number, sigma2: number }} CompleteRequest
+ *   The completion (core/fit complete) of the current example by its reconstruction at sigma2.
+ * @typedef {{ sigma2: number, factor: number, shapeOffsets: number[], textureOffsets: number[],
+ *   morphTo: 'none' | 'mean' | 'fit' | 'pinned', t: number }} ExploreParams
+ *   The explore face: factor · ((1 − t)(base + offsets) + t · second face), base = the reconstruction's
+ *   coefficients at sigma2 (or a random face, or the mean without example).
+ * @typedef {{ type: 'explore', id: number, random?: number | null, useCurrent?: boolean, pin?: boolean } & ExploreParams} ExploreRequest
+ *   `random`: a seed, the base becomes a random face; `useCurrent`: back to the reconstruction; `pin`:
+ *   remember the current base (with offsets) as the morph's second face.
+ * @typedef {{ type: 'exportGlb', id: number, sigma2: number, what?: 'reconstruction' | 'completion' | 'explore',
+ *   explore?: ExploreParams }} ExportGlbRequest
+ *   A face as a GLB; `done.result` is { bytes: ArrayBuffer }.
+ * @typedef {{ type: 'exportModel', id: number }} ExportModelRequest  the model GLB, { bytes }.
+ * @typedef {{ type: 'review', id: number, factor: number }} ReviewRequest
+ *   Caricature and anti-face of every training example (models that carry their coefficients only).
+ * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | CompleteRequest |
+ *   ExploreRequest | ExportGlbRequest | ExportModelRequest | ReviewRequest} Request
  */
 //
 // Events and replies, worker → main:
@@ -29,13 +46,27 @@
  *   shapeStddev: Float64Array }} ModelInfo  (a plain copy of rmorph's ModelInfo)
  * @typedef {{ type: 'progress', phase: string, fraction: number, message: string }} ProgressEvent
  *   fraction in [0, 1] of the current request, or -1 when unknown.
- * @typedef {{ type: 'model', name: string, info: ModelInfo, mean: DisplayMesh }} ModelEvent
- * @typedef {{ type: 'example', name: string | null, partial: DisplayMesh | null, observed: number }} ExampleEvent
- *   The example as shown: only triangles whose three vertices are observed (positions of missing vertices
- *   are replaced by the mean's, so they stay finite); null when the model has no example.
+ * @typedef {{ type: 'model', name: string, info: ModelInfo, mean: DisplayMesh, training: { names: string[] } | null }} ModelEvent
+ *   training: the names of the training examples when the model file carries their coefficients.
+ * @typedef {{ type: 'example', name: string | null, kind: 'registered' | 'fitted' | null, partial: DisplayMesh | null,
+ *   observed: number }} ExampleEvent
+ *   The scan panel: for a registered example (kind 'registered') only its observed triangles; for a fitted
+ *   scan its own mesh mapped into the model's frame and unit. `observed`: observed vertices in model topology.
+ *   (Missing vertices of a registered example take the mean's positions, so they stay finite.) null
+ *   when the model has no example.
  * @typedef {{ type: 'reconstruction', sigma2: number, df: number, observedRms: number | null,
- *   positions: Float32Array | null, colors: Float32Array | null }} ReconstructionEvent
- *   positions/colors null when there is no example (df is still the model's df(σ²)).
+ *   positions: Float32Array | null, colors: Float32Array | null, distance: Float32Array | null }} ReconstructionEvent
+ *   positions/colors null when there is no example (df is still the model's df(σ²)); distance: per
+ *   vertex |reconstruction − example| on the observed vertices (model unit), −1 on missing ones.
+ * @typedef {{ type: 'approximation', mesh: DisplayMesh | null, distance: Float32Array | null,
+ *   observedRms: number | null, matchedFraction: number | null }} ApproximationEvent
+ *   The fit's SND approximation and its closest distance to the scan (model unit, −1 unmatched); null
+ *   for an example that was not fitted.
+ * @typedef {{ type: 'completion', sigma2: number, mesh: DisplayMesh | null, observed: Uint8Array | null }} CompletionEvent
+ * @typedef {{ type: 'curves', sigma2: Float64Array, df: Float64Array, rms: Float64Array | null }} CurvesEvent
+ *   df and observed RMS (model unit) at every slider position.
+ * @typedef {{ type: 'explore', positions: Float32Array, colors: Float32Array | null, base: string,
+ *   pinned: boolean, fitted: boolean }} ExploreEvent
  * @typedef {{ type: 'done', id: number, result?: object }} DoneReply
  * @typedef {{ type: 'error', id: number | null, message: string }} ErrorReply
  *   id null: an error outside any request (e.g. the worker's own script failed).
@@ -46,17 +77,31 @@ export const REQUEST = Object.freeze({
   loadModel: 'loadModel',
   loadScan: 'loadScan',
   reconstruct: 'reconstruct',
+  complete: 'complete',
+  explore: 'explore',
   exportGlb: 'exportGlb',
+  exportModel: 'exportModel',
+  review: 'review',
 });
 
 export const EVENT = Object.freeze({
   progress: 'progress',
   model: 'model',
   example: 'example',
+  approximation: 'approximation',
   reconstruction: 'reconstruction',
+  completion: 'completion',
+  curves: 'curves',
+  explore: 'explore',
   done: 'done',
   error: 'error',
 });
+
+/** The largest scan file the page opens (bytes), and the most vertices it fits (the worker checks). */
+export const MAX_SCAN_BYTES = 256 * 1024 * 1024;
+export const MAX_SCAN_VERTICES = 2_000_000;
+/** The largest model file the page opens (bytes). */
+export const MAX_MODEL_BYTES = 1024 * 1024 * 1024;
 
 /** The buffers of a DisplayMesh, for postMessage's transfer list. */
 export function meshTransfer(mesh) {

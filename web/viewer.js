@@ -1,13 +1,23 @@
-// The three.js view: one WebGL canvas showing up to three panels ("mean", "example", "reconstruction"),
-// side by side (scissored viewports sharing one camera and one OrbitControls, so the faces turn together)
-// or one at a time. Frames are glTF's: +Y up, +Z out of the face, model unit (metres by default).
+// The three.js view: one WebGL canvas showing the panels of PANELS that have a mesh, side by side in a
+// grid (scissored viewports sharing one camera and one OrbitControls, so the faces turn together) or one
+// at a time. Every mesh is in the model's frame, so one framing fits all. Frames are glTF's: +Y up, +Z out of the face, model unit (metres by default).
 // Vertex colours are linear RGB (three.js's working space); the renderer writes sRGB. Renders on demand.
 
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
-export const PANELS = Object.freeze(['mean', 'example', 'reconstruction']);
-export const PANEL_TITLES = Object.freeze({ mean: 'Mean face', example: 'Partial example', reconstruction: 'Reconstruction' });
+export const PANELS = Object.freeze(['mean', 'example', 'approximation', 'reconstruction', 'completion', 'distance', 'explore']);
+export const PANEL_TITLES = Object.freeze({
+  mean: 'Mean face',
+  example: 'Scan',
+  approximation: 'Fit (SND approximation)',
+  reconstruction: 'Reconstruction at σ²',
+  completion: 'Completion',
+  distance: 'Distance to the scan',
+  explore: 'Explore',
+});
+/** Panels whose colours carry meaning (a heat map), kept when vertex colours are switched off. */
+const ALWAYS_COLOURED = new Set(['distance', 'completion']);
 
 const BACKGROUND = 0x22262e;
 const FOV_DEG = 30;
@@ -22,7 +32,12 @@ export class Viewer {
     this.view = 'all';
     this.frames = 0;
     /** @type {Record<string, THREE.Mesh | null>} */
-    this.meshes = { mean: null, example: null, reconstruction: null };
+    this.meshes = Object.fromEntries(PANELS.map((p) => [p, null]));
+    this.coloursOn = true;
+    /** performance.now() when the last frame was drawn. */
+    this.lastFrameAt = 0;
+    /** Called after every drawn frame with the panels drawn. */
+    this.onFrame = null;
     this.labels = {};
     for (const panel of PANELS) {
       const label = document.createElement('div');
@@ -117,9 +132,10 @@ export class Viewer {
     geometry.setIndex(new THREE.BufferAttribute(mesh.triangles, 1));
     geometry.computeVertexNormals();
     geometry.computeBoundingSphere();
+    const coloured = Boolean(mesh.colors) && (this.coloursOn || ALWAYS_COLOURED.has(panel));
     const material = new THREE.MeshStandardMaterial({
-      vertexColors: Boolean(mesh.colors),
-      color: mesh.colors ? 0xffffff : 0xb8b0a8,
+      vertexColors: coloured,
+      color: coloured ? 0xffffff : 0xb8b0a8,
       roughness: 0.62,
       metalness: 0,
       side: THREE.DoubleSide, // the partial example is open: its inside shows through the hole
@@ -129,7 +145,57 @@ export class Viewer {
     m.visible = false;
     this.scene.add(m);
     this.meshes[panel] = m;
+    this.#layout();
     this.requestRender();
+  }
+
+  /** Replaces a panel's vertex colours (same count), e.g. the heat map. @returns whether it was done */
+  setColors(panel, colors) {
+    const m = this.meshes[panel];
+    if (!m) return false;
+    const col = m.geometry.getAttribute('color');
+    if (!col || col.array.length !== colors.length) {
+      m.geometry.setAttribute('color', new THREE.BufferAttribute(Float32Array.from(colors), 3));
+      this.#applyColourMode(panel);
+    } else {
+      col.array.set(colors);
+      col.needsUpdate = true;
+    }
+    this.requestRender();
+    return true;
+  }
+
+  /** Vertex colours on or off (off: a neutral clay, which shows shape alone); heat maps keep theirs. */
+  setColoursEnabled(on) {
+    this.coloursOn = Boolean(on);
+    for (const p of PANELS) this.#applyColourMode(p);
+    this.requestRender();
+  }
+
+  #applyColourMode(panel) {
+    const m = this.meshes[panel];
+    if (!m) return;
+    const has = Boolean(m.geometry.getAttribute('color'));
+    const coloured = has && (this.coloursOn || ALWAYS_COLOURED.has(panel));
+    if (m.material.vertexColors !== coloured) {
+      m.material.vertexColors = coloured;
+      m.material.color.set(coloured ? 0xffffff : 0xb8b0a8);
+      m.material.needsUpdate = true;
+    }
+  }
+
+  /** The panels drawn now, in order. */
+  get shownPanels() {
+    return this.#shownPanels();
+  }
+
+  /** Where a panel is drawn, as fractions of the view ({ left, top, width, height }), or null. */
+  cellOf(panel) {
+    const shown = this.#shownPanels();
+    const i = shown.indexOf(panel);
+    if (i < 0) return null;
+    const { cols, rows } = grid(shown.length);
+    return { left: (i % cols) / cols, top: Math.floor(i / cols) / rows, width: 1 / cols, height: 1 / rows };
   }
 
   /**
@@ -137,7 +203,7 @@ export class Viewer {
    * Falls back to nothing when the panel is empty or the count differs (the caller then uses setMesh).
    * @returns {boolean} whether it was updated
    */
-  updateVertices(panel, positions, colors = null) {
+  updateVertices(panel, positions, colors = null, normals = null) {
     const m = this.meshes[panel];
     if (!m) return false;
     const pos = m.geometry.getAttribute('position');
@@ -148,6 +214,19 @@ export class Viewer {
     if (colors && col && col.array.length === colors.length) {
       col.array.set(colors);
       col.needsUpdate = true;
+    }
+    if (normals && normals.length === positions.length) {
+      const nor = m.geometry.getAttribute('normal');
+      nor.array.set(normals);
+      nor.needsUpdate = true;
+      m.geometry.computeBoundingSphere();
+      this.requestRender();
+      return true;
+    }
+    if (this.view !== 'all' && this.view !== panel) {
+      // Not on screen: normals are computed when it is shown.
+      m.userData.stale = true;
+      return true;
     }
     m.geometry.computeVertexNormals();
     m.geometry.computeBoundingSphere();
@@ -166,8 +245,30 @@ export class Viewer {
     if (view !== 'all' && !PANELS.includes(view)) throw new Error(`unknown view ${view}`);
     this.view = view;
     this.labelLayer.dataset.view = view;
-    for (const p of PANELS) this.labels[p].hidden = view !== 'all' && view !== p;
+    for (const p of this.#shownPanels()) {
+      const m = this.meshes[p];
+      if (m?.userData.stale) {
+        m.geometry.computeVertexNormals();
+        m.geometry.computeBoundingSphere();
+        m.userData.stale = false;
+      }
+    }
+    this.#layout();
     this.#resize();
+  }
+
+  #layout() {
+    const shown = this.#shownPanels();
+    const { cols, rows } = grid(shown.length);
+    for (const p of PANELS) {
+      const i = shown.indexOf(p);
+      const label = this.labels[p];
+      label.hidden = i < 0;
+      if (i < 0) continue;
+      label.style.left = `${(100 * (i % cols)) / cols}%`;
+      label.style.top = `${(100 * Math.floor(i / cols)) / rows}%`;
+      label.style.width = `${100 / cols}%`;
+    }
   }
 
   /**
@@ -232,29 +333,38 @@ export class Viewer {
     r.setViewport(0, 0, size.x, size.y);
     r.setScissor(0, 0, size.x, size.y);
     r.clear();
-    const w = size.x / shown.length;
-    this.camera.aspect = w / Math.max(1, size.y);
+    const { cols, rows } = grid(shown.length);
+    const w = size.x / cols, h = size.y / rows;
+    this.camera.aspect = w / Math.max(1, h);
     this.camera.updateProjectionMatrix();
     shown.forEach((panel, i) => {
       const m = this.meshes[panel];
       if (!m) return;
-      const x = Math.round(i * w), width = Math.round((i + 1) * w) - x;
-      r.setViewport(x, 0, width, size.y);
-      r.setScissor(x, 0, width, size.y);
+      const col = i % cols, row = Math.floor(i / cols);
+      const x = Math.round(col * w), width = Math.round((col + 1) * w) - x;
+      const yTop = Math.round(row * h), height = Math.round((row + 1) * h) - yTop;
+      const y = size.y - yTop - height; // WebGL counts from the bottom
+      r.setViewport(x, y, width, height);
+      r.setScissor(x, y, width, height);
       for (const p of PANELS) if (this.meshes[p]) this.meshes[p].visible = p === panel;
       r.render(this.scene, this.camera);
     });
     r.setScissorTest(false);
     this.frames += 1;
+    this.lastFrameAt = performance.now();
+    this.onFrame?.(shown);
   }
 
   #shownPanels() {
-    return this.view === 'all' ? PANELS : [this.view];
+    if (this.view !== 'all') return [this.view];
+    const filled = PANELS.filter((p) => this.meshes[p]);
+    return filled.length ? filled : ['mean'];
   }
 
   #panelAspect() {
     const rect = this.container.getBoundingClientRect();
-    return Math.max(1, rect.width) / this.#shownPanels().length / Math.max(1, rect.height);
+    const { cols, rows } = grid(this.#shownPanels().length);
+    return (Math.max(1, rect.width) / cols) / (Math.max(1, rect.height) / rows);
   }
 
   #resize() {
@@ -266,4 +376,11 @@ export class Viewer {
     this.renderer.domElement.style.height = '100%';
     this.render();
   }
+}
+
+/** Columns and rows of the side-by-side grid for n panels: one row up to 3, else two rows. */
+function grid(n) {
+  if (n <= 3) return { cols: Math.max(1, n), rows: 1 };
+  const cols = Math.ceil(n / 2);
+  return { cols, rows: Math.ceil(n / cols) };
 }

@@ -1,18 +1,29 @@
 // The module worker that owns rmorph's wasm module: the only code of the page that calls it. It answers the
 // requests of messages.js one at a time, in order; every exception becomes an `error` reply with the
 // Error's message. Long work cannot be interrupted from inside (single-threaded wasm): the page cancels by
-// terminating this worker and starting a new one.
+// terminating this worker and starting a new one. A fit is stepped from here (one Gauss–Newton step at a
+// time) only to report progress between steps.
 
-import { REQUEST, EVENT, meshTransfer, ownBuffer } from './messages.js';
+import { REQUEST, EVENT, meshTransfer, ownBuffer, MAX_SCAN_VERTICES } from './messages.js';
+import { Sigma2Scale } from './sigma2-scale.js';
 
 /** @type {import('./rmorph.js').Rmorph | null} */
 let rm = null;
 /** @type {import('./rmorph.js').Model | null} */
 let model = null;
 let modelName = '';
-/** The current example as given to setExample (MeshData), and its file name; null when none. */
+/** The current example in model topology as given to setExample (MeshData), its file name, and how it came. */
 let example = null;
 let exampleName = null;
+let exampleKind = null; // 'registered' (a PLY in the model's topology) | 'fitted' (a scan fitted by core/fit)
+/** Coefficients of the fitted approximation (α, β), for the morph; null without a fit. */
+let fitted = null;
+/** σ²-indexed curves of the current example: observed RMS at every slider position (model unit). */
+let curves = null;
+/** Explore state: the base face's coefficients ('current' = the reconstruction at σ², or a random face). */
+let exploreBase = { kind: 'current', alpha: null, beta: null };
+let pinned = null; // { alpha, beta } of a pinned face, the morph's second face
+let dracoDecoder = null;
 
 const post = (message, transfer = []) => self.postMessage(message, transfer);
 const progress = (phase, fraction, message) => post({ type: EVENT.progress, phase, fraction, message });
@@ -50,7 +61,7 @@ async function fetchBytes(url, phase, message, from, to) {
   return received === total ? bytes : bytes.subarray(0, received);
 }
 
-/** A plain, cloneable copy of the model's info. */
+/** A plain, cloneable copy of the model's info, with whether it carries training coefficients. */
 function plainInfo(info) {
   return {
     vertices: info.vertices,
@@ -67,8 +78,29 @@ function plainInfo(info) {
 }
 
 /**
- * The example as shown: the model's triangles whose three vertices are observed; missing vertices take the
- * mean's position (they belong to no shown triangle, but keep bounding boxes and normals finite).
+ * Whether a model GLB carries its training examples' coefficients (for the review panel). The rmorph model
+ * file (core/io model_file, DESIGN.md §5) stores none so far; a `training` object in asset.extras.rmorph
+ * with per-example `alpha` arrays would be the place. Returns { names, alpha, beta } or null.
+ */
+function trainingOf(bytes) {
+  try {
+    const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+    if (bytes.length < 20 || view.getUint32(0, true) !== 0x46546c67) return null;
+    const length = view.getUint32(12, true);
+    const json = JSON.parse(new TextDecoder().decode(bytes.subarray(20, 20 + length)));
+    const t = json?.asset?.extras?.rmorph?.training;
+    if (!t || !Array.isArray(t.names) || !Array.isArray(t.alpha) || t.alpha.length !== t.names.length) return null;
+    return { names: t.names.map(String), alpha: t.alpha, beta: Array.isArray(t.beta) ? t.beta : null };
+  } catch {
+    return null;
+  }
+}
+let training = null;
+
+/**
+ * The registered example as shown: the model's triangles whose three vertices are observed; missing
+ * vertices take the mean's position (they belong to no shown triangle, but keep bounding boxes and
+ * normals finite).
  */
 function partialForDisplay(ex, mean) {
   const n = mean.positions.length / 3;
@@ -98,49 +130,205 @@ function partialForDisplay(ex, mean) {
   return { mesh: { positions, colors, triangles }, observed };
 }
 
+function countObserved(ex) {
+  if (!ex.valid) return ex.positions.length / 3;
+  let k = 0;
+  for (const v of ex.valid) if (v) ++k;
+  return k;
+}
+
 function postModel() {
   const mean = model.mean();
   const shown = { positions: ownBuffer(mean.positions), colors: ownBuffer(mean.colors), triangles: ownBuffer(mean.triangles) };
-  post({ type: EVENT.model, name: modelName, info: plainInfo(model.info), mean: shown }, meshTransfer(shown));
+  post({ type: EVENT.model, name: modelName, info: plainInfo(model.info), mean: shown,
+         training: training ? { names: training.names } : null }, meshTransfer(shown));
 }
 
-function postExample() {
+/** The scan panel: for a registered example its observed triangles; for a fitted scan, `scanShown`. */
+function postExample(scanShown = null) {
   if (!example) {
-    post({ type: EVENT.example, name: null, partial: null, observed: 0 });
+    post({ type: EVENT.example, name: null, kind: null, partial: null, observed: 0 });
     return;
   }
-  const { mesh, observed } = partialForDisplay(example, model.mean());
-  post({ type: EVENT.example, name: exampleName, partial: mesh, observed }, meshTransfer(mesh));
+  const mesh = scanShown ?? partialForDisplay(example, model.mean()).mesh;
+  post({ type: EVENT.example, name: exampleName, kind: exampleKind, partial: mesh, observed: countObserved(example) },
+    meshTransfer(mesh));
 }
 
-function postReconstruction(sigma2) {
+/** df and observed RMS at every slider position (the two small plots), once per example. */
+function postCurves() {
+  const scale = new Sigma2Scale(model.info.sigma2Shape);
+  const n = scale.max + 1;
+  const sigma2 = new Float64Array(n), df = new Float64Array(n);
+  const rms = example ? new Float64Array(n) : null;
+  for (let p = 0; p < n; ++p) {
+    sigma2[p] = scale.sigma2At(p);
+    df[p] = model.df(sigma2[p]);
+    if (rms) rms[p] = model.observedRms(sigma2[p]);
+  }
+  curves = { sigma2, rms };
+  post({ type: EVENT.curves, sigma2, df, rms });
+}
+
+/** The observed RMS at σ²: from the curve when σ² is one of its positions, else computed. */
+function observedRmsAt(sigma2) {
+  if (curves?.rms) {
+    const i = curves.sigma2.indexOf(sigma2);
+    if (i >= 0) return curves.rms[i];
+  }
+  return model.observedRms(sigma2);
+}
+
+/** Per vertex |reconstruction − example| over the observed vertices (model unit), −1 elsewhere. */
+function distanceToExample(positions) {
+  const n = positions.length / 3;
+  const d = new Float32Array(n);
+  const p = example.positions, valid = example.valid;
+  for (let i = 0; i < n; ++i) {
+    if (valid && !valid[i]) { d[i] = -1; continue; }
+    const dx = positions[3 * i] - p[3 * i], dy = positions[3 * i + 1] - p[3 * i + 1], dz = positions[3 * i + 2] - p[3 * i + 2];
+    d[i] = Math.sqrt(dx * dx + dy * dy + dz * dz);
+  }
+  return d;
+}
+
+function postReconstruction(sigma2, { withDistance = true } = {}) {
   if (!Number.isFinite(sigma2) || sigma2 < 0) throw new Error(`σ² must be a number ≥ 0 (got ${sigma2})`);
+  const t0 = performance.now();
   const df = model.df(sigma2);
   if (!example) {
-    post({ type: EVENT.reconstruction, sigma2, df, observedRms: null, positions: null, colors: null });
+    post({ type: EVENT.reconstruction, sigma2, df, observedRms: null, positions: null, colors: null, distance: null });
     return;
   }
-  const r = model.reconstruct(sigma2);
+  const r = model.reconstructArrays(sigma2);
   const positions = ownBuffer(r.positions);
   const colors = ownBuffer(r.colors);
-  const observedRms = model.observedRms(sigma2);
-  post({ type: EVENT.reconstruction, sigma2, df, observedRms, positions, colors },
-    [positions, colors].filter(Boolean).map((a) => a.buffer));
+  const normals = ownBuffer(r.normals);
+  const observedRms = observedRmsAt(sigma2);
+  const distance = withDistance ? distanceToExample(positions) : null;
+  const workerMs = performance.now() - t0;
+  post({ type: EVENT.reconstruction, sigma2, df, observedRms, positions, colors, normals, distance, workerMs },
+    [positions, colors, normals, distance].filter(Boolean).map((a) => a.buffer));
+}
+
+function postCompletion(sigma2) {
+  if (!example) {
+    post({ type: EVENT.completion, sigma2, mesh: null, observed: null });
+    return;
+  }
+  const c = model.complete(sigma2);
+  const mesh = { positions: ownBuffer(c.mesh.positions), colors: ownBuffer(c.mesh.colors), triangles: ownBuffer(c.mesh.triangles) };
+  const observed = ownBuffer(c.observed);
+  post({ type: EVENT.completion, sigma2, mesh, observed }, [...meshTransfer(mesh), observed.buffer]);
 }
 
 /** Makes `ex` the example, naming the file in the error if the model refuses it; restores the old one then. */
-function setExample(ex, name) {
+function setExample(ex, name, kind) {
   try {
     model.setExample(ex);
   } catch (e) {
     if (example) {
-      try { model.setExample(example); } catch { example = null; exampleName = null; }
+      try { model.setExample(example); } catch { example = null; exampleName = null; exampleKind = null; }
     }
     const m = messageOf(e);
     throw new Error(m.includes(name) ? m : `${name}: ${m}`);
   }
   example = ex;
   exampleName = name;
+  exampleKind = kind;
+}
+
+/** Whether a mesh is in the model's topology: the model's vertex count and the same triangles. */
+function inModelTopology(mesh) {
+  const n = model.info.vertices;
+  if (mesh.positions.length !== 3 * n) return false;
+  const mine = model.mean().triangles;
+  if (mesh.triangles.length !== mine.length) return false;
+  for (let i = 0; i < mine.length; ++i) if (mesh.triangles[i] !== mine[i]) return false;
+  return true;
+}
+
+/** All shown state after a new example: the scan panel, the fit, the reconstruction, completion, curves. */
+function postAllForExample(sigma2, scanShown = null) {
+  postExample(scanShown);
+  post({ type: EVENT.approximation, mesh: fitted?.mesh ?? null, distance: fitted?.distance ?? null,
+         observedRms: fitted?.observedRms ?? null, matchedFraction: fitted?.matchedFraction ?? null });
+  if (fitted) fitted.mesh = null; // transferred
+  postCurves();
+  postReconstruction(sigma2);
+  postCompletion(sigma2);
+}
+
+async function loadDraco() {
+  if (dracoDecoder) return dracoDecoder;
+  progress('scan', 0.05, 'Loading the Draco decoder…');
+  const response = await fetch('vendor/draco/draco_decoder.js');
+  if (!response.ok) throw new Error(`vendor/draco/draco_decoder.js: could not be downloaded (HTTP ${response.status})`);
+  const source = await response.text();
+  const wasmBinary = await fetchBytes('vendor/draco/draco_decoder.wasm', 'scan', 'Loading the Draco decoder…', 0.05, 0.08);
+  // The decoder is a classic script (UMD); module workers have no importScripts, so it is evaluated here.
+  // eslint-disable-next-line no-new-func
+  const factory = new Function(`${source}\nreturn DracoDecoderModule;`)();
+  dracoDecoder = await factory({ wasmBinary });
+  rm.setDracoDecoder(dracoDecoder);
+  return dracoDecoder;
+}
+
+function looksLikeGltf(bytes) {
+  if (bytes.length >= 4 && new DataView(bytes.buffer, bytes.byteOffset, 4).getUint32(0, true) === 0x46546c67) return true;
+  for (let i = 0; i < Math.min(bytes.length, 64); ++i) {
+    if (bytes[i] > 32) return bytes[i] === 0x7b; // '{': glTF JSON
+  }
+  return false;
+}
+
+function usesDracoBytes(bytes) {
+  // Cheap check before loading the decoder: the extension's name appears in the glTF JSON.
+  const head = new TextDecoder('latin1').decode(bytes.subarray(0, Math.min(bytes.length, 1 << 20)));
+  return head.includes('KHR_draco_mesh_compression');
+}
+
+function randomNormals(k, seed) {
+  // A small seeded xorshift32 stream with Box–Muller: the same face for the same seed.
+  let s = (seed >>> 0) || 1;
+  const next = () => { s ^= s << 13; s >>>= 0; s ^= s >>> 17; s ^= s << 5; s >>>= 0; return (s + 0.5) / 4294967296; };
+  const out = new Float64Array(k);
+  for (let i = 0; i < k; i += 2) {
+    const u = next(), v = next();
+    const r = Math.sqrt(-2 * Math.log(u));
+    out[i] = r * Math.cos(2 * Math.PI * v);
+    if (i + 1 < k) out[i + 1] = r * Math.sin(2 * Math.PI * v);
+  }
+  return out;
+}
+
+/** The explore face's coefficients: factor · ((1 − t)(base + offsets) + t · second). */
+function exploreCoefficients({ sigma2, factor, shapeOffsets, textureOffsets, morphTo, t }) {
+  const ks = model.info.shapeComponents, kt = model.info.textureComponents;
+  let alpha, beta;
+  if (exploreBase.kind === 'current' && example) {
+    const c = model.coefficients(sigma2);
+    alpha = Float64Array.from(c.alpha);
+    beta = c.beta.length ? Float64Array.from(c.beta) : new Float64Array(kt);
+  } else if (exploreBase.kind === 'random') {
+    alpha = Float64Array.from(exploreBase.alpha);
+    beta = Float64Array.from(exploreBase.beta);
+  } else {
+    alpha = new Float64Array(ks);
+    beta = new Float64Array(kt);
+  }
+  (shapeOffsets ?? []).forEach((v, j) => { if (j < ks) alpha[j] += v; });
+  (textureOffsets ?? []).forEach((v, j) => { if (j < kt) beta[j] += v; });
+  const base = { alpha: Float64Array.from(alpha), beta: Float64Array.from(beta) };
+  let second = null;
+  if (morphTo === 'pinned' && pinned) second = pinned;
+  else if (morphTo === 'fit' && fitted) second = { alpha: fitted.alpha, beta: fitted.beta };
+  else if (morphTo === 'mean') second = { alpha: new Float64Array(ks), beta: new Float64Array(kt) };
+  if (second && t !== 0) {
+    for (let j = 0; j < ks; ++j) alpha[j] = (1 - t) * alpha[j] + t * (second.alpha[j] ?? 0);
+    for (let j = 0; j < kt; ++j) beta[j] = (1 - t) * beta[j] + t * (second.beta[j] ?? 0);
+  }
+  return { alpha, beta, factor, base };
 }
 
 const handlers = {
@@ -160,51 +348,99 @@ const handlers = {
     progress('model', 0.8, 'Reading the default model…');
     const name = modelUrl.split('/').pop();
     model = rm.loadModel(modelBytes, name);
+    training = trainingOf(modelBytes);
     modelName = name;
     const exampleBytes = await fetchBytes(exampleUrl, 'example', 'Downloading the example scan…', 0.85, 0.92);
     progress('example', 0.92, 'Reconstructing the example…');
     const exName = exampleUrl.split('/').pop();
-    setExample(rm.readPly(exampleBytes, exName), exName);
+    setExample(rm.readPly(exampleBytes, exName), exName, 'registered');
+    fitted = null;
     postModel();
-    postExample();
-    postReconstruction(model.info.sigma2Shape);
+    postAllForExample(model.info.sigma2Shape);
     progress('done', 1, 'Ready');
   },
 
   async [REQUEST.loadModel]({ bytes, name, sigma2 }) {
     if (!rm) throw new Error('the wasm module is not loaded yet');
     progress('model', 0.1, `Reading ${name}…`);
-    const next = rm.loadModel(new Uint8Array(bytes), name);
+    const u8 = new Uint8Array(bytes);
+    const next = rm.loadModel(u8, name);
     const old = model;
     model = next;
     modelName = name;
+    training = trainingOf(u8);
     old?.delete();
+    fitted = null;
+    pinned = null;
+    exploreBase = { kind: 'current', alpha: null, beta: null };
     // Keep the example when it is in the new model's topology; otherwise the model has none.
     if (example && example.positions.length === 3 * model.info.vertices) {
       try {
         model.setExample(example);
       } catch {
-        example = null; exampleName = null;
+        example = null; exampleName = null; exampleKind = null;
       }
     } else {
-      example = null; exampleName = null;
+      example = null; exampleName = null; exampleKind = null;
     }
     progress('model', 0.8, 'Reconstructing…');
     postModel();
-    postExample();
-    postReconstruction(sigma2 ?? model.info.sigma2Shape);
+    const s2 = sigma2 ?? model.info.sigma2Shape;
+    postAllForExample(s2);
     progress('done', 1, 'Ready');
   },
 
-  async [REQUEST.loadScan]({ bytes, name, sigma2 }) {
+  async [REQUEST.loadScan]({ bytes, name, sigma2, fit }) {
     if (!model) throw new Error('no model is loaded yet');
-    progress('scan', 0.1, `Reading ${name}…`);
-    const mesh = rm.readPly(new Uint8Array(bytes), name);
-    progress('scan', 0.6, 'Reconstructing…');
-    setExample(mesh, name);
-    postExample();
-    postReconstruction(sigma2);
+    const t0 = performance.now();
+    progress('scan', 0.02, `Reading ${name}…`);
+    const u8 = new Uint8Array(bytes);
+    if (looksLikeGltf(u8) && usesDracoBytes(u8)) await loadDraco();
+    const mesh = rm.readScan(u8, name);
+    const vertices = mesh.positions.length / 3;
+    if (vertices > MAX_SCAN_VERTICES) {
+      throw new Error(`${name}: ${vertices.toLocaleString('en')} vertices; the page fits scans of at most ` +
+                      `${MAX_SCAN_VERTICES.toLocaleString('en')} vertices (decimate it first, or use the rmorph command line)`);
+    }
+    if (fit !== true && inModelTopology(mesh)) {
+      progress('scan', 0.6, 'Reconstructing…');
+      setExample(mesh, name, 'registered');
+      fitted = null;
+      postAllForExample(sigma2);
+      progress('done', 1, 'Ready');
+      return { result: { kind: 'registered', ms: performance.now() - t0 } };
+    }
+    // Any other mesh: align and fit (core/fit), one step per progress report.
+    progress('align', 0.05, `Aligning ${name} (${vertices.toLocaleString('en')} vertices) to the model…`);
+    const begin = model.fitBegin(mesh, name, {}, (phase, fraction, message) => {
+      progress('align', 0.05 + 0.25 * Math.min(1, Math.max(0, fraction)), message ? `Aligning: ${message}` : 'Aligning…');
+    });
+    const iterations = begin.iterations;
+    let step = null;
+    for (let i = 0; i < iterations; ++i) {
+      step = model.fitStep();
+      progress('fit', 0.3 + 0.6 * (step.iteration / iterations),
+        `Fitting ${name}: step ${step.iteration} of ${iterations}, ${step.components} components`);
+      if (step.done) break;
+    }
+    progress('fit', 0.92, 'Matching every vertex…');
+    const out = model.fitFinish();
+    const fitMs = performance.now() - t0;
+    fitted = {
+      alpha: out.alpha, beta: out.beta,
+      mesh: { positions: ownBuffer(out.approximation.positions), colors: ownBuffer(out.approximation.colors),
+              triangles: ownBuffer(out.approximation.triangles) },
+      distance: ownBuffer(out.distance), observedRms: out.observedRms, matchedFraction: out.matchedFraction,
+    };
+    example = out.warped;
+    exampleName = name;
+    exampleKind = 'fitted';
+    const scanShown = { positions: ownBuffer(out.scan), colors: mesh.colors ? ownBuffer(mesh.colors) : null,
+                        triangles: ownBuffer(mesh.triangles) };
+    progress('fit', 0.96, 'Reconstructing…');
+    postAllForExample(sigma2, scanShown);
     progress('done', 1, 'Ready');
+    return { result: { kind: 'fitted', ms: fitMs, vertices, matchedFraction: out.matchedFraction } };
   },
 
   async [REQUEST.reconstruct]({ sigma2 }) {
@@ -212,11 +448,58 @@ const handlers = {
     postReconstruction(sigma2);
   },
 
-  async [REQUEST.exportGlb]({ sigma2 }) {
+  async [REQUEST.complete]({ sigma2 }) {
     if (!model) throw new Error('no model is loaded yet');
-    if (!example) throw new Error('there is no reconstruction to export: open a scan first');
-    const bytes = ownBuffer(model.exportGlb(model.reconstruct(sigma2)));
+    postCompletion(sigma2);
+  },
+
+  async [REQUEST.explore](params) {
+    if (!model) throw new Error('no model is loaded yet');
+    if (params.random !== undefined && params.random !== null) {
+      exploreBase = { kind: 'random', alpha: randomNormals(model.info.shapeComponents, params.random),
+                      beta: randomNormals(model.info.textureComponents, params.random ^ 0x9e3779b9) };
+    } else if (params.useCurrent) {
+      exploreBase = { kind: example ? 'current' : 'mean', alpha: null, beta: null };
+    }
+    if (exploreBase.kind === 'current' && !example) exploreBase.kind = 'mean';
+    const c = exploreCoefficients(params);
+    if (params.pin) pinned = { alpha: c.base.alpha, beta: c.base.beta };
+    const m = model.caricature(c.alpha, c.beta, c.factor);
+    const positions = ownBuffer(m.positions), colors = ownBuffer(m.colors);
+    post({ type: EVENT.explore, positions, colors, base: exploreBase.kind, pinned: pinned !== null,
+           fitted: fitted !== null }, [positions, colors].filter(Boolean).map((a) => a.buffer));
+  },
+
+  async [REQUEST.exportGlb]({ sigma2, what, explore }) {
+    if (!model) throw new Error('no model is loaded yet');
+    let mesh;
+    if (what === 'explore') {
+      const c = exploreCoefficients(explore);
+      mesh = model.caricature(c.alpha, c.beta, c.factor);
+    } else {
+      if (!example) throw new Error('there is no reconstruction to export: open a scan first');
+      mesh = what === 'completion' ? model.complete(sigma2).mesh : model.reconstruct(sigma2);
+    }
+    const bytes = ownBuffer(model.exportGlb(mesh));
     return { result: { bytes: bytes.buffer }, transfer: [bytes.buffer] };
+  },
+
+  async [REQUEST.exportModel]() {
+    if (!model) throw new Error('no model is loaded yet');
+    const bytes = ownBuffer(model.modelGlb());
+    return { result: { bytes: bytes.buffer }, transfer: [bytes.buffer] };
+  },
+
+  async [REQUEST.review]({ factor }) {
+    if (!training) throw new Error('this model carries no training coefficients to review');
+    const faces = training.names.map((name, i) => {
+      const alpha = Float64Array.from(training.alpha[i]);
+      const beta = training.beta ? Float64Array.from(training.beta[i]) : new Float64Array(0);
+      const car = model.caricature(alpha, beta, factor);
+      const anti = model.caricature(alpha, beta, -1);
+      return { name, caricature: { positions: car.positions, colors: car.colors }, anti: { positions: anti.positions, colors: anti.colors } };
+    });
+    return { result: { faces } };
   },
 };
 
@@ -231,6 +514,7 @@ self.addEventListener('message', (event) => {
       const out = await handler(request);
       post({ type: EVENT.done, id: request.id, result: out?.result }, out?.transfer ?? []);
     } catch (e) {
+      try { model?.fitAbort(); } catch { /* the handle may be gone */ }
       post({ type: EVENT.error, id: request?.id ?? null, message: messageOf(e) });
     }
   });
