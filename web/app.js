@@ -25,6 +25,7 @@
 //     curves              { df: number[], rms: number[] | null } per slider position, or null
 //     timings             { sliderToPositions: number[], sliderToFrame: number[], readyAt } in ms
 //                         (performance.now: slider input → reconstruction event; → frame drawn)
+//     progressLog         [{ phase, fraction, message }] of the latest load request (init, model, scan)
 //     reviewEnabled, reviewNote
 
 import { Viewer, PANELS } from './viewer.js';
@@ -34,11 +35,16 @@ import { Sigma2Scale, formatSigma2, mmPerUnit } from './sigma2-scale.js';
 import { SliderPlot } from './plots.js';
 import { heatColors, heatScale, provenanceColors } from './colormap.js';
 
+// The query string may name another model and example of the same site (?model=M.glb&example=E.ply) and a
+// smaller scan size limit (?maxScanBytes=N, for tests); nothing else is read from it.
+const query = new URLSearchParams(location.search);
+const sameSite = (v, fallback) => (v && !/^[a-z][a-z0-9+.-]*:|^\/\//i.test(v) ? v : fallback);
 const DEFAULTS = Object.freeze({
-  modelUrl: 'default_model.glb',
-  exampleUrl: 'default_example.ply',
+  modelUrl: sameSite(query.get('model'), 'default_model.glb'),
+  exampleUrl: sameSite(query.get('example'), 'default_example.ply'),
   wasmUrl: 'rmorph_web.wasm',
 });
+const SCAN_LIMIT = Math.min(MAX_SCAN_BYTES, Number(query.get('maxScanBytes')) || MAX_SCAN_BYTES);
 const EXPORT_NAME = 'rmorph-reconstruction.glb';
 /** Shape and texture components that get their own slider. */
 const SHAPE_SLIDERS = 3;
@@ -108,6 +114,7 @@ const page = {
   inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
   frameWaitFrom: null,
   timings: { sliderToPositions: [], sliderToFrame: [], readyAt: null },
+  progressLog: [], // the progress events of the latest load request
 };
 
 function setStatus(text, kind = 'info') {
@@ -189,6 +196,8 @@ ui.colours.addEventListener('change', () => {
 function onEvent(event) {
   switch (event.type) {
     case EVENT.progress:
+      page.progressLog.push({ phase: event.phase, fraction: event.fraction, message: event.message });
+      if (page.progressLog.length > 400) page.progressLog.splice(0, 100);
       if (event.fraction >= 0) ui.progress.value = event.fraction;
       else ui.progress.removeAttribute('value');
       if (page.phase !== 'ready') setStatus(event.message);
@@ -354,6 +363,7 @@ async function runLoad(type, payload, transfer, { failedPhase = 'ready' } = {}) 
   const session = page.session;
   setPhase(page.phase === 'loading' ? 'loading' : 'busy');
   ui.progress.value = 0;
+  page.progressLog = [];
   try {
     const result = await client.call(type, payload, transfer);
     if (session !== page.session) return false;
@@ -514,7 +524,7 @@ function isRmorphModel(bytes) {
 
 async function openFile(file, type) {
   if (!file) return;
-  const limit = type === REQUEST.loadModel ? MAX_MODEL_BYTES : MAX_SCAN_BYTES;
+  const limit = type === REQUEST.loadModel ? MAX_MODEL_BYTES : SCAN_LIMIT;
   if (file.size > limit) {
     showError(new Error(`${file.name}: ${(file.size / 2 ** 20).toFixed(0)} MB is larger than this page opens ` +
       `(${(limit / 2 ** 20).toFixed(0)} MB); use the rmorph command line for it`));
@@ -745,6 +755,7 @@ window.rmorphPage = Object.freeze({
       heatScaleMm: page.heat?.maxMm ?? null,
       curves: page.curves ? { df: [...page.curves.df], rms: page.curves.rms ? [...page.curves.rms] : null } : null,
       timings: structuredClone(page.timings),
+      progressLog: page.progressLog.map((p) => ({ ...p })),
       reviewEnabled: !ui.reviewBox.disabled,
       reviewNote: ui.reviewNote.textContent,
     };
