@@ -77,18 +77,29 @@ val ModelHandle::reconstruct(double sigma2_shape, double sigma2_texture) const {
   return mesh_to_js(example_->at(sigma2_shape, sigma2_texture));
 }
 
-val ModelHandle::reconstruct_arrays(double sigma2_shape, double sigma2_texture) const {
+val ModelHandle::reconstruct_arrays(double sigma2_shape, double sigma2_texture, bool with_colors) const {
   if (!example_) return error_to_js(invalid_argument("no example is set (call setExample first)"));
   if (Status s = check_sigma2(sigma2_shape); !s.ok()) return error_to_js(s);
   if (Status s = check_sigma2(sigma2_texture); !s.ok()) return error_to_js(s);
-  const mesh::Mesh m = example_->at(sigma2_shape, sigma2_texture);
+  // Shape only unless asked: the σ² slider moves σ²_shape, so the colours stay as they were (half the
+  // work of Reconstructor::at, which synthesizes both).
+  mesh::Mesh m;
+  m.positions.resize(3, model_->num_vertices());
+  model::synthesize_to(model_->shape, example_->shape_coefficients(sigma2_shape),
+                       Eigen::Map<VectorXf>(m.positions.data(), m.positions.size()));
+  m.triangles = model_->triangles;
   val out = val::object();
   out.set("positions", val(emscripten::typed_memory_view(static_cast<std::size_t>(m.positions.size()), m.positions.data()))
                            .call<val>("slice"));
-  out.set("colors", m.has_colors() ? val(emscripten::typed_memory_view(static_cast<std::size_t>(m.colors.size()),
-                                                                        m.colors.data()))
-                                         .call<val>("slice")
-                                   : val::null());
+  if (with_colors) {
+    const mesh::Mesh full = example_->at(sigma2_shape, sigma2_texture);
+    out.set("colors", full.has_colors() ? val(emscripten::typed_memory_view(static_cast<std::size_t>(full.colors.size()),
+                                                                            full.colors.data()))
+                                              .call<val>("slice")
+                                        : val::null());
+  } else {
+    out.set("colors", val::null());
+  }
   // Normals here (area-weighted, core/mesh): about 10× cheaper than three.js's computeVertexNormals.
   const Matrix3Xf normals = mesh::vertex_normals(m);
   out.set("normals", val(emscripten::typed_memory_view(static_cast<std::size_t>(normals.size()), normals.data()))

@@ -29,9 +29,10 @@ class ModelHandle {
   emscripten::val set_example(const emscripten::val& mesh);
   /// MeshData or { error }.
   emscripten::val reconstruct(double sigma2_shape, double sigma2_texture) const;
-  /// Only the arrays the viewer updates: { positions, colors (or null), normals (area-weighted unit
-  /// vertex normals) } of `reconstruct` (no triangles copied: the slider's hot path), or { error }.
-  emscripten::val reconstruct_arrays(double sigma2_shape, double sigma2_texture) const;
+  /// Only the arrays the viewer updates: { positions, colors, normals (area-weighted unit vertex normals) }
+  /// of `reconstruct`, no triangles copied (the σ² slider's hot path); colors are null unless
+  /// `with_colors` (they depend on σ²_texture only). { error } without example or for a bad σ².
+  emscripten::val reconstruct_arrays(double sigma2_shape, double sigma2_texture, bool with_colors) const;
   /// number or { error }.
   emscripten::val observed_rms(double sigma2_shape) const;
   /// Uint8Array or { error }.

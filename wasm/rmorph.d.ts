@@ -47,8 +47,12 @@ export interface Model {
    * default the model's), every vertex valid. Throws if no example is set or σ² < 0.
    */
   reconstruct(sigma2Shape: number, sigma2Texture?: number): MeshData;
-  /** positions and colors of reconstruct() and area-weighted vertex normals, no triangles copied: the slider's hot path. */
-  reconstructArrays(sigma2Shape: number, sigma2Texture?: number): { positions: Float32Array, colors: Float32Array | null, normals: Float32Array };
+  /**
+   * positions (and colors unless `withColors` is false, default true) of reconstruct() and area-weighted
+   * vertex normals, no triangles copied: the σ² slider's hot path (colours depend on σ²_texture only).
+   */
+  reconstructArrays(sigma2Shape: number, sigma2Texture?: number, withColors?: boolean):
+    { positions: Float32Array, colors: Float32Array | null, normals: Float32Array };
   /** RMS distance (model unit) between the example and its reconstruction over the observed vertices. */
   observedRms(sigma2Shape: number): number;
   /** The mesh as a GLB (POSITION, NORMAL, COLOR_0; metres), e.g. the current reconstruction. */

@@ -49,10 +49,10 @@ class Model {
     return unwrap(this.#live().reconstruct(sigma2Shape, sigma2Texture));
   }
   /** { positions, colors, normals } of reconstruct() without the triangles (the slider's hot path). */
-  reconstructArrays(sigma2Shape, sigma2Texture = this.#info.sigma2Texture) {
+  reconstructArrays(sigma2Shape, sigma2Texture = this.#info.sigma2Texture, withColors = true) {
     checkSigma2(sigma2Shape, 'sigma2Shape');
     checkSigma2(sigma2Texture, 'sigma2Texture');
-    return unwrap(this.#live().reconstructArrays(sigma2Shape, sigma2Texture));
+    return unwrap(this.#live().reconstructArrays(sigma2Shape, sigma2Texture, Boolean(withColors)));
   }
   observedRms(sigma2Shape) {
     checkSigma2(sigma2Shape, 'sigma2Shape');

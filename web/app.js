@@ -23,8 +23,9 @@
 //     fit                 the last fit's { ms, vertices, matchedFraction } or null
 //     heatScaleMm         the heat map's top value (mm), null without
 //     curves              { df: number[], rms: number[] | null } per slider position, or null
-//     timings             { sliderToPositions: number[], sliderToFrame: number[], readyAt } in ms
-//                         (performance.now: slider input → reconstruction event; → frame drawn)
+//     timings             { sliderToPositions: number[], sliderWorkerMs: number[], sliderToFrame: number[],
+//                         readyAt } in ms (performance.now: slider input → reconstruction event; the
+//                         worker's own time for it; input → frame drawn; page start → ready)
 //     progressLog         [{ phase, fraction, message }] of the latest load request (init, model, scan)
 //     reviewEnabled, reviewNote
 
@@ -113,7 +114,7 @@ const page = {
   idleWaiters: [],
   inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
   frameWaitFrom: null,
-  timings: { sliderToPositions: [], sliderToFrame: [], readyAt: null },
+  timings: { sliderToPositions: [], sliderWorkerMs: [], sliderToFrame: [], readyAt: null },
   progressLog: [], // the progress events of the latest load request
 };
 
@@ -268,10 +269,11 @@ function onCurves({ df, rms }) {
   plots.rms.setPosition(Number(ui.slider.value));
 }
 
-function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance }) {
+function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance, workerMs }) {
   const asked = page.inputAt.get(sigma2);
   if (asked !== undefined) {
     page.timings.sliderToPositions.push(performance.now() - asked);
+    page.timings.sliderWorkerMs.push(workerMs);
     page.inputAt.clear();
     page.frameWaitFrom = asked;
   }

@@ -192,7 +192,7 @@ function distanceToExample(positions) {
   return d;
 }
 
-function postReconstruction(sigma2, { withDistance = true } = {}) {
+function postReconstruction(sigma2, { withDistance = true, withColors = true } = {}) {
   if (!Number.isFinite(sigma2) || sigma2 < 0) throw new Error(`σ² must be a number ≥ 0 (got ${sigma2})`);
   const t0 = performance.now();
   const df = model.df(sigma2);
@@ -200,7 +200,7 @@ function postReconstruction(sigma2, { withDistance = true } = {}) {
     post({ type: EVENT.reconstruction, sigma2, df, observedRms: null, positions: null, colors: null, distance: null });
     return;
   }
-  const r = model.reconstructArrays(sigma2);
+  const r = model.reconstructArrays(sigma2, model.info.sigma2Texture, withColors);
   const positions = ownBuffer(r.positions);
   const colors = ownBuffer(r.colors);
   const normals = ownBuffer(r.normals);
@@ -445,7 +445,8 @@ const handlers = {
 
   async [REQUEST.reconstruct]({ sigma2 }) {
     if (!model) throw new Error('no model is loaded yet');
-    postReconstruction(sigma2);
+    // σ² moves σ²_shape only: the colours shown stay right (the first reconstruction of an example sent them).
+    postReconstruction(sigma2, { withColors: false });
   },
 
   async [REQUEST.complete]({ sigma2 }) {

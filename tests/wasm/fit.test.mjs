@@ -121,6 +121,9 @@ test('coefficients, caricature and the fast path agree with reconstruct(); compl
   const fast = model.reconstructArrays(s2);
   assert.deepEqual(Array.from(fast.positions), Array.from(full.positions));
   assert.deepEqual(Array.from(fast.colors), Array.from(full.colors));
+  const shapeOnly = model.reconstructArrays(s2, model.info.sigma2Texture, false);
+  assert.equal(shapeOnly.colors, null);
+  assert.deepEqual(Array.from(shapeOnly.positions), Array.from(full.positions));
   // Normals: unit length, and pointing out of the face (+Z) at the nose-tip-ish front vertex.
   const nrm = fast.normals;
   assert.equal(nrm.length, full.positions.length);
