@@ -3,7 +3,7 @@
 // positions and to the drawn frame, median of 30 moves, at the default model's size and at 50,176
 // vertices × 199 components (tests/web/big-model.mjs); fitting a 50,000-vertex generated scan.
 //
-//   bash tools/assemble-web.sh && node --test tests/web/perf.test.mjs
+//   bash tools/assemble-web.sh && node --test tests/web/perf.mjs   (not in tools/test.sh: about 5 minutes)
 //
 // Writes build/web-test/timings.json. The big model (240 MB) is made once into build/web-test/big/.
 
