@@ -23,9 +23,10 @@
 //     fit                 the last fit's { ms, vertices, matchedFraction } or null
 //     heatScaleMm         the heat map's top value (mm), null without
 //     curves              { df: number[], rms: number[] | null } per slider position, or null
-//     timings             { sliderToPositions: number[], sliderWorkerMs: number[], sliderToFrame: number[],
-//                         readyAt } in ms (performance.now: slider input → reconstruction event; the
-//                         worker's own time for it; input → frame drawn; page start → ready)
+//     timings             { sliderToPositions, sliderWorkerMs, sliderQueueMs, sliderReturnMs, sliderToFrame:
+//                         number[], readyAt } in ms (performance.now: slider input → reconstruction
+//                         event; the worker's own time for it; request sent → worker starts it; worker
+//                         posts → page receives; input → frame drawn; page start → ready)
 //     progressLog         [{ phase, fraction, message }] of the latest load request (init, model, scan)
 //     reviewEnabled, reviewNote
 
@@ -114,8 +115,9 @@ const page = {
   idleWaiters: [],
   inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
   frameWaitFrom: null,
-  timings: { sliderToPositions: [], sliderWorkerMs: [], sliderToFrame: [], readyAt: null },
+  timings: { sliderToPositions: [], sliderWorkerMs: [], sliderQueueMs: [], sliderReturnMs: [], sliderToFrame: [], readyAt: null },
   progressLog: [], // the progress events of the latest load request
+  completionTimer: null, // a completion waiting for the slider to rest
 };
 
 function setStatus(text, kind = 'info') {
@@ -151,7 +153,7 @@ function setPhase(phase) {
 
 function checkIdle() {
   if (page.phase !== 'ready' || page.inFlight > 0 || page.pendingSigma2 !== null || page.exploreInFlight ||
-      page.explorePending !== null || client.busy) return;
+      page.explorePending !== null || page.completionTimer !== null || client.busy) return;
   const waiters = page.idleWaiters.splice(0);
   for (const resolve of waiters) resolve();
 }
@@ -269,11 +271,13 @@ function onCurves({ df, rms }) {
   plots.rms.setPosition(Number(ui.slider.value));
 }
 
-function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance, workerMs }) {
+function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance, workerMs, queueMs, postedAt }) {
   const asked = page.inputAt.get(sigma2);
   if (asked !== undefined) {
     page.timings.sliderToPositions.push(performance.now() - asked);
     page.timings.sliderWorkerMs.push(workerMs);
+    page.timings.sliderQueueMs.push(queueMs);
+    page.timings.sliderReturnMs.push(performance.timeOrigin + performance.now() - postedAt);
     page.inputAt.clear();
     page.frameWaitFrom = asked;
   }
@@ -391,7 +395,7 @@ function requestReconstruction(sigma2) {
   page.inFlight += 1;
   page.maxInFlight = Math.max(page.maxInFlight, page.inFlight);
   page.reconstructRequests += 1;
-  client.call(REQUEST.reconstruct, { sigma2 })
+  client.call(REQUEST.reconstruct, { sigma2, sentAt: performance.timeOrigin + performance.now() })
     .catch((e) => { if (!(e instanceof CancelledError) && session === page.session) showError(e); })
     .finally(() => {
       if (session !== page.session) return;
@@ -418,13 +422,25 @@ ui.slider.addEventListener('input', () => {
   if (page.explore.touched) requestExplore();
 });
 
-// The completion (a graph blend over the whole mesh) follows the slider when it is let go.
+// The completion (a graph blend over the whole mesh, ~10× a reconstruction) follows the slider when it is
+// let go, and only once the slider has rested for a moment (holding an arrow key fires `change` per step).
+const COMPLETION_DELAY_MS = 250;
 ui.slider.addEventListener('change', () => {
   if (!page.model || !page.example) return;
-  const session = page.session;
-  client.call(REQUEST.complete, { sigma2: currentSigma2() })
-    .catch((e) => { if (!(e instanceof CancelledError) && session === page.session) showError(e); })
-    .finally(checkIdle);
+  clearTimeout(page.completionTimer);
+  page.completionTimer = setTimeout(() => {
+    page.completionTimer = null;
+    const session = page.session;
+    client.call(REQUEST.complete, { sigma2: currentSigma2() })
+      .catch((e) => { if (!(e instanceof CancelledError) && session === page.session) showError(e); })
+      .finally(checkIdle);
+  }, COMPLETION_DELAY_MS);
+});
+ui.slider.addEventListener('input', () => {
+  if (page.completionTimer === null) return;
+  clearTimeout(page.completionTimer);
+  page.completionTimer = null;
+  // the `change` that ends this move schedules it again
 });
 
 // --- Explore ----------------------------------------------------------------------------------------------
@@ -690,6 +706,8 @@ ready.catch(() => {}); // a failed start is shown in the status; the promise is 
 
 function start() {
   page.session += 1;
+  clearTimeout(page.completionTimer);
+  page.completionTimer = null;
   page.inFlight = 0;
   page.pendingSigma2 = null;
   page.exploreInFlight = false;

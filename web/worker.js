@@ -192,9 +192,13 @@ function distanceToExample(positions) {
   return d;
 }
 
-function postReconstruction(sigma2, { withDistance = true, withColors = true } = {}) {
+/** Absolute milliseconds (comparable between the page and this worker). */
+const clock = () => performance.timeOrigin + performance.now();
+
+function postReconstruction(sigma2, { withDistance = true, withColors = true, sentAt = null } = {}) {
   if (!Number.isFinite(sigma2) || sigma2 < 0) throw new Error(`σ² must be a number ≥ 0 (got ${sigma2})`);
   const t0 = performance.now();
+  const startedAt = clock();
   const df = model.df(sigma2);
   if (!example) {
     post({ type: EVENT.reconstruction, sigma2, df, observedRms: null, positions: null, colors: null, distance: null });
@@ -207,7 +211,8 @@ function postReconstruction(sigma2, { withDistance = true, withColors = true } =
   const observedRms = observedRmsAt(sigma2);
   const distance = withDistance ? distanceToExample(positions) : null;
   const workerMs = performance.now() - t0;
-  post({ type: EVENT.reconstruction, sigma2, df, observedRms, positions, colors, normals, distance, workerMs },
+  post({ type: EVENT.reconstruction, sigma2, df, observedRms, positions, colors, normals, distance, workerMs,
+         queueMs: sentAt === null ? null : startedAt - sentAt, postedAt: clock() },
     [positions, colors, normals, distance].filter(Boolean).map((a) => a.buffer));
 }
 
@@ -443,10 +448,10 @@ const handlers = {
     return { result: { kind: 'fitted', ms: fitMs, vertices, matchedFraction: out.matchedFraction } };
   },
 
-  async [REQUEST.reconstruct]({ sigma2 }) {
+  async [REQUEST.reconstruct]({ sigma2, sentAt }) {
     if (!model) throw new Error('no model is loaded yet');
     // σ² moves σ²_shape only: the colours shown stay right (the first reconstruction of an example sent them).
-    postReconstruction(sigma2, { withColors: false });
+    postReconstruction(sigma2, { withColors: false, sentAt: sentAt ?? null });
   },
 
   async [REQUEST.complete]({ sigma2 }) {

@@ -54,9 +54,12 @@ async function sliderTimings(page) {
   const positions = t.sliderToPositions.slice(before.sliderToPositions.length);
   const frame = t.sliderToFrame.slice(before.sliderToFrame.length);
   const worker = t.sliderWorkerMs.slice(before.sliderWorkerMs.length);
+  const queue = t.sliderQueueMs.slice(before.sliderQueueMs.length);
+  const back = t.sliderReturnMs.slice(before.sliderReturnMs.length);
   assert.equal(positions.length, MOVES, 'one timing per move');
   assert.equal(frame.length, MOVES, 'one frame timing per move');
-  return { toPositionsMs: median(positions), workerMs: median(worker), toFrameMs: median(frame),
+  return { toPositionsMs: median(positions), workerMs: median(worker), toWorkerMs: median(queue), backMs: median(back),
+           toFrameMs: median(frame),
            maxToFrameMs: Math.max(...frame), samples: MOVES };
 }
 

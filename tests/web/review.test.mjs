@@ -1,0 +1,105 @@
+// Browser test of the review panel (issue 8 item 7, the paper's supervisor). No model rmorph writes carries
+// its training examples' coefficients yet (core/io model_file), so the test adds the object the page reads
+// — asset.extras.rmorph.training = { names, alpha: [[k_s]], beta: [[k_t]] } — to the default model's JSON
+// chunk, opens that model, shows a caricature and an anti-face, rejects one example and saves the list
+// `rmorph train --accept` reads (one scan file name per line). It also checks that the default model
+// leaves the panel disabled with a sentence saying why.
+
+import { describe, it, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { artifactDir, launchChromium, requireAssembledPage, startServer, webRoot } from './helpers.mjs';
+
+const T = (id) => `[data-testid="${id}"]`;
+
+/** The GLB with its JSON chunk replaced by `edit(json)` (padded with spaces to 4 bytes). */
+function editGlbJson(glb, edit) {
+  const view = new DataView(glb.buffer, glb.byteOffset, glb.byteLength);
+  const jsonLength = view.getUint32(12, true);
+  const json = JSON.parse(Buffer.from(glb.subarray(20, 20 + jsonLength)).toString('utf8').trimEnd());
+  edit(json);
+  let text = Buffer.from(JSON.stringify(json), 'utf8');
+  if (text.length % 4) text = Buffer.concat([text, Buffer.alloc(4 - (text.length % 4), 0x20)]);
+  const rest = glb.subarray(20 + jsonLength);
+  const header = Buffer.alloc(20);
+  header.writeUInt32LE(0x46546c67, 0);
+  header.writeUInt32LE(2, 4);
+  header.writeUInt32LE(20 + text.length + rest.length, 8);
+  header.writeUInt32LE(text.length, 12);
+  header.writeUInt32LE(0x4e4f534a, 16);
+  return Buffer.concat([header, text, rest]);
+}
+
+describe('rmorph page: review panel', { timeout: 180_000 }, () => {
+  let server, browser, page;
+  const state = () => page.evaluate(() => window.rmorphPage.state());
+  const idle = () => page.evaluate(() => window.rmorphPage.whenIdle());
+
+  before(async () => {
+    requireAssembledPage();
+    server = await startServer();
+    browser = await launchChromium();
+    const context = await browser.newContext({ acceptDownloads: true, viewport: { width: 1400, height: 860 } });
+    page = await context.newPage();
+    await page.goto(server.url);
+    await page.evaluate(() => window.rmorphPage.ready);
+    await idle();
+  });
+  after(async () => {
+    await browser?.close();
+    await server?.stop();
+  });
+
+  it('is disabled with a reason for a model without training coefficients', async () => {
+    const s = await state();
+    assert.equal(s.reviewEnabled, false);
+    assert.match(s.reviewNote, /does not carry the coefficients/);
+    assert.equal(await page.locator(T('review-save')).isDisabled(), true);
+  });
+
+  it('shows caricature and anti-face of each example and saves the accepted list', async () => {
+    const s = await state();
+    const ks = s.shapeComponents;
+    const kt = await page.evaluate(() => Number(/(\d+) texture/.exec(document.querySelector('[data-testid="model-summary"]').textContent)[1]));
+    const names = ['scan_a.ply', 'scan_b.ply', 'scan_c.ply'];
+    const alpha = names.map((_, e) => Array.from({ length: ks }, (_, j) => (j === e ? 1.5 : 0)));
+    const beta = names.map(() => new Array(kt).fill(0));
+    const glb = editGlbJson(fs.readFileSync(path.join(webRoot, 'default_model.glb')), (json) => {
+      json.asset.extras.rmorph.training = { names, alpha, beta };
+    });
+    await page.locator(T('model-input')).setInputFiles({ name: 'reviewed.glb', mimeType: 'model/gltf-binary', buffer: glb });
+    await page.waitForFunction(() => window.rmorphPage.state().modelName === 'reviewed.glb' || window.rmorphPage.state().statusKind === 'error');
+    await idle();
+    const r = await state();
+    assert.equal(r.statusKind, 'info', r.status);
+    assert.equal(r.reviewEnabled, true);
+    assert.equal(await page.locator('#review-list .review-row').count(), 3);
+
+    // The caricature (×2) of example 0 minus its anti-face (×−1) is 3·α₀ along component 1: compare with
+    // the explore panel's own caricature slider at the same coefficients through the mean.
+    await page.locator('#review-list .review-row').nth(0).getByRole('button', { name: 'caricature' }).click();
+    await page.waitForFunction(() => /scan_a\.ply: caricature/.test(window.rmorphPage.state().status));
+    const car = Array.from((await state()).explorePositions);
+    await page.locator('#review-list .review-row').nth(0).getByRole('button', { name: 'anti-face' }).click();
+    await page.waitForFunction(() => /scan_a\.ply: anti-face/.test(window.rmorphPage.state().status));
+    const anti = Array.from((await state()).explorePositions);
+    assert.equal(car.length, 3 * s.vertices);
+    // Eq. 10 is linear: (car − mean) = −2 (anti − mean), so car + 2·anti = 3·mean.
+    await page.locator(T('morph-to')).selectOption('mean');
+    await page.locator(T('morph-slider')).fill('1');
+    await idle();
+    const mean = Array.from((await state()).explorePositions);
+    const err = car.reduce((m, v, i) => Math.max(m, Math.abs(v + 2 * anti[i] - 3 * mean[i])), 0);
+    assert.ok(err < 1e-5, `caricature and anti-face are ×2 and ×−1 of one face (${err})`);
+    assert.ok(car.some((v, i) => Math.abs(v - anti[i]) > 1e-4), 'caricature and anti-face differ');
+
+    await page.locator('#review-b, #review-1').first().uncheck();
+    const [dl] = await Promise.all([page.waitForEvent('download'), page.click(T('review-save'))]);
+    assert.equal(dl.suggestedFilename(), 'accepted.txt');
+    const file = path.join(artifactDir, 'accepted.txt');
+    fs.mkdirSync(artifactDir, { recursive: true });
+    await dl.saveAs(file);
+    assert.equal(fs.readFileSync(file, 'utf8'), 'scan_a.ply\nscan_c.ply\n');
+  });
+});
