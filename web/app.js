@@ -27,7 +27,7 @@
 //                         number[], readyAt } in ms (performance.now: slider input → reconstruction
 //                         event; the worker's own time for it; request sent → worker starts it; worker
 //                         posts → page receives; input → frame drawn; page start → ready)
-//     progressLog         [{ phase, fraction, message }] of the latest load request (init, model, scan)
+//     progressLog         [{ phase, fraction, message, at (performance.now) }] of the latest load request
 //     reviewEnabled, reviewNote
 
 import { Viewer, PANELS } from './viewer.js';
@@ -199,7 +199,7 @@ ui.colours.addEventListener('change', () => {
 function onEvent(event) {
   switch (event.type) {
     case EVENT.progress:
-      page.progressLog.push({ phase: event.phase, fraction: event.fraction, message: event.message });
+      page.progressLog.push({ phase: event.phase, fraction: event.fraction, message: event.message, at: performance.now() });
       if (page.progressLog.length > 400) page.progressLog.splice(0, 100);
       if (event.fraction >= 0) ui.progress.value = event.fraction;
       else ui.progress.removeAttribute('value');

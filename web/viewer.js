@@ -99,9 +99,34 @@ export class Viewer {
     this.home = { target: new THREE.Vector3(), position: new THREE.Vector3(0, 0, 0.6) };
     this.resetView();
 
+    this.#warmUp();
+
     this.resizeObserver = new ResizeObserver(() => this.#resize());
     this.resizeObserver.observe(container);
     this.#resize();
+  }
+
+  /**
+   * Compiles the shader programs the faces will use (lit, vertex-coloured or clay, double-sided) on a
+   * one-triangle mesh now, while the worker is still loading: three.js caches programs by material
+   * parameters, so the first real frame does not pay for the compile (hundreds of ms in software GL).
+   */
+  #warmUp() {
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array([0, 0, 0, 1, 0, 0, 0, 1, 0]), 3));
+    geometry.setAttribute('color', new THREE.BufferAttribute(new Float32Array(9).fill(0.5), 3));
+    geometry.computeVertexNormals();
+    const materials = [true, false].map((vertexColors) => new THREE.MeshStandardMaterial({
+      vertexColors, roughness: 0.62, metalness: 0, side: THREE.DoubleSide }));
+    const meshes = materials.map((m) => new THREE.Mesh(geometry, m));
+    for (const m of meshes) this.scene.add(m);
+    try {
+      this.renderer.compile(this.scene, this.camera);
+    } finally {
+      for (const m of meshes) this.scene.remove(m);
+      // The programs stay cached in the renderer; only this geometry and these materials go.
+      geometry.dispose();
+    }
   }
 
   get available() {

@@ -339,6 +339,11 @@ function exploreCoefficients({ sigma2, factor, shapeOffsets, textureOffsets, mor
 const handlers = {
   async [REQUEST.init]({ modelUrl, exampleUrl, wasmUrl }) {
     progress('wasm', 0, 'Loading the wasm module…');
+    // The three downloads start together; the module compiles while the model and example arrive.
+    const modelDownload = fetchBytes(modelUrl, 'model', 'Downloading the default model…', 0.5, 0.8);
+    const exampleDownload = fetchBytes(exampleUrl, 'example', 'Downloading the example scan…', 0.85, 0.92);
+    modelDownload.catch(() => {});
+    exampleDownload.catch(() => {});
     let factory, createRmorph;
     try {
       ({ default: factory } = await import('./rmorph_web.js'));
@@ -349,13 +354,13 @@ const handlers = {
     const wasmBinary = await fetchBytes(wasmUrl, 'wasm', 'Loading the wasm module…', 0, 0.45);
     progress('wasm', 0.45, 'Starting the wasm module…');
     rm = await createRmorph(factory, { wasmBinary });
-    const modelBytes = await fetchBytes(modelUrl, 'model', 'Downloading the default model…', 0.5, 0.8);
+    const modelBytes = await modelDownload;
     progress('model', 0.8, 'Reading the default model…');
     const name = modelUrl.split('/').pop();
     model = rm.loadModel(modelBytes, name);
     training = trainingOf(modelBytes);
     modelName = name;
-    const exampleBytes = await fetchBytes(exampleUrl, 'example', 'Downloading the example scan…', 0.85, 0.92);
+    const exampleBytes = await exampleDownload;
     progress('example', 0.92, 'Reconstructing the example…');
     const exName = exampleUrl.split('/').pop();
     setExample(rm.readPly(exampleBytes, exName), exName, 'registered');
