@@ -579,6 +579,12 @@ for (const name of ['dragenter', 'dragover']) {
   });
 }
 ui.viewerArea.addEventListener('dragleave', () => ui.viewerArea.classList.remove('dropping'));
+// A file dropped anywhere else must not replace the page (the browser's default is to open it).
+for (const name of ['dragover', 'drop']) {
+  window.addEventListener(name, (e) => {
+    if (!ui.viewerArea.contains(e.target)) e.preventDefault();
+  });
+}
 ui.viewerArea.addEventListener('drop', (e) => {
   e.preventDefault();
   ui.viewerArea.classList.remove('dropping');
