@@ -171,7 +171,7 @@ describe('rmorph page: the whole workflow', { timeout: 600_000 }, () => {
       assert.equal(await page.locator(T('provenance')).isVisible(), view === 'all' || view === 'completion');
       shots[view] = img;
     }
-    assert.match(await page.textContent(T('legend')), /Distance to the scan \(mm\).*0.*not observed/s);
+    assert.match(await page.textContent(T('legend')), /Distance, mm.*0.*not observed/s);
     const names = Object.keys(shots);
     for (let i = 0; i < names.length; ++i) {
       for (let j = i + 1; j < names.length; ++j) {
