@@ -18,6 +18,7 @@ val ModelHandle::load(const val& bytes, const std::string& name) {
   if (!model.ok()) return error_to_js(model.status());
   example_.reset();  // it points into the model it replaces
   fit_abort();
+  prepared_.reset();  // so does the fit's preparation
   model_ = std::make_unique<model::MorphableModel>(std::move(model).value());
   return val::undefined();
 }
@@ -163,7 +164,16 @@ val ModelHandle::fit_begin(const val& scan, const std::string& name, const val& 
       progress(std::string(phase), fraction, std::string(message));
     }
   });
-  auto f = fit::Fitter::create(*model_, *fit_scan_, o, name, &sink, nullptr);
+  // The model's part of the set-up (basis copy, mean normals, alignment reference) once per model.
+  if (!prepared_) {
+    auto p = fit::PreparedModel::create(*model_);
+    if (!p.ok()) {
+      fit_scan_.reset();
+      return error_to_js(p.status());
+    }
+    prepared_ = std::move(p).value();
+  }
+  auto f = fit::Fitter::create(prepared_, *fit_scan_, o, name, &sink, nullptr);
   if (!f.ok()) {
     fit_scan_.reset();
     return error_to_js(f.status());

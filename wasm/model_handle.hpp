@@ -73,6 +73,7 @@ class ModelHandle {
   std::optional<model::Reconstructor> example_;
   mesh::Mesh example_mesh_;  // the example given to the Reconstructor (model topology, `valid` mask)
   std::unique_ptr<mesh::Mesh> fit_scan_;  // stable address for the Fitter
+  std::shared_ptr<const fit::PreparedModel> prepared_;  // of model_, made by the first fit
   std::optional<fit::Fitter> fitter_;
 };
 
