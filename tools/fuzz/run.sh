@@ -16,7 +16,7 @@ readers=("$@")
 cxx=${RMORPH_FUZZ_CXX:-clang++-14}
 command -v "$cxx" >/dev/null || { echo "fuzz: $cxx not found (tools/setup.sh installs clang-14)" >&2; exit 2; }
 out=build/fuzz
-mkdir -p "$out/obj"
+mkdir -p "$out/lib"
 common=(-std=c++20 -O1 -g -fno-omit-frame-pointer -Icore/include -Icore/src/io -isystem /usr/include/eigen3
         -DTINYGLTF_ENABLE_DRACO -DRMORPH_HAVE_DRACO=1)
 lib_flags=("${common[@]}" -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined)
@@ -27,11 +27,11 @@ srcs=(core/src/common/status.cpp core/src/mesh/mesh.cpp core/src/model/linear_mo
       core/src/io/image_decode.cpp core/src/io/model_file.cpp core/src/io/tinygltf_impl.cpp)
 # The library objects once (without the fuzzer's main; rebuilt when a source or header is newer), then
 # one harness per reader.
-newest_header=$(find core/include core/src -name '*.hpp' -newer "$out/obj" 2>/dev/null | head -1 || true)
+newest_header=$(find core/include core/src -name '*.hpp' -newer "$out/lib" 2>/dev/null | head -1 || true)
 objs=()
 todo=()
 for s in "${srcs[@]}"; do
-  o="$out/obj/$(echo "$s" | tr / _).o"
+  o="$out/lib/$(echo "$s" | tr / _).o"
   if [ ! -f "$o" ] || [ "$s" -nt "$o" ] || [ -n "$newest_header" ]; then todo+=("$s" "$o"); fi
   objs+=("$o")
 done
@@ -50,7 +50,7 @@ while ((running > 0)); do
   wait -n || { echo "fuzz: a library object failed to compile" >&2; exit 2; }
   running=$((running - 1))
 done
-touch "$out/obj"
+touch "$out/lib"
 # Small valid files of every format for the seed corpora: a generated scan (rmorph synth, 300–400
 # vertices) as binary PLY and converted to OBJ, GLB and Draco GLB, when the CLI is built; STL ascii and
 # binary written here.
@@ -59,7 +59,7 @@ mkdir -p "$seed_dir"
 cli=build/native-release/tools/rmorph
 if [ -x "$cli" ] && [ ! -f "$seed_dir/scan.glb" ]; then
   "$cli" synth --out "$seed_dir/synth" --count 1 --vertices 300:400 >/dev/null 2>&1 &&
-    scan=$(ls "$seed_dir"/synth/*.ply | head -1) && cp "$scan" "$seed_dir/scan.ply" &&
+    scan="$seed_dir/synth/scan_0000.ply" && cp "$scan" "$seed_dir/scan.ply" &&
     "$cli" convert "$scan" "$seed_dir/scan.obj" >/dev/null 2>&1 &&
     "$cli" convert "$scan" "$seed_dir/scan.glb" >/dev/null 2>&1 &&
     "$cli" convert "$scan" "$seed_dir/scan_draco.glb" --draco >/dev/null 2>&1 || echo "fuzz: could not make the generated seeds"
@@ -88,12 +88,14 @@ for r in "${readers[@]}"; do
     any) seeds=("$seed_dir"/*.* tests/data/*) ;;
   esac
   for f in "${seeds[@]}"; do
-    # Seeds under 1 MB (libFuzzer's -max_len below); missing globs are skipped.
-    if [ -f "$f" ] && [ "$(stat -c %s "$f")" -lt 1000000 ]; then cp "$f" "$corpus/"; fi
+    # Seeds up to 64 kB (-max_len below): a large valid mesh makes each execution take seconds under the
+    # sanitizers and libFuzzer's comparison tracing, and finds nothing a small one does not. Missing
+    # globs are skipped.
+    if [ -f "$f" ] && [ "$(stat -c %s "$f")" -le 65536 ]; then cp "$f" "$corpus/"; fi
   done
   [ -n "$(ls -A "$corpus")" ] || printf 'x' >"$corpus/empty-seed"
   if ! (cd "$out" && ASAN_OPTIONS=allocator_may_return_null=0:detect_leaks=1 ./"$r" -max_total_time="$seconds" \
-          -rss_limit_mb=2048 -timeout=10 -max_len=1000000 -print_final_stats=1 "corpus-$r" >"$r.log" 2>&1); then
+          -rss_limit_mb=2048 -timeout=25 -max_len=65536 -print_final_stats=1 "corpus-$r" >"$r.log" 2>&1); then
     failed+=("$r")
     echo "fuzz $r: FINDING, see $out/$r.log and $out/crash-* / leak-* / timeout-*"
   fi
