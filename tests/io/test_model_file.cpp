@@ -877,3 +877,37 @@ TEST_CASE("a model and a mesh GLB are left for the glTF validator", "[model_file
   CHECK(io::read_model(out_dir() + "/model.glb").ok());
   CHECK(std::filesystem::file_size(out_dir() + "/mesh.glb") > 0);
 }
+
+TEST_CASE("a learnt model's training coefficients round-trip; malformed ones are refused", "[model_file]") {
+  model::MorphableModel m = make_model(5, 3, 2, true, "mm", 4);
+  m.training.names = {"scan_a.ply", "scan_b.ply"};
+  m.training.alpha = {Eigen::Vector3d(0.5, -1.25, 2.0), Eigen::Vector3d(-0.1, 0.0, 3.5)};
+  m.training.beta = {Eigen::Vector2d(1.0, -2.0), Eigen::Vector2d(0.25, 0.75)};
+  REQUIRE(m.check().ok());
+  const Bytes glb = to_glb(m);
+  const auto back = io::model_from_glb(glb, "learnt.glb");
+  INFO(back.status().message());
+  REQUIRE(back.ok());
+  CHECK(back->training.names == m.training.names);
+  REQUIRE(back->training.alpha.size() == 2);
+  REQUIRE(back->training.beta.size() == 2);
+  for (int i = 0; i < 2; ++i) {
+    CHECK(back->training.alpha[static_cast<std::size_t>(i)] == m.training.alpha[static_cast<std::size_t>(i)]);
+    CHECK(back->training.beta[static_cast<std::size_t>(i)] == m.training.beta[static_cast<std::size_t>(i)]);
+  }
+  // A model without them writes no training object (older readers and the page see none).
+  CHECK(!split(to_glb(make_model(5, 3, 2, true, "mm", 4))).doc["asset"]["extras"]["rmorph"].contains("training"));
+  // Inconsistent in memory: refused before writing.
+  model::MorphableModel short_alpha = m;
+  short_alpha.training.alpha[1] = Eigen::Vector2d(1, 2);
+  CHECK(short_alpha.check().code() == StatusCode::kInvalidArgument);
+  // Malformed in a file: one message naming the place.
+  expect_refused(edited(glb, [](json& d, Bytes&) { d["asset"]["extras"]["rmorph"]["training"]["alpha"][1] = json::array({1, 2}); }),
+                 StatusCode::kInvalidData, "training.alpha[1] must be an array of 3 numbers");
+  expect_refused(edited(glb, [](json& d, Bytes&) { d["asset"]["extras"]["rmorph"]["training"]["names"][0] = 7; }),
+                 StatusCode::kInvalidData, "training.names[0]");
+  expect_refused(edited(glb, [](json& d, Bytes&) { d["asset"]["extras"]["rmorph"]["training"].erase("alpha"); }),
+                 StatusCode::kInvalidData, "training.alpha is missing");
+  expect_refused(edited(glb, [](json& d, Bytes&) { d["asset"]["extras"]["rmorph"]["training"]["beta"][0][1] = "x"; }),
+                 StatusCode::kInvalidData, "training.beta[0][1]");
+}

@@ -416,6 +416,7 @@ struct Header {
   std::string generator;
   PartHeader shape;
   PartHeader texture;
+  model::TrainingExamples training;
 };
 
 Status non_negative_int(const json& o, const char* key, const std::string& path, std::int64_t* out) {
@@ -455,6 +456,48 @@ Status parse_part(const json& rm, const char* key, PartHeader* out) {
     }
     out->w.push_back(v.get<double>());
   }
+  return ok_status();
+}
+
+/// asset.extras.rmorph.training (optional): {names: [string], alpha: [[k_s numbers]], beta: [[k_t numbers]]}.
+Status parse_training(const json& tr, Header& h) {
+  const std::string path = "asset.extras.rmorph.training";
+  if (!tr.is_object()) return invalid_data(path + " is " + describe(tr) + ", expected an object");
+  const json* names = member(tr, "names");
+  if (names == nullptr || !names->is_array()) return invalid_data(path + ".names is missing or not an array");
+  for (std::size_t i = 0; i < names->size(); ++i) {
+    if (!(*names)[i].is_string()) {
+      return invalid_data(path + ".names[" + num(std::uint64_t{i}) + "] is " + describe((*names)[i]) + ", expected a string");
+    }
+    h.training.names.push_back((*names)[i].get<std::string>());
+  }
+  const auto rows = [&](const char* key, std::int64_t length, std::vector<VectorXd>* out) -> Status {
+    const json* a = member(tr, key);
+    if (a == nullptr) return ok_status();
+    const std::string at = path + "." + key;
+    if (!a->is_array() || a->size() != names->size()) {
+      return invalid_data(at + " must be an array of " + num(std::uint64_t{names->size()}) + " arrays (one per name)");
+    }
+    for (std::size_t i = 0; i < a->size(); ++i) {
+      const json& row = (*a)[i];
+      if (!row.is_array() || static_cast<std::int64_t>(row.size()) != length) {
+        return invalid_data(at + "[" + num(std::uint64_t{i}) + "] must be an array of " + num(length) + " numbers");
+      }
+      VectorXd x(static_cast<Eigen::Index>(length));
+      for (std::size_t j = 0; j < row.size(); ++j) {
+        if (!row[j].is_number() || !std::isfinite(row[j].get<double>())) {
+          return invalid_data(at + "[" + num(std::uint64_t{i}) + "][" + num(std::uint64_t{j}) + "] is " +
+                              describe(row[j]) + ", expected a finite number");
+        }
+        x[static_cast<Eigen::Index>(j)] = row[j].get<double>();
+      }
+      out->push_back(std::move(x));
+    }
+    return ok_status();
+  };
+  if (member(tr, "alpha") == nullptr) return invalid_data(path + ".alpha is missing");
+  RMORPH_RETURN_IF_ERROR(rows("alpha", h.shape.components, &h.training.alpha));
+  RMORPH_RETURN_IF_ERROR(rows("beta", h.texture.components, &h.training.beta));
   return ok_status();
 }
 
@@ -503,6 +546,7 @@ StatusOr<Header> parse_header(const json& doc) {
   }
   RMORPH_RETURN_IF_ERROR(parse_part(*rm, "shape", &h.shape));
   RMORPH_RETURN_IF_ERROR(parse_part(*rm, "texture", &h.texture));
+  if (const json* tr = member(*rm, "training"); tr != nullptr) RMORPH_RETURN_IF_ERROR(parse_training(*tr, h));
   return h;
 }
 
@@ -584,6 +628,7 @@ StatusOr<model::MorphableModel> extract_model(const tinygltf::Model& g, const He
   m.unit = h.unit;
   m.num_examples = static_cast<int>(h.examples);
   m.generator = h.generator;
+  m.training = h.training;
   auto to_unit = [&](float* p, Eigen::Index size) {
     if (h.meters_per_unit == 1.0) return;
     for (Eigen::Index i = 0; i < size; ++i) p[i] = static_cast<float>(static_cast<double>(p[i]) / h.meters_per_unit);
@@ -739,6 +784,19 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   rm["triangles"] = static_cast<std::int64_t>(model.triangles.cols());
   rm["examples"] = model.num_examples;
   rm["generator"] = model.generator;
+  if (!model.training.empty()) {
+    // The training examples' coefficients, for review: names, α (k_s each), β (k_t each; absent untextured).
+    json tr = json::object();
+    tr["names"] = model.training.names;
+    const auto rows = [](const std::vector<VectorXd>& v) {
+      json a = json::array();
+      for (const VectorXd& x : v) a.push_back(std::vector<double>(x.data(), x.data() + x.size()));
+      return a;
+    };
+    tr["alpha"] = rows(model.training.alpha);
+    if (!model.training.beta.empty()) tr["beta"] = rows(model.training.beta);
+    rm["training"] = std::move(tr);
+  }
   rm["shape"] = rmorph_part(model.shape);
   model::LinearModel no_texture;
   rm["texture"] = rmorph_part(textured ? model.texture : no_texture);

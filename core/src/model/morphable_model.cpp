@@ -38,6 +38,25 @@ Status MorphableModel::check() const {
   } else if (texture.components() != 0) {
     return invalid_argument("texture model has components but no mean");
   }
+  const std::size_t t = training.names.size();
+  if (training.alpha.size() != t || (!training.beta.empty() && training.beta.size() != t)) {
+    return invalid_argument("training examples: " + std::to_string(t) + " names but " +
+                            std::to_string(training.alpha.size()) + " α and " + std::to_string(training.beta.size()) +
+                            " β vectors");
+  }
+  for (std::size_t i = 0; i < t; ++i) {
+    const std::string which = "training example " + std::to_string(i) + " (" + training.names[i] + ")";
+    if (training.alpha[i].size() != shape.components() || !training.alpha[i].allFinite()) {
+      return invalid_argument(which + ": α has " + std::to_string(training.alpha[i].size()) +
+                              " values (finite ones expected), the shape model " +
+                              std::to_string(shape.components()) + " components");
+    }
+    if (!training.beta.empty() && (training.beta[i].size() != texture.components() || !training.beta[i].allFinite())) {
+      return invalid_argument(which + ": β has " + std::to_string(training.beta[i].size()) +
+                              " values (finite ones expected), the texture model " +
+                              std::to_string(texture.components()) + " components");
+    }
+  }
   mesh::Mesh m;
   m.positions = unflatten(shape.mean);
   m.triangles = triangles;

@@ -12,6 +12,16 @@
 
 namespace rmorph::model {
 
+/// The training examples a learnt model carries for review (the paper's supervisor looks at each one's
+/// caricature and anti-face): their names (scan file names, as `rmorph train --accept` lists them) and
+/// coefficients in this model, α (k_s each) and β (k_t each; empty vectors without texture).
+struct TrainingExamples {
+  std::vector<std::string> names;
+  std::vector<VectorXd> alpha;
+  std::vector<VectorXd> beta;
+  [[nodiscard]] bool empty() const { return names.empty(); }
+};
+
 struct MorphableModel {
   LinearModel shape;    ///< d = 3n positions, unit `unit`
   LinearModel texture;  ///< d = 3n linear RGB in [0, 1]; 0 components (and an empty mean) when untextured
@@ -19,6 +29,7 @@ struct MorphableModel {
   std::string unit = "m";  ///< length unit of `shape` ("m", "cm", "mm"); σ²_shape is in unit²
   int num_examples = 0;     ///< m, examples the model was learnt from
   std::string generator;    ///< what made it ("rmorph default-model", ...), for `rmorph info`
+  TrainingExamples training;  ///< empty unless the model was learnt by rmorph train
 
   [[nodiscard]] Eigen::Index num_vertices() const { return shape.dim() / 3; }
   [[nodiscard]] bool has_texture() const { return texture.dim() != 0; }
