@@ -20,6 +20,9 @@ add_library(rmorph_core STATIC
   src/align/align.cpp
   src/flow/pyramid.cpp
   src/flow/flow.cpp
+  src/learn/selection.cpp
+  src/learn/learn.cpp
+  src/learn/checkpoint.cpp
 )
 add_library(rmorph::core ALIAS rmorph_core)
 target_include_directories(rmorph_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
@@ -41,6 +44,7 @@ add_library(rmorph_io STATIC
   src/io/mesh_io.cpp
   src/io/image_decode.cpp
   src/synth/dataset.cpp  # synth's file output: it needs io (PLY, atomic writes)
+  src/learn/checkpoint_file.cpp  # learn's checkpoint files: atomic writes
 )
 add_library(rmorph::io ALIAS rmorph_io)
 target_link_libraries(rmorph_io PUBLIC rmorph_core PRIVATE rmorph::tinygltf rmorph::json rmorph_options)

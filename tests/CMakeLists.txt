@@ -26,6 +26,7 @@ set(RMORPH_TEST_SOURCES
   align/test_align.cpp
   flow/test_pyramid.cpp
   flow/test_flow.cpp
+  learn/test_learn.cpp
 )
 add_executable(rmorph_tests ${RMORPH_TEST_SOURCES})
 target_link_libraries(rmorph_tests PRIVATE rmorph::io rmorph::core rmorph::catch2 rmorph_options)

@@ -9,6 +9,7 @@ add_executable(rmorph
   cli/cmd_fit.cpp
   cli/cmd_correspond.cpp
   cli/cmd_convert.cpp
+  cli/cmd_train.cpp
 )
 target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
 target_compile_definitions(rmorph PRIVATE

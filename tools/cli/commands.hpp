@@ -31,5 +31,6 @@ void add_build(CLI::App& app, Commands& commands);          ///< rmorph build EX
 void add_fit(CLI::App& app, Commands& commands);            ///< rmorph fit --model MODEL.glb SCAN --out FIT.glb
 void add_correspond(CLI::App& app, Commands& commands);     ///< rmorph correspond --model MODEL.glb SCAN --out WARPED.ply
 void add_convert(CLI::App& app, Commands& commands);        ///< rmorph convert IN OUT [--draco]
+void add_train(CLI::App& app, Commands& commands);          ///< rmorph train SCAN... --out MODEL.glb (paper sec. 4)
 
 }  // namespace rmorph::cli

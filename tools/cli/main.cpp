@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   rmorph::cli::add_fit(app, commands);
   rmorph::cli::add_correspond(app, commands);
   rmorph::cli::add_convert(app, commands);
+  rmorph::cli::add_train(app, commands);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -1,0 +1,370 @@
+// rmorph train SCAN... --out MODEL.glb [--reference SCAN] [--iterations N] [--plain] [--accept LIST]
+//              [--reject LIST] [--resume] [--checkpoint PATH] [--report R.json] [--warped DIR] [--truth]
+// The paper's learning algorithm (sec. 4, core/learn): correspondence and model learnt together from raw
+// scans. After every iteration the whole state is checkpointed atomically (default MODEL.glb.ckpt), so
+// Ctrl-C (which stops at the next clean point) or a kill loses at most the iteration in progress, and
+// --resume continues. With --truth, every scan's `rmorph synth` sidecars (STEM.truth.bin, STEM.face.ply,
+// STEM.truth.json beside STEM.ply) give the correspondence error per example in the report.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "rmorph/eval/correspondence.hpp"
+#include "rmorph/io/file.hpp"
+#include "rmorph/io/mesh_io.hpp"
+#include "rmorph/io/model_file.hpp"
+#include "rmorph/io/ply.hpp"
+#include "rmorph/learn/checkpoint.hpp"
+#include "rmorph/learn/learn.hpp"
+#include "rmorph/synth/scan.hpp"
+#include "terminal_progress.hpp"
+
+namespace rmorph::cli {
+
+namespace {
+
+struct TrainArgs {
+  std::vector<std::string> scans;
+  std::string out;
+  std::string reference;
+  int iterations = 3;
+  bool plain = false;
+  std::string accept;
+  std::string reject;
+  bool resume = false;
+  std::string checkpoint;
+  std::string report;
+  std::string warped;
+  bool truth = false;
+  std::string method = "fit-only";
+  int components = -1;
+  int threads = 0;
+  double threshold = 1.0;
+  std::uint64_t seed = 1;
+};
+
+/// The synth ground truth of one scan: true face (reference topology of the class, metres), its
+/// transform to the scan's frame, and per scan vertex the class-reference point it samples.
+struct Truth {
+  mesh::Mesh face;
+  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
+  synth::ScanTruth points;
+  double unit_factor = 1.0;  // scan units per metre
+};
+
+std::string stem_of(const std::string& path) {
+  const std::filesystem::path p(path);
+  return (p.parent_path() / p.stem()).string();
+}
+
+StatusOr<Truth> read_truth(const std::string& scan_path) {
+  const std::string stem = stem_of(scan_path);
+  Truth t;
+  RMORPH_ASSIGN_OR_RETURN(const auto bin, io::read_file(stem + ".truth.bin"));
+  RMORPH_ASSIGN_OR_RETURN(t.points, synth::parse_truth_binary(bin, stem + ".truth.bin"));
+  RMORPH_ASSIGN_OR_RETURN(t.face, io::read_mesh(stem + ".face.ply"));
+  RMORPH_ASSIGN_OR_RETURN(const auto js, io::read_file(stem + ".truth.json"));
+  try {
+    const auto j = nlohmann::json::parse(js.begin(), js.end());
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) t.transform(r, c) = j.at("transform").at(r).at(c).get<double>();
+    t.unit_factor = j.at("unit_factor").get<double>();
+  } catch (const std::exception& e) {
+    return invalid_data(stem + ".truth.json: " + e.what());
+  }
+  return t;
+}
+
+/// Example `e` (warp of scan j) against the truth: the true position of reference vertex i is the point
+/// of face j at the class-reference point the reference scan's vertex i samples, in scan j's frame.
+/// Errors in millimetres.
+StatusOr<eval::CorrespondenceError> truth_error(const learn::ExampleState& e, const Truth& scan, const Truth& ref) {
+  if (ref.points.ref_triangle.size() != static_cast<std::size_t>(e.warped.num_vertices())) {
+    return invalid_data("the reference's truth has " + std::to_string(ref.points.ref_triangle.size()) +
+                        " vertices, the model " + std::to_string(e.warped.num_vertices()));
+  }
+  const Matrix3Xf face_pts = synth::truth_points(scan.face, ref.points.ref_triangle, ref.points.barycentric);
+  const Matrix3Xf truth =
+      ((scan.transform.topLeftCorner<3, 3>() * face_pts.cast<double>()).colwise() + scan.transform.topRightCorner<3, 1>())
+          .cast<float>();
+  RMORPH_ASSIGN_OR_RETURN(eval::CorrespondenceError err, eval::correspondence_error(e.pose.apply(e.warped), truth));
+  const double mm = 1000.0 / scan.unit_factor;
+  err.mean *= mm;
+  err.median *= mm;
+  err.p95 *= mm;
+  err.max *= mm;
+  return err;
+}
+
+/// Indices of the scans named in a comma-separated LIST: a path as given, a file name, a stem, or an index.
+StatusOr<std::vector<int>> parse_list(const std::string& list, const std::vector<std::string>& scans,
+                                      const std::string& option) {
+  std::vector<int> out;
+  std::stringstream ss(list);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    if (item.empty()) continue;
+    int found = -1;
+    for (std::size_t i = 0; i < scans.size(); ++i) {
+      const std::filesystem::path p(scans[i]);
+      if (item == scans[i] || item == p.filename().string() || item == p.stem().string()) found = static_cast<int>(i);
+    }
+    if (found < 0 && !item.empty() && item.find_first_not_of("0123456789") == std::string::npos) {
+      found = std::stoi(item);
+      if (found >= static_cast<int>(scans.size())) found = -1;
+    }
+    if (found < 0) return invalid_argument(option + ": " + item + " is not one of the scans");
+    out.push_back(found);
+  }
+  return out;
+}
+
+nlohmann::json number_or_null(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+nlohmann::json iteration_json(const learn::IterationReport& r, const learn::Learner& l,
+                              const std::vector<std::optional<Truth>>& truths) {
+  const auto names = [&](const std::vector<int>& v) {
+    nlohmann::json a = nlohmann::json::array();
+    for (const int i : v) a.push_back(l.names()[static_cast<std::size_t>(i)]);
+    return a;
+  };
+  nlohmann::json j;
+  j["iteration"] = r.iteration;
+  j["method"] = r.method;
+  j["processed"] = names(r.processed);
+  j["newly_accepted"] = names(r.newly_accepted);
+  j["accepted"] = names(r.accepted);
+  j["accepted_count"] = r.accepted.size();
+  j["components"] = r.components;
+  j["sigma2_shape"] = r.sigma2_shape;
+  j["sigma2_texture"] = r.sigma2_texture;
+  j["sigma2_source"] = r.sigma2_source;
+  j["df_shape"] = r.df_shape;
+  j["variance_sum_shape"] = r.variance_sum_shape;
+  j["noise_cv"] = number_or_null(r.noise_cv);
+  j["df_at_noise_cv"] = number_or_null(r.df_at_noise_cv);
+  j["em_iterations"] = r.em_iterations;
+  j["final"] = r.final;
+  j["seconds"] = {{"correspond", r.seconds_correspond}, {"select", r.seconds_select}, {"build", r.seconds_build},
+                  {"sigma2", r.seconds_sigma2}};
+  nlohmann::json ex = nlohmann::json::array();
+  double sum = 0;
+  int count = 0;
+  const bool have_truth = !truths.empty();
+  for (std::size_t i = 0; i < l.examples().size(); ++i) {
+    const auto& e = l.examples()[i];
+    nlohmann::json x;
+    x["scan"] = l.names()[i];
+    x["processed"] = e.processed;
+    x["accepted"] = e.accepted;
+    x["accepted_iteration"] = e.accepted_iteration;
+    x["found_fraction"] = e.found_fraction;
+    x["score"] = e.score.score;
+    x["caricature"] = {{"flipped", e.score.caricature.flipped}, {"edge_rms", e.score.caricature.edge_rms},
+                       {"rough_rms", e.score.caricature.rough_rms}, {"spikes", e.score.caricature.spikes}};
+    x["antiface"] = {{"flipped", e.score.antiface.flipped}, {"edge_rms", e.score.antiface.edge_rms},
+                     {"rough_rms", e.score.antiface.rough_rms}, {"spikes", e.score.antiface.spikes}};
+    if (!e.reason.empty()) x["reason"] = e.reason;
+    if (have_truth && e.processed && static_cast<int>(i) != l.reference()) {
+      const auto err = truth_error(e, *truths[i], *truths[static_cast<std::size_t>(l.reference())]);
+      if (err.ok() && err->claimed > 0) {
+        x["error_mm"] = {{"mean", err->mean}, {"median", err->median}, {"p95", err->p95}, {"max", err->max},
+                         {"claimed_fraction", err->claimed_fraction}};
+        sum += err->mean;
+        ++count;
+      }
+    }
+    ex.push_back(x);
+  }
+  j["examples"] = ex;
+  if (count > 0) j["mean_error_mm"] = sum / count;  // over every example's current warp (the reference excluded)
+  return j;
+}
+
+int run_train(const TrainArgs& a, const CLI::App& command) {
+  learn::LearnOptions o;
+  o.iterations = a.iterations;
+  o.plain = a.plain;
+  o.components = a.components;
+  o.threads = a.threads;
+  o.seed = a.seed;
+  o.selection.threshold = a.threshold;
+  if (a.method == "fit-only") {
+    o.method = fit::CorrespondMethod::kFitOnly;
+  } else if (a.method == "fit+flow") {
+    o.method = fit::CorrespondMethod::kFitFlow;
+  } else {
+    return usage_error(command, "--method must be fit-only or fit+flow");
+  }
+  if (a.iterations < 1) return usage_error(command, "--iterations must be at least 1");
+  if (a.components == 0 || a.components < -1) return usage_error(command, "--components must be >= 1");
+  if (!(a.threshold > 0)) return usage_error(command, "--threshold must be > 0");
+  if (!a.reference.empty()) {
+    auto r = parse_list(a.reference, a.scans, "--reference");
+    if (!r.ok() || r->size() != 1) return usage_error(command, "--reference must name one of the scans");
+    o.reference = r->front();
+  }
+  auto acc = parse_list(a.accept, a.scans, "--accept");
+  if (!acc.ok()) return usage_error(command, acc.status().message());
+  auto rej = parse_list(a.reject, a.scans, "--reject");
+  if (!rej.ok()) return usage_error(command, rej.status().message());
+  o.accept = *acc;
+  o.reject = *rej;
+  const std::string ckpt = a.checkpoint.empty() ? a.out + ".ckpt" : a.checkpoint;
+
+  CancelToken cancel;
+  cancel_on_interrupt(&cancel);
+  TerminalProgress bar;
+  std::vector<mesh::Mesh> scans;
+  for (std::size_t i = 0; i < a.scans.size(); ++i) {
+    report_progress(&bar, "reading", static_cast<double>(i) / static_cast<double>(a.scans.size()), a.scans[i]);
+    auto m = io::read_mesh(a.scans[i]);
+    if (!m.ok()) {
+      bar.finish();
+      return fail(m.status());
+    }
+    scans.push_back(std::move(*m));
+  }
+  std::vector<std::optional<Truth>> truths;
+  if (a.truth) {
+    for (const auto& s : a.scans) {
+      auto t = read_truth(s);
+      if (!t.ok()) {
+        bar.finish();
+        return fail(t.status());
+      }
+      truths.emplace_back(std::move(*t));
+    }
+  }
+  std::optional<learn::Learner> learner;
+  if (a.resume) {
+    auto l = learn::load_checkpoint(ckpt, std::move(scans), a.scans, o);
+    if (!l.ok()) {
+      bar.finish();
+      return fail(l.status());
+    }
+    learner.emplace(std::move(*l));
+    bar.finish();
+    std::fprintf(stderr, "rmorph: resuming %s after iteration %d\n", ckpt.c_str(), learner->iteration());
+  } else {
+    auto l = learn::Learner::create(std::move(scans), a.scans, o, &bar, &cancel);
+    if (!l.ok()) {
+      bar.finish();
+      return fail(l.status());
+    }
+    learner.emplace(std::move(*l));
+  }
+  // Earlier iterations' entries of the report (their warps are gone; keep what was written).
+  nlohmann::json iterations = nlohmann::json::array();
+  if (a.resume && !a.report.empty() && std::filesystem::exists(a.report)) {
+    auto old = io::read_file(a.report);
+    if (old.ok()) {
+      try {
+        for (const auto& it : nlohmann::json::parse(old->begin(), old->end()).at("iterations"))
+          if (it.at("iteration").get<int>() <= learner->iteration()) iterations.push_back(it);
+      } catch (const std::exception&) {
+      }
+    }
+  }
+  const auto write_report = [&]() -> Status {
+    if (a.report.empty()) return ok_status();
+    const learn::Learner& l = *learner;
+    nlohmann::json j;
+    j["scans"] = a.scans;
+    j["reference"] = a.scans[static_cast<std::size_t>(l.reference())];
+    j["plain"] = a.plain;
+    j["method"] = a.method;
+    j["iterations"] = iterations;
+    j["done"] = l.done();
+    j["checkpoint"] = ckpt;
+    if (l.done() && !l.reports().empty()) {
+      const auto& r = l.reports().back();
+      nlohmann::json f;
+      f["accepted_count"] = r.accepted.size();
+      f["components"] = r.components;
+      f["sigma2_shape"] = r.sigma2_shape;
+      f["df_shape"] = r.df_shape;
+      f["noise_cv"] = number_or_null(r.noise_cv);
+      f["df_at_noise_cv"] = number_or_null(r.df_at_noise_cv);
+      f["variance_sum_shape"] = r.variance_sum_shape;
+      f["unit"] = l.model().unit;
+      if (iterations.size() > 0 && iterations.back().contains("mean_error_mm"))
+        f["mean_error_mm"] = iterations.back()["mean_error_mm"];
+      j["final"] = f;
+    }
+    return io::write_file_atomic(a.report, j.dump(2) + "\n");
+  };
+  while (!learner->done()) {
+    auto r = learner->step(&bar, &cancel);
+    bar.finish();
+    if (!r.ok()) {
+      if (r.status().code() == StatusCode::kCancelled) {
+        std::fprintf(stderr, "rmorph: interrupted in iteration %d; %s; run again with --resume to continue\n",
+                     learner->iteration() + 1,
+                     learner->iteration() > 0 ? ("the checkpoint after iteration " + std::to_string(learner->iteration()) +
+                                                 " is " + ckpt).c_str()
+                                              : "no iteration completed");
+        return 1;
+      }
+      return fail(r.status());
+    }
+    if (const Status s = learn::save_checkpoint(ckpt, *learner); !s.ok()) return fail(s);
+    iterations.push_back(iteration_json(*r, *learner, truths));
+    if (const Status s = write_report(); !s.ok()) return fail(s);
+    std::fprintf(stderr, "rmorph: iteration %d (%s): %zu of %zu in the training set, %d components, sigma2 %.4g %s^2 (%s), df %.2f\n",
+                 r->iteration, r->method.c_str(), r->accepted.size(), learner->scans().size(), r->components,
+                 r->sigma2_shape, learner->model().unit.c_str(), r->sigma2_source.c_str(), r->df_shape);
+  }
+  if (const Status s = io::write_model(a.out, learner->model()); !s.ok()) return fail(s);
+  if (const Status s = write_report(); !s.ok()) return fail(s);
+  if (!a.warped.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(a.warped, ec);
+    if (ec) return fail(io_error(a.warped + ": cannot create the folder (" + ec.message() + ")"));
+    for (std::size_t i = 0; i < learner->examples().size(); ++i) {
+      const auto& e = learner->examples()[i];
+      if (!e.processed) continue;
+      const std::string path =
+          (std::filesystem::path(a.warped) / (std::filesystem::path(a.scans[i]).stem().string() + ".ply")).string();
+      if (const Status s = io::write_ply(path, e.warped); !s.ok()) return fail(s);
+    }
+  }
+  std::fprintf(stderr, "rmorph: wrote %s (%zu of %zu scans in the model)\n", a.out.c_str(),
+               learner->reports().back().accepted.size(), learner->scans().size());
+  return 0;
+}
+
+}  // namespace
+
+void add_train(CLI::App& app, Commands& commands) {
+  auto a = std::make_shared<TrainArgs>();
+  CLI::App* sub = app.add_subcommand("train", "Learn correspondence and a model together from raw scans (paper sec. 4)");
+  sub->add_option("SCAN", a->scans, "scans (.ply, .obj, .stl, .gltf, .glb), any tessellation, holes allowed")->required();
+  sub->add_option("--out", a->out, "the model (.glb)")->required();
+  sub->add_option("--reference", a->reference, "the reference scan (one of SCAN; default: automatic)");
+  sub->add_option("--iterations", a->iterations, "iterations of the loop at most")->capture_default_str();
+  sub->add_flag("--plain", a->plain, "the classic pipeline: flow against the reference, PCA, sigma2 = 0");
+  sub->add_option("--accept", a->accept, "comma-separated scans always accepted (path, file name, stem or index)");
+  sub->add_option("--reject", a->reject, "comma-separated scans never accepted");
+  sub->add_flag("--resume", a->resume, "continue from the checkpoint");
+  sub->add_option("--checkpoint", a->checkpoint, "checkpoint file (default MODEL.glb.ckpt)");
+  sub->add_option("--report", a->report, "write a JSON report (per iteration sigma2, df, variances, accepted, errors)");
+  sub->add_option("--warped", a->warped, "write every registered example as DIR/<scan name>.ply (valid = found)");
+  sub->add_flag("--truth", a->truth, "read rmorph synth ground truth beside each scan; errors in the report");
+  sub->add_option("--method", a->method, "correspondence after the first iteration: fit-only or fit+flow")->capture_default_str();
+  sub->add_option("--components", a->components, "components of the model (default: examples - 1)");
+  sub->add_option("--threads", a->threads, "worker threads (default: all cores)");
+  sub->add_option("--threshold", a->threshold, "selection: accept scores up to this")->capture_default_str();
+  sub->add_option("--seed", a->seed, "seed of the fits")->capture_default_str();
+  commands.push_back({sub, [a, sub] { return run_train(*a, *sub); }});
+}
+
+}  // namespace rmorph::cli

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# rmorph train end to end (issue 7): a small synth data set, a run with report, warped examples and
+# truth; a run killed during its second iteration and resumed gives the same model file as the
+# uninterrupted run; bad arguments exit 2, bad input 1. Usage: train_resume.sh RMORPH WORKDIR
+set -u
+rmorph=$1 work=$2
+rm -rf "$work" && mkdir -p "$work"
+failures=0
+fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
+
+"$rmorph" synth --out "$work/data" --count 8 --seed 3 --vertices 1500:2000 --missing 0.25 --rotate 10 2>/dev/null \
+  || { echo "FAIL: synth"; exit 1; }
+scans=("$work"/data/scan_*[0-9].ply)
+common=(--iterations 2 --reference scan_0000 --threads 2)
+
+"$rmorph" train "${scans[@]}" --out "$work/full.glb" "${common[@]}" --report "$work/full.json" --warped "$work/warped" \
+  --truth 2>"$work/full.err" || fail "train exited $?: $(tail -3 "$work/full.err")"
+[ -s "$work/full.glb" ] || fail "no model written"
+"$rmorph" info "$work/full.glb" --json | grep -q '"df_shape"' || fail "info --json lacks df_shape"
+grep -q '"mean_error_mm"' "$work/full.json" || fail "report lacks mean_error_mm"
+grep -q '"sigma2_source": "cv"' "$work/full.json" || fail "report's last iteration lacks the CV sigma2"
+n=$(ls "$work"/warped/scan_*.ply 2>/dev/null | wc -l)
+[ "$n" = 8 ] || fail "expected 8 warped examples, got $n"
+grep -aq "property uchar valid" "$work/warped/scan_0003.ply" || fail "warped example lacks the valid property"
+
+# Killed during iteration 2 (the checkpoint of iteration 1 exists), then resumed.
+"$rmorph" train "${scans[@]}" --out "$work/killed.glb" "${common[@]}" 2>"$work/killed.err" &
+pid=$!
+for _ in $(seq 1 600); do [ -s "$work/killed.glb.ckpt" ] && break; kill -0 $pid 2>/dev/null || break; sleep 0.1; done
+kill -9 $pid 2>/dev/null
+wait $pid 2>/dev/null
+[ -s "$work/killed.glb.ckpt" ] || fail "no checkpoint after iteration 1"
+[ -e "$work/killed.glb" ] && fail "the killed run wrote a model (it was killed too late to test resuming)"
+"$rmorph" train "${scans[@]}" --out "$work/killed.glb" "${common[@]}" --resume 2>"$work/resume.err" \
+  || fail "resume exited $?: $(tail -3 "$work/resume.err")"
+grep -q "resuming" "$work/resume.err" || fail "resume did not say it resumed"
+cmp -s "$work/full.glb" "$work/killed.glb" || fail "the resumed model differs from the uninterrupted one"
+
+# Bad arguments (2) and bad input (1).
+"$rmorph" train "${scans[@]}" --out "$work/x.glb" --reference nope 2>/dev/null; [ $? = 2 ] || fail "--reference nope should exit 2"
+"$rmorph" train "${scans[@]}" --out "$work/x.glb" --reject scan_9999 2>/dev/null; [ $? = 2 ] || fail "--reject of no scan should exit 2"
+"$rmorph" train "${scans[0]}" --out "$work/x.glb" 2>"$work/one.err"; [ $? = 1 ] || fail "one scan should exit 1"
+grep -q "at least 2 scans" "$work/one.err" || fail "one scan: $(cat "$work/one.err")"
+printf 'garbage' >"$work/bad.ckpt"
+"$rmorph" train "${scans[@]}" --out "$work/x.glb" --checkpoint "$work/bad.ckpt" --resume 2>"$work/ck.err"
+[ $? = 1 ] || fail "a bad checkpoint should exit 1"
+grep -q "bad.ckpt: not an rmorph learning checkpoint" "$work/ck.err" || fail "bad checkpoint: $(cat "$work/ck.err")"
+
+[ $failures = 0 ] && echo "train: all checks passed"
+exit $((failures > 0))
