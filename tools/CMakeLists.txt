@@ -78,3 +78,7 @@ endif()
 add_executable(rmorph_bench_fit bench/bench_fit.cpp)
 target_link_libraries(rmorph_bench_fit PRIVATE rmorph::core rmorph_options)
 set_target_properties(rmorph_bench_fit PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# Learning benchmark (issue 7): a plain timing program, time per stage of the loop.
+add_executable(rmorph_bench_learn bench/bench_learn.cpp)
+target_link_libraries(rmorph_bench_learn PRIVATE rmorph::core rmorph_options)
+set_target_properties(rmorph_bench_learn PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")

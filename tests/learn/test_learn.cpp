@@ -120,14 +120,14 @@ TEST_CASE("selection: smooth caricatures pass, folds and spikes are flagged with
   CHECK(same->edge_rms == Approx(0.0).margin(1e-12));
   CHECK(same->rough_rms == 0.0);
 
-  // A fold: one interior vertex moved 1.5 mm in x past its neighbour. In the caricature (3 mm) the
-  // triangles around it turn over: of 722 triangles, those of vertex (10, 10) and its fan flip.
+  // A fold: three interior vertices of a column moved 1.5 mm in x, past their neighbours in the
+  // caricature (3 mm): some of the triangles of their fans turn over, of 722.
   mesh::Mesh folded = mean;
-  folded.positions(0, 10 * g + 10) += 1.5f;
+  for (int y = 9; y <= 11; ++y) folded.positions(0, y * g + 10) += 1.5f;
   const auto f = learn::score_example(folded, mean);
   REQUIRE(f.ok());
   CHECK(f->caricature.flipped > 0.0);
-  CHECK(f->caricature.flipped < 0.02);
+  CHECK(f->caricature.flipped < 0.05);
   CHECK_FALSE(f->acceptable(learn::SelectionOptions{}));
   CHECK(f->reasons.find("flipped") != std::string::npos);
 
@@ -160,16 +160,31 @@ TEST_CASE("learn: the loop lowers the correspondence error of the reference-flow
   CHECK(l->reference() == 0);
   const auto r1 = l->step();
   REQUIRE(r1.ok());
-  CHECK(r1->method == "reference-flow");
+  CHECK(r1->method == "closest-mean");
   CHECK(r1->processed.size() == kScans);
+  for (int i = 0; i < kScans; ++i) {
+    const auto& e = l->examples()[i];
+    std::printf("learn iteration 1, example %d: found %.2f, score %.2f (caricature flipped %.4f edges %.3f rough %.3f "
+                "spikes %.4f; anti-face flipped %.4f edges %.3f rough %.3f spikes %.4f) %s\n", i, e.found_fraction,
+                e.score.score, e.score.caricature.flipped, e.score.caricature.edge_rms, e.score.caricature.rough_rms,
+                e.score.caricature.spikes, e.score.antiface.flipped, e.score.antiface.edge_rms, e.score.antiface.rough_rms,
+                e.score.antiface.spikes, e.reason.c_str());
+  }
   // The reference and at most ceil(9 / 2) = 5 more.
   CHECK(r1->accepted.size() >= 2);
   CHECK(r1->newly_accepted.size() <= 6);
   CHECK(r1->components == static_cast<int>(r1->accepted.size()) - 1);
   CHECK(r1->sigma2_source == "heldout");
   CHECK(r1->sigma2_shape > 0.0);
+  // The paper's start: every example flowed against the reference alone (what plain mode does).
   std::vector<double> before(kScans, 0.0);
-  for (int i = 1; i < kScans; ++i) before[i] = mean_error(l->examples()[i], scans[i], scans[0]);
+  {
+    learn::LearnOptions po = small_options();
+    po.plain = true;
+    auto plain = learn::learn(meshes(scans), {}, po);
+    REQUIRE(plain.ok());
+    for (int i = 1; i < kScans; ++i) before[i] = mean_error(plain->examples[i], scans[i], scans[0]);
+  }
   const auto r2 = l->step();
   REQUIRE(r2.ok());
   CHECK(l->done());
@@ -178,17 +193,18 @@ TEST_CASE("learn: the loop lowers the correspondence error of the reference-flow
   CHECK(r2->sigma2_source == "cv");
   double sum_before = 0, sum_after = 0;
   int count = 0;
-  for (const int i : r2->processed) {
+  for (int i = 1; i < kScans; ++i) {
     const double after = mean_error(l->examples()[i], scans[i], scans[0]);
-    std::printf("learn example %d: reference-flow %.3f mm, fit-only with the model %.3f mm\n", i, before[i], after);
+    std::printf("learn example %d: reference-flow %.3f mm, learnt (iteration %d in) %.3f mm, score %.2f %s\n", i, before[i],
+                l->examples()[i].accepted_iteration, after, l->examples()[i].score.score, l->examples()[i].reason.c_str());
     sum_before += before[i];
     sum_after += after;
     ++count;
   }
   REQUIRE(count > 0);
-  std::printf("learn: mean over the %d re-corresponded examples %.3f -> %.3f mm; df %.2f, sigma2 %.4g mm^2\n", count,
+  std::printf("learn: mean over the %d examples %.3f (reference flow) -> %.3f mm; df %.2f, sigma2 %.4g mm^2\n", count,
               sum_before / count, sum_after / count, r2->df_shape, r2->sigma2_shape);
-  CHECK(sum_after < 0.8 * sum_before);
+  CHECK(sum_after < 0.7 * sum_before);
   // Accepted examples are never dropped (A_j ⊂ A_{j+1}); the model is the size of A.
   for (const int i : r1->accepted)
     CHECK(std::find(r2->accepted.begin(), r2->accepted.end(), i) != r2->accepted.end());

@@ -1,10 +1,15 @@
 // rmorph train SCAN... --out MODEL.glb [--reference SCAN] [--iterations N] [--plain] [--accept LIST]
 //              [--reject LIST] [--resume] [--checkpoint PATH] [--report R.json] [--warped DIR] [--truth]
+//              [--test SCAN...]
 // The paper's learning algorithm (sec. 4, core/learn): correspondence and model learnt together from raw
 // scans. After every iteration the whole state is checkpointed atomically (default MODEL.glb.ckpt), so
 // Ctrl-C (which stops at the next clean point) or a kill loses at most the iteration in progress, and
 // --resume continues. With --truth, every scan's `rmorph synth` sidecars (STEM.truth.bin, STEM.face.ply,
 // STEM.truth.json beside STEM.ply) give the correspondence error per example in the report.
+// --test scans (not trained on) measure generalization: each is put into the final model's topology (fit-only
+// correspondence), and the report gives the mean distance of its found vertices to their eq. 8
+// reconstruction at the model's σ²; with --truth also that of its true shape (the synth face at the
+// reference's points, brought into the model frame by the fitted pose), and the test correspondence error.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -18,6 +23,7 @@
 
 #include "commands.hpp"
 #include "rmorph/eval/correspondence.hpp"
+#include "rmorph/eval/model_metrics.hpp"
 #include "rmorph/io/file.hpp"
 #include "rmorph/io/mesh_io.hpp"
 #include "rmorph/io/model_file.hpp"
@@ -45,10 +51,12 @@ struct TrainArgs {
   std::string warped;
   bool truth = false;
   std::string method = "fit-only";
+  std::string first_method = "closest-mean";
   int components = -1;
   int threads = 0;
   double threshold = 1.0;
   std::uint64_t seed = 1;
+  std::vector<std::string> test;
 };
 
 /// The synth ground truth of one scan: true face (reference topology of the class, metres), its
@@ -204,6 +212,13 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
   } else {
     return usage_error(command, "--method must be fit-only or fit+flow");
   }
+  if (a.first_method == "closest-mean") {
+    o.first_method = fit::CorrespondMethod::kClosestMean;
+  } else if (a.first_method == "reference-flow") {
+    o.first_method = fit::CorrespondMethod::kReferenceFlow;
+  } else {
+    return usage_error(command, "--first-method must be closest-mean or reference-flow");
+  }
   if (a.iterations < 1) return usage_error(command, "--iterations must be at least 1");
   if (a.components == 0 || a.components < -1) return usage_error(command, "--components must be >= 1");
   if (!(a.threshold > 0)) return usage_error(command, "--threshold must be > 0");
@@ -274,6 +289,7 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
       }
     }
   }
+  nlohmann::json test_json;
   const auto write_report = [&]() -> Status {
     if (a.report.empty()) return ok_status();
     const learn::Learner& l = *learner;
@@ -296,10 +312,27 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
       f["df_at_noise_cv"] = number_or_null(r.df_at_noise_cv);
       f["variance_sum_shape"] = r.variance_sum_shape;
       f["unit"] = l.model().unit;
+      // Artefacts of the final warps by the selection score against the final mean (caricature, anti-face).
+      const mesh::Mesh mean = model::mean_mesh(l.model());
+      double score_sum = 0;
+      int scored = 0, over = 0;
+      for (const auto& e : l.examples()) {
+        if (!e.processed) continue;
+        const auto s = learn::score_example(e.warped, mean, l.options().selection);
+        if (!s.ok()) continue;
+        score_sum += s->score;
+        ++scored;
+        if (!s->acceptable(l.options().selection)) ++over;
+      }
+      if (scored > 0) {
+        f["mean_score_final"] = score_sum / scored;
+        f["over_threshold_final"] = over;
+      }
       if (iterations.size() > 0 && iterations.back().contains("mean_error_mm"))
         f["mean_error_mm"] = iterations.back()["mean_error_mm"];
       j["final"] = f;
     }
+    if (!test_json.is_null()) j["test"] = test_json;
     return io::write_file_atomic(a.report, j.dump(2) + "\n");
   };
   while (!learner->done()) {
@@ -337,6 +370,59 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
       if (const Status s = io::write_ply(path, e.warped); !s.ok()) return fail(s);
     }
   }
+  if (!a.test.empty()) {
+    const model::MorphableModel& mm = learner->model();
+    const double to_mm = 1000.0 * fit::meters_per_unit(mm.unit);
+    std::vector<mesh::Mesh> observed;
+    MatrixXf true_shapes(mm.shape.dim(), static_cast<Eigen::Index>(a.test.size()));
+    double err_sum = 0;
+    for (std::size_t t = 0; t < a.test.size(); ++t) {
+      report_progress(&bar, "test", static_cast<double>(t) / static_cast<double>(a.test.size()), a.test[t]);
+      auto scan = io::read_mesh(a.test[t]);
+      if (!scan.ok()) return fail(scan.status());
+      fit::CorrespondOptions co = learner->options().correspond;
+      co.method = fit::CorrespondMethod::kFitOnly;
+      auto c = fit::correspond(mm, *scan, co, a.test[t], nullptr, &cancel);
+      if (!c.ok()) return fail(c.status());
+      if (a.truth) {
+        auto truth = read_truth(a.test[t]);
+        if (!truth.ok()) return fail(truth.status());
+        learn::ExampleState e;
+        e.warped = c->warped;
+        e.pose = c->pose;
+        const Truth& ref = *truths[static_cast<std::size_t>(learner->reference())];
+        auto err = truth_error(e, *truth, ref);
+        if (!err.ok()) return fail(err.status());
+        err_sum += err->mean;
+        const Matrix3Xf face_pts = synth::truth_points(truth->face, ref.points.ref_triangle, ref.points.barycentric);
+        const Matrix3Xd in_scan = (truth->transform.topLeftCorner<3, 3>() * face_pts.cast<double>()).colwise() +
+                                  truth->transform.topRightCorner<3, 1>();
+        const fit::Pose inv = c->pose.inverse();
+        Matrix3Xf in_model(3, in_scan.cols());
+        for (Eigen::Index v = 0; v < in_scan.cols(); ++v) in_model.col(v) = inv.apply(Vector3d(in_scan.col(v))).cast<float>();
+        true_shapes.col(static_cast<Eigen::Index>(t)) = model::flatten(in_model);
+      }
+      observed.push_back(std::move(c->warped));
+    }
+    bar.finish();
+    auto data = model::example_data(observed, false);
+    if (!data.ok()) return fail(data.status());
+    auto g = eval::generalization(mm.shape, *data, mm.shape.sigma2);
+    if (!g.ok()) return fail(g.status());
+    nlohmann::json tj;
+    tj["scans"] = a.test;
+    tj["generalization_observed_mm"] = *g * to_mm;
+    if (a.truth) {
+      model::ExampleData td;
+      td.values = true_shapes;
+      auto gt = eval::generalization(mm.shape, td, mm.shape.sigma2);
+      if (!gt.ok()) return fail(gt.status());
+      tj["generalization_truth_mm"] = *gt * to_mm;
+      tj["mean_error_mm"] = err_sum / static_cast<double>(a.test.size());
+    }
+    test_json = tj;
+    if (const Status s = write_report(); !s.ok()) return fail(s);
+  }
   std::fprintf(stderr, "rmorph: wrote %s (%zu of %zu scans in the model)\n", a.out.c_str(),
                learner->reports().back().accepted.size(), learner->scans().size());
   return 0;
@@ -360,10 +446,14 @@ void add_train(CLI::App& app, Commands& commands) {
   sub->add_option("--warped", a->warped, "write every registered example as DIR/<scan name>.ply (valid = found)");
   sub->add_flag("--truth", a->truth, "read rmorph synth ground truth beside each scan; errors in the report");
   sub->add_option("--method", a->method, "correspondence after the first iteration: fit-only or fit+flow")->capture_default_str();
+  sub->add_option("--first-method", a->first_method,
+                  "correspondence of the first iteration (no model yet): closest-mean or reference-flow (the paper's)")
+      ->capture_default_str();
   sub->add_option("--components", a->components, "components of the model (default: examples - 1)");
   sub->add_option("--threads", a->threads, "worker threads (default: all cores)");
   sub->add_option("--threshold", a->threshold, "selection: accept scores up to this")->capture_default_str();
   sub->add_option("--seed", a->seed, "seed of the fits")->capture_default_str();
+  sub->add_option("--test", a->test, "held-out scans for generalization (after training)");
   commands.push_back({sub, [a, sub] { return run_train(*a, *sub); }});
 }
 

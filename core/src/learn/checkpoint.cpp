@@ -5,7 +5,7 @@
 // float64 statistics: restored bitwise):
 //   magic[8], u32 version (1)
 //   u32 m, then per scan: string name, u64 vertex count
-//   fingerprint: u8 plain, i32 method, i32 reference, i32 components, i32 σ² mode, f64 σ²_fixed,
+//   fingerprint: u8 plain, i32 method, i32 first method, i32 reference, i32 components, i32 σ² mode, f64 σ²_fixed,
 //                f64 σ²_texture_fixed, u64 seed, i32 folds, u8 texture, i32 max_new
 //   i32 iterations done, u8 done, f64 reference scale
 //   model: string unit, i32 examples, string generator, triangles (i32 matrix), shape, texture
@@ -147,6 +147,7 @@ void get_measures(Reader& r, ArtefactMeasures& a) {
 void put_fingerprint(Writer& w, const LearnOptions& o, int reference) {
   w.put<std::uint8_t>(o.plain ? 1 : 0);
   w.put<std::int32_t>(static_cast<std::int32_t>(o.method));
+  w.put<std::int32_t>(static_cast<std::int32_t>(o.first_method));
   w.put<std::int32_t>(reference);
   w.put<std::int32_t>(o.components);
   w.put<std::int32_t>(static_cast<std::int32_t>(o.sigma2_mode));
@@ -251,6 +252,7 @@ StatusOr<Learner> Learner::restore(std::span<const std::uint8_t> bytes, const st
   const std::size_t fp_start = r.pos;
   r.get<std::uint8_t>();
   r.get<std::int32_t>();
+  r.get<std::int32_t>();
   const auto reference = r.get<std::int32_t>();
   if (!r.ok || reference < 0 || reference >= static_cast<std::int32_t>(m)) return bad("truncated or corrupt checkpoint");
   r.pos = fp_start;
@@ -258,8 +260,8 @@ StatusOr<Learner> Learner::restore(std::span<const std::uint8_t> bytes, const st
     Writer fw;
     put_fingerprint(fw, options, reference);
     if (!r.need(fw.out.size()) || std::memcmp(r.bytes.data() + r.pos, fw.out.data(), fw.out.size()) != 0) {
-      return bad("the checkpoint was made with other options (plain, method, reference, components, sigma2, seed, "
-                 "folds, texture or max-new differ)");
+      return bad("the checkpoint was made with other options (plain, methods, reference, components, sigma2, "
+                 "seed, folds, texture or max-new differ)");
     }
     r.pos += fw.out.size();
   }

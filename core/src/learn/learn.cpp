@@ -106,6 +106,8 @@ Status validate(const LearnOptions& o) {
   if (o.components < -1 || o.components == 0) return bad("components must be -1 (all) or >= 1");
   if (o.cv_folds < 2) return bad("cv_folds must be at least 2");
   if (!(o.sigma2_fixed >= 0) || !(o.sigma2_texture_fixed >= 0)) return bad("the fixed sigma2 must be >= 0");
+  if (o.first_method != fit::CorrespondMethod::kClosestMean && o.first_method != fit::CorrespondMethod::kReferenceFlow)
+    return bad("first_method must be closest-mean or reference-flow (the first model has no components to fit)");
   if (o.max_new_per_iteration < -1) return bad("max_new_per_iteration must be -1, 0 or positive");
   const SelectionOptions& s = o.selection;
   if (!(s.threshold > 0) || !(s.max_flipped > 0) || !(s.max_edge_rms > 0) || !(s.max_rough_rms > 0) ||
@@ -246,8 +248,9 @@ StatusOr<IterationReport> Learner::step(ProgressSink* progress, const CancelToke
   IterationReport report;
   report.iteration = j;
   const bool first_model = model_.shape.components() == 0;
-  const fit::CorrespondMethod method =
-      options_.plain || first_model ? fit::CorrespondMethod::kReferenceFlow : options_.method;
+  const fit::CorrespondMethod method = options_.plain ? fit::CorrespondMethod::kReferenceFlow
+                                       : first_model   ? options_.first_method
+                                                       : options_.method;
   report.method = fit::method_name(method);
   const bool last = options_.plain || j >= options_.iterations;
 
@@ -425,7 +428,9 @@ Status Learner::rebuild(IterationReport& report, bool final, ProgressSink* progr
   model::CrossValidationOptions cvo;
   cvo.folds = options_.cv_folds;
   cvo.em = em;
-  cvo.em.components = -1;  // each fold: m_train − 1, capped below
+  // Each fold learns from m − ⌈m/folds⌉ examples at least: all their components, or at most the option's.
+  const int fold_train = mt - (mt + std::min(cvo.folds, mt) - 1) / std::min(cvo.folds, mt);
+  cvo.em.components = options_.components < 0 ? -1 : std::max(1, std::min(options_.components, fold_train - 1));
   report.noise_cv = std::numeric_limits<double>::quiet_NaN();
   report.df_at_noise_cv = std::numeric_limits<double>::quiet_NaN();
   if (options_.plain) {

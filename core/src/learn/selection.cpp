@@ -10,6 +10,8 @@
 #include <unordered_set>
 #include <vector>
 
+#include <Eigen/Geometry>
+
 namespace rmorph::learn {
 
 StatusOr<ArtefactMeasures> measure_caricature(const mesh::Mesh& warped, const mesh::Mesh& mean, double factor,

@@ -7,7 +7,11 @@
 //   3    for every example i ∉ A_j, in parallel:
 //   4–6    correspond it to the current model (core/fit: fit, flow on the overlap, warp, missing vertices
 //          marked). At the first iteration the model is the reference alone (no components), so step 4 is
-//          skipped and the flow runs against the reference (method reference-flow), as the paper says.
+//          skipped; the paper then flows against the reference (method reference-flow). rmorph's default
+//          there is closest-mean (rigid alignment, then the closest scan point to each reference vertex):
+//          on `rmorph synth` scans with holes the flow against a raw reference scan is 2–4× less accurate
+//          (tests/learn: 6.9–9.4 mm against 1.6–3.7 mm on the same three scans), and a first model built
+//          from such warps misleads every later fit. `first_method` = reference-flow gives the paper's.
 //   7    select A_{j+1} ⊇ A_j: every new candidate's caricature (factor 2) and anti-face (factor −1) are
 //        scored for correspondence artefacts (selection.hpp); those at or below the threshold are accepted,
 //        at most `max_new_per_iteration` of them (lowest scores first) except at the last iteration; the
@@ -62,6 +66,9 @@ struct LearnOptions {
   /// on `rmorph synth` scans the fit's closest points are the most accurate of core/fit's methods so far
   /// (correspond.hpp); fit+flow is the paper's literal step 5.
   fit::CorrespondMethod method = fit::CorrespondMethod::kFitOnly;
+  /// Correspondence while the model has no components (the first iteration): closest-mean (default) or
+  /// reference-flow (the paper's); a model-fit method is an error. Plain mode always uses reference-flow.
+  fit::CorrespondMethod first_method = fit::CorrespondMethod::kClosestMean;
   /// Options of every correspondence (method overridden per iteration; fit.seed derived per (iteration,
   /// example)). Default: core/fit's defaults with 20 fit iterations (the learning loop refits every
   /// iteration).
@@ -115,7 +122,7 @@ struct ExampleState {
 /// What one iteration of the loop did.
 struct IterationReport {
   int iteration = 0;                 ///< 1-based
-  std::string method;                ///< correspondence method used ("reference-flow" at the first)
+  std::string method;                ///< correspondence method used (`first_method` at the first)
   std::vector<int> processed;        ///< examples corresponded this iteration
   std::vector<int> newly_accepted;   ///< examples that got into A at this iteration
   std::vector<int> accepted;         ///< A_{j+1}, ascending

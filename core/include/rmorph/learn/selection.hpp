@@ -25,7 +25,7 @@ namespace rmorph::learn {
 
 struct SelectionOptions {
   double threshold = 1.0;        ///< accept when score ≤ threshold (default 1); scales every limit below
-  double max_flipped = 0.01;     ///< fraction of triangles flipped (default 1 %)
+  double max_flipped = 0.005;    ///< fraction of triangles flipped (default 0.5 %)
   double max_edge_rms = 0.25;    ///< RMS log edge-length ratio (default 0.25, about ±28 %)
   double max_rough_rms = 0.35;   ///< RMS Laplacian / local edge length (default 0.35)
   double spike_edges = 1.0;      ///< a spike: Laplacian above this many local edge lengths (default 1)
