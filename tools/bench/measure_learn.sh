@@ -19,11 +19,10 @@ for missing in 0.2 0.3 0.4 0.5; do
   done
 done
 echo "training scans: ${#scans[@]}, test scans: ${#tests[@]}"
-ref="${scans[0]}"
 for mode in regularized plain; do
   extra=()
   [ $mode = plain ] && extra=(--plain)
-  /usr/bin/time -f "$mode: %e s wall, %M KiB" "$rmorph" train "${scans[@]}" --out "$work/$mode.glb" --reference "$ref" \
+  /usr/bin/time -f "$mode: %e s wall, %M KiB" "$rmorph" train "${scans[@]}" --out "$work/$mode.glb" \
     --iterations "$iters" --threads "$threads" --truth --report "$work/$mode.json" --test "${tests[@]}" "${extra[@]}" \
     2>"$work/$mode.err" || { tail -5 "$work/$mode.err"; exit 1; }
   grep -E "iteration|wall" "$work/$mode.err" || true
@@ -37,14 +36,14 @@ for mode in ("regularized", "plain"):
     f, t = j["final"], j.get("test", {})
     last = j["iterations"][-1]
     rows.append((mode, f["accepted_count"], f["df_at_noise_cv"], f["noise_cv"], f["variance_sum_shape"],
-                 f.get("mean_error_mm"), t.get("generalization_truth_mm"), t.get("generalization_observed_mm"),
+                 f.get("mean_error_mm"), f.get("mean_error_accepted_mm"), t.get("generalization_truth_mm"), t.get("generalization_observed_mm"),
                  t.get("mean_error_mm"), f.get("mean_score_final"), f.get("over_threshold_final"),
                  sum(sum(i["seconds"].values()) for i in j["iterations"])))
-print("| pipeline | examples | df (eq. 7 at CV sigma2) | CV noise sigma2 (mm^2) | sum of variances (mm^2) | mean corr. error (mm) | generalization, true shapes (mm) | generalization, observed (mm) | test corr. error (mm) | artefact score (mean) | over threshold | seconds |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("| pipeline | examples | df (eq. 7 at CV sigma2) | CV noise sigma2 (mm^2) | sum of variances (mm^2) | mean corr. error, all (mm) | mean corr. error, training set (mm) | generalization, true shapes (mm) | generalization, observed (mm) | test corr. error (mm) | artefact score (mean) | over threshold | seconds |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for r in rows:
     print("| " + " | ".join(f"{x:.4g}" if isinstance(x, float) else str(x) for x in r) + " |")
 reg, plain = rows
 print(f"variance sum: regularized {100 * (1 - reg[4] / plain[4]):.1f} % smaller; df {reg[2]:.2f} vs {plain[2]:.2f}; "
-      f"error ratio {reg[5] / plain[5]:.2f}")
+      f"error ratio (all) {reg[5] / plain[5]:.2f}")
 PY

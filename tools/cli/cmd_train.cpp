@@ -164,8 +164,8 @@ nlohmann::json iteration_json(const learn::IterationReport& r, const learn::Lear
   j["seconds"] = {{"correspond", r.seconds_correspond}, {"select", r.seconds_select}, {"build", r.seconds_build},
                   {"sigma2", r.seconds_sigma2}};
   nlohmann::json ex = nlohmann::json::array();
-  double sum = 0;
-  int count = 0;
+  double sum = 0, sum_acc = 0;
+  int count = 0, count_acc = 0;
   const bool have_truth = !truths.empty();
   for (std::size_t i = 0; i < l.examples().size(); ++i) {
     const auto& e = l.examples()[i];
@@ -188,12 +188,17 @@ nlohmann::json iteration_json(const learn::IterationReport& r, const learn::Lear
                          {"claimed_fraction", err->claimed_fraction}};
         sum += err->mean;
         ++count;
+        if (e.accepted) {
+          sum_acc += err->mean;
+          ++count_acc;
+        }
       }
     }
     ex.push_back(x);
   }
   j["examples"] = ex;
   if (count > 0) j["mean_error_mm"] = sum / count;  // over every example's current warp (the reference excluded)
+  if (count_acc > 0) j["mean_error_accepted_mm"] = sum_acc / count_acc;  // over the training set's
   return j;
 }
 
@@ -330,6 +335,8 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
       }
       if (iterations.size() > 0 && iterations.back().contains("mean_error_mm"))
         f["mean_error_mm"] = iterations.back()["mean_error_mm"];
+      if (iterations.size() > 0 && iterations.back().contains("mean_error_accepted_mm"))
+        f["mean_error_accepted_mm"] = iterations.back()["mean_error_accepted_mm"];
       j["final"] = f;
     }
     if (!test_json.is_null()) j["test"] = test_json;
@@ -395,7 +402,7 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
         if (!err.ok()) return fail(err.status());
         err_sum += err->mean;
         const Matrix3Xf face_pts = synth::truth_points(truth->face, ref.points.ref_triangle, ref.points.barycentric);
-        const Matrix3Xd in_scan = (truth->transform.topLeftCorner<3, 3>() * face_pts.cast<double>()).colwise() +
+        const Eigen::Matrix3Xd in_scan = (truth->transform.topLeftCorner<3, 3>() * face_pts.cast<double>()).colwise() +
                                   truth->transform.topRightCorner<3, 1>();
         const fit::Pose inv = c->pose.inverse();
         Matrix3Xf in_model(3, in_scan.cols());

@@ -28,9 +28,11 @@
 // reported (`noise_cv`) for the paper's comparison, but not stored in the model.
 //
 // Determinism: the fit of example i at iteration j is seeded from (seed, j, i); examples are processed
-// in any order on any number of threads and written to their own slots, so the result does not depend on
-// the thread count, and a run resumed from a checkpoint (checkpoint.hpp) equals an uninterrupted run
-// bitwise.
+// in any order on any number of threads and written to their own slots, so the per-example work does not
+// depend on the thread count, and a run resumed from a checkpoint (checkpoint.hpp) equals an
+// uninterrupted run bitwise (tests/learn, resumed on 1 thread after 2). One caveat: core/model's EM splits
+// its row blocks over `threads` once d·m·k ≥ 2²² and sums the per-thread parts, so on such problems a
+// different thread count can change the last bits; resume with the same --threads to be bitwise equal.
 #pragma once
 
 #include <cstdint>
