@@ -106,7 +106,9 @@ TEST_CASE("selection: smooth caricatures pass, folds and spikes are flagged with
     const double dx = smooth.positions(0, v) - 10, dy = smooth.positions(1, v) - 10;
     smooth.positions(2, v) = static_cast<float>(2.0 * std::exp(-(dx * dx + dy * dy) / 50.0));
   }
-  const auto s = learn::score_example(smooth, mean);
+  learn::SelectionOptions raw;  // no smoothing: the measures of the vertices as they are
+  raw.smooth_mm = 0.0;
+  const auto s = learn::score_example(smooth, mean, raw);
   REQUIRE(s.ok());
   CHECK(s->caricature.flipped == 0.0);
   CHECK(s->antiface.flipped == 0.0);
@@ -124,7 +126,7 @@ TEST_CASE("selection: smooth caricatures pass, folds and spikes are flagged with
   // caricature (3 mm): some of the triangles of their fans turn over, of 722.
   mesh::Mesh folded = mean;
   for (int y = 9; y <= 11; ++y) folded.positions(0, y * g + 10) += 1.5f;
-  const auto f = learn::score_example(folded, mean);
+  const auto f = learn::score_example(folded, mean, raw);
   REQUIRE(f.ok());
   CHECK(f->caricature.flipped > 0.0);
   CHECK(f->caricature.flipped < 0.05);
@@ -134,16 +136,47 @@ TEST_CASE("selection: smooth caricatures pass, folds and spikes are flagged with
   // Spikes: 2 % of the vertices moved 3 mm along z (3 edge lengths): Laplacian above 1 edge length.
   mesh::Mesh spiky = mean;
   for (Eigen::Index v = 21; v < spiky.num_vertices(); v += 50) spiky.positions(2, v) += 3.0f;
-  const auto k = learn::score_example(spiky, mean);
+  const auto k = learn::score_example(spiky, mean, raw);
   REQUIRE(k.ok());
   CHECK(k->caricature.spikes > 0.005);
   CHECK(k->reasons.find("spikes") != std::string::npos);
+
+  // Scanner noise: every vertex jittered in the plane by up to ±0.4 mm. The raw caricature folds; low-passed
+  // at 2 mm (3 umbrella steps: the mean edge, diagonals included, is (2 + √2)/3 mm) it is acceptable. A
+  // fold 8 mm wide survives the smoothing.
+  CHECK(learn::smoothing_iterations(mean, 2.0, 1.0) == 3);
+  CHECK(learn::smoothing_iterations(mean, 2.0, 0.001) == 0);  // a metre-unit mesh of 1 m edges
+  mesh::Mesh noisy = mean;
+  std::uint64_t state = 12345;
+  const auto uniform = [&state] {
+    state = state * 6364136223846793005ull + 1442695040888963407ull;
+    return static_cast<double>(state >> 11) / 9007199254740992.0 * 2.0 - 1.0;
+  };
+  for (Eigen::Index v = 0; v < noisy.num_vertices(); ++v) {
+    noisy.positions(0, v) += static_cast<float>(0.4 * uniform());
+    noisy.positions(1, v) += static_cast<float>(0.4 * uniform());
+  }
+  const auto nr = learn::score_example(noisy, mean, raw);
+  const auto ns = learn::score_example(noisy, mean);
+  REQUIRE(nr.ok());
+  REQUIRE(ns.ok());
+  CHECK_FALSE(nr->acceptable(raw));
+  CHECK(ns->acceptable(learn::SelectionOptions{}));
+  CHECK(ns->caricature.flipped < nr->caricature.flipped);
+  mesh::Mesh wide = mean;  // columns 6..14 pushed 6 mm in x: their caricature overtakes the columns beyond
+  for (Eigen::Index v = 0; v < wide.num_vertices(); ++v) {
+    const float x = mean.positions(0, v);
+    if (x >= 6 && x <= 14) wide.positions(0, v) += 6.0f * std::sin(3.14159f * (x - 6) / 8);
+  }
+  const auto w = learn::score_example(wide, mean);
+  REQUIRE(w.ok());
+  CHECK_FALSE(w->acceptable(learn::SelectionOptions{}));
 
   // Found fraction below the limit.
   mesh::Mesh sparse = smooth;
   sparse.valid = MaskX::Zero(sparse.num_vertices());
   for (Eigen::Index v = 0; v < 80; ++v) sparse.valid[v] = 1;  // 20 %
-  const auto p = learn::score_example(sparse, mean);
+  const auto p = learn::score_example(sparse, mean, raw);
   REQUIRE(p.ok());
   CHECK(p->found == Approx(0.2));
   CHECK(p->reasons.find("found") != std::string::npos);

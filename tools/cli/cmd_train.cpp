@@ -323,7 +323,7 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
       int scored = 0, over = 0;
       for (const auto& e : l.examples()) {
         if (!e.processed) continue;
-        const auto s = learn::score_example(e.warped, mean, l.options().selection);
+        const auto s = learn::score_example(e.warped, mean, l.options().selection, 0.001 / fit::meters_per_unit(l.model().unit));
         if (!s.ok()) continue;
         score_sum += s->score;
         ++scored;

@@ -111,8 +111,8 @@ Status validate(const LearnOptions& o) {
   if (o.max_new_per_iteration < -1) return bad("max_new_per_iteration must be -1, 0 or positive");
   const SelectionOptions& s = o.selection;
   if (!(s.threshold > 0) || !(s.max_flipped > 0) || !(s.max_edge_rms > 0) || !(s.max_rough_rms > 0) ||
-      !(s.spike_edges > 0) || !(s.max_spikes > 0) || !(s.min_found >= 0 && s.min_found <= 1))
-    return bad("selection limits must be > 0 (min_found in [0, 1])");
+      !(s.spike_edges > 0) || !(s.max_spikes > 0) || !(s.min_found >= 0 && s.min_found <= 1) || !(s.smooth_mm >= 0))
+    return bad("selection limits must be > 0 (min_found in [0, 1], smooth_mm >= 0)");
   RMORPH_RETURN_IF_ERROR(fit::validate(o.correspond.fit));
   return ok_status();
 }
@@ -300,7 +300,7 @@ StatusOr<IterationReport> Learner::step(ProgressSink* progress, const CancelToke
       }
     }
     if (e.processed) {
-      auto s = score_example(e.warped, mean, options_.selection);
+      auto s = score_example(e.warped, mean, options_.selection, 0.001 / fit::meters_per_unit(model_.unit));
       if (s.ok()) e.score = *s;
     }
     const int done = ++finished;
@@ -348,6 +348,19 @@ StatusOr<IterationReport> Learner::step(ProgressSink* progress, const CancelToke
       fresh[static_cast<std::size_t>(t)].reason = "not among the " + std::to_string(cap) + " best scores this iteration";
     }
   }
+  // Bootstrap: a model needs two examples. When A would hold fewer, the unrejected example with the lowest
+  // score gets in even over the threshold (its score stays in the report).
+  int in_a = static_cast<int>(take.size());
+  for (int i = 0; i < m; ++i) in_a += examples_[static_cast<std::size_t>(i)].accepted ? 1 : 0;
+  if (in_a < 2) {
+    int best = -1;
+    for (std::size_t t = 0; t < todo.size(); ++t) {
+      const int i = todo[t];
+      if (!fresh[t].processed || rej.count(i) || std::find(take.begin(), take.end(), i) != take.end()) continue;
+      if (best < 0 || fresh[t].score.score < fresh[static_cast<std::size_t>(best)].score.score) best = static_cast<int>(t);
+    }
+    if (best >= 0) take.push_back(todo[static_cast<std::size_t>(best)]);
+  }
   std::sort(take.begin(), take.end());
   std::vector<int> subset;
   for (int i = 0; i < m; ++i) {
@@ -376,9 +389,21 @@ StatusOr<IterationReport> Learner::step(ProgressSink* progress, const CancelToke
   model::MorphableModel previous = model_;
   if (subset.size() < 2) {
     if (final) {
+      // Name the most promising rejected example and why, so the one line says what to change.
+      int best = -1;
+      for (int i = 0; i < m; ++i) {
+        const ExampleState& e = examples_[static_cast<std::size_t>(i)];
+        if (!e.accepted && e.processed && (best < 0 || e.score.score < examples_[static_cast<std::size_t>(best)].score.score))
+          best = i;
+      }
+      std::string why;
+      if (best >= 0) {
+        const ExampleState& e = examples_[static_cast<std::size_t>(best)];
+        why = "; the best rejected, " + names_[static_cast<std::size_t>(best)] + ": " + e.reason;
+      }
       std::swap(examples_, next);
       return invalid_data("learn: fewer than 2 examples are in the training set after the last iteration (" +
-                          std::to_string(subset.size()) + "); see the reasons of the rejected ones");
+                          std::to_string(subset.size()) + ")" + why);
     }
     report.components = 0;
     report.sigma2_source = "em";

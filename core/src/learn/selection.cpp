@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <unordered_set>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -15,70 +16,87 @@
 namespace rmorph::learn {
 
 StatusOr<ArtefactMeasures> measure_caricature(const mesh::Mesh& warped, const mesh::Mesh& mean, double factor,
-                                              double spike_edges) {
+                                              double spike_edges, int smooth_iterations) {
   const Eigen::Index n = mean.num_vertices();
   if (warped.num_vertices() != n) {
     return invalid_argument("selection: the warped example has " + std::to_string(warped.num_vertices()) +
                             " vertices, the mean " + std::to_string(n));
   }
   const auto found = [&](Eigen::Index v) { return warped.is_valid(v); };
-  Eigen::Matrix3Xd c(3, n);
-  for (Eigen::Index v = 0; v < n; ++v) {
-    const Vector3d m = mean.positions.col(v).cast<double>();
-    c.col(v) = found(v) ? Vector3d(m + factor * (warped.positions.col(v).cast<double>() - m)) : m;
-  }
-  ArtefactMeasures out;
-  // Triangles with three found vertices: flips and edges.
+  // The edges of the triangles with three found vertices (and whose mean triangle is not degenerate).
   std::vector<std::vector<Eigen::Index>> neighbours(static_cast<std::size_t>(n));
   std::vector<double> edge_sum(static_cast<std::size_t>(n), 0.0);
-  std::vector<int> edge_count(static_cast<std::size_t>(n), 0);
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> edge_list;
+  std::vector<Eigen::Index> tri_list;
   std::unordered_set<std::uint64_t> seen;
-  Eigen::Index triangles = 0, flipped = 0;
-  double log2_sum = 0.0;
-  Eigen::Index edges = 0;
   for (Eigen::Index t = 0; t < mean.num_triangles(); ++t) {
     const auto idx = mean.triangles.col(t);
     if (!found(idx[0]) || !found(idx[1]) || !found(idx[2])) continue;
     const Vector3d m0 = mean.positions.col(idx[0]).cast<double>(), m1 = mean.positions.col(idx[1]).cast<double>(),
                    m2 = mean.positions.col(idx[2]).cast<double>();
-    const Vector3d nm = (m1 - m0).cross(m2 - m0);
-    const Vector3d nc = (c.col(idx[1]) - c.col(idx[0])).cross(c.col(idx[2]) - c.col(idx[0]));
-    if (nm.squaredNorm() == 0.0) continue;  // a degenerate triangle of the mean says nothing
-    ++triangles;
-    if (nm.dot(nc) <= 0.0) ++flipped;
-    for (int j = 0; j < 3; ++j) {
-      const Eigen::Index a = std::min(idx[j], idx[(j + 1) % 3]), b = std::max(idx[j], idx[(j + 1) % 3]);
+    if ((m1 - m0).cross(m2 - m0).squaredNorm() == 0.0) continue;  // a degenerate triangle of the mean says nothing
+    tri_list.push_back(t);
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Index a = std::min(idx[k], idx[(k + 1) % 3]), b = std::max(idx[k], idx[(k + 1) % 3]);
       if (!seen.insert(static_cast<std::uint64_t>(a) * static_cast<std::uint64_t>(n) + static_cast<std::uint64_t>(b)).second)
         continue;
       const double lm = (mean.positions.col(a) - mean.positions.col(b)).cast<double>().norm();
-      const double lc = (c.col(a) - c.col(b)).norm();
       if (lm <= 0.0) continue;
-      const double r = std::log(std::max(lc, 1e-6 * lm) / lm);
-      log2_sum += r * r;
-      ++edges;
+      edge_list.emplace_back(a, b);
       neighbours[static_cast<std::size_t>(a)].push_back(b);
       neighbours[static_cast<std::size_t>(b)].push_back(a);
       edge_sum[static_cast<std::size_t>(a)] += lm;
       edge_sum[static_cast<std::size_t>(b)] += lm;
-      ++edge_count[static_cast<std::size_t>(a)];
-      ++edge_count[static_cast<std::size_t>(b)];
     }
   }
-  out.flipped = triangles > 0 ? static_cast<double>(flipped) / static_cast<double>(triangles) : 0.0;
-  out.edge_rms = edges > 0 ? std::sqrt(log2_sum / static_cast<double>(edges)) : 0.0;
-  // Umbrella Laplacian of the displacement over the found vertices with found neighbours.
+  // The displacement x − m on the found vertices, low-passed by `smooth_iterations` umbrella steps.
+  Eigen::Matrix3Xd d = Eigen::Matrix3Xd::Zero(3, n);
+  for (Eigen::Index v = 0; v < n; ++v)
+    if (found(v)) d.col(v) = (warped.positions.col(v) - mean.positions.col(v)).cast<double>();
+  for (int it = 0; it < smooth_iterations; ++it) {
+    Eigen::Matrix3Xd next = d;
+    for (Eigen::Index v = 0; v < n; ++v) {
+      const auto& nb = neighbours[static_cast<std::size_t>(v)];
+      if (nb.empty()) continue;
+      Vector3d avg = Vector3d::Zero();
+      for (const Eigen::Index u : nb) avg += d.col(u);
+      next.col(v) = 0.5 * d.col(v) + 0.5 * avg / static_cast<double>(nb.size());
+    }
+    d = std::move(next);
+  }
+  Eigen::Matrix3Xd c(3, n);
+  for (Eigen::Index v = 0; v < n; ++v) c.col(v) = mean.positions.col(v).cast<double>() + factor * d.col(v);
+  ArtefactMeasures out;
+  Eigen::Index flipped = 0;
+  for (const Eigen::Index t : tri_list) {
+    const auto idx = mean.triangles.col(t);
+    const Vector3d m0 = mean.positions.col(idx[0]).cast<double>(), m1 = mean.positions.col(idx[1]).cast<double>(),
+                   m2 = mean.positions.col(idx[2]).cast<double>();
+    const Vector3d nm = (m1 - m0).cross(m2 - m0);
+    const Vector3d nc = (c.col(idx[1]) - c.col(idx[0])).cross(c.col(idx[2]) - c.col(idx[0]));
+    if (nm.dot(nc) <= 0.0) ++flipped;
+  }
+  double log2_sum = 0.0;
+  for (const auto& [a, b] : edge_list) {
+    const double lm = (mean.positions.col(a) - mean.positions.col(b)).cast<double>().norm();
+    const double lc = (c.col(a) - c.col(b)).norm();
+    const double r = std::log(std::max(lc, 1e-6 * lm) / lm);
+    log2_sum += r * r;
+  }
+  out.flipped = tri_list.empty() ? 0.0 : static_cast<double>(flipped) / static_cast<double>(tri_list.size());
+  out.edge_rms = edge_list.empty() ? 0.0 : std::sqrt(log2_sum / static_cast<double>(edge_list.size()));
+  // Umbrella Laplacian of the caricature's displacement f·d, per local edge length.
   double rough2 = 0.0;
   Eigen::Index counted = 0, spikes = 0;
   for (Eigen::Index v = 0; v < n; ++v) {
     const auto& nb = neighbours[static_cast<std::size_t>(v)];
     if (nb.empty()) continue;
-    const Vector3d dv = c.col(v) - mean.positions.col(v).cast<double>();
     Vector3d avg = Vector3d::Zero();
-    for (const Eigen::Index u : nb) avg += c.col(u) - mean.positions.col(u).cast<double>();
+    for (const Eigen::Index u : nb) avg += d.col(u);
     avg /= static_cast<double>(nb.size());
-    const double h = edge_sum[static_cast<std::size_t>(v)] / edge_count[static_cast<std::size_t>(v)];
+    const double h = edge_sum[static_cast<std::size_t>(v)] / static_cast<double>(nb.size());
     if (!(h > 0.0)) continue;
-    const double l = (dv - avg).norm() / h;
+    const double l = std::abs(factor) * (d.col(v) - avg).norm() / h;
     rough2 += l * l;
     ++counted;
     if (l > spike_edges) ++spikes;
@@ -86,6 +104,19 @@ StatusOr<ArtefactMeasures> measure_caricature(const mesh::Mesh& warped, const me
   out.rough_rms = counted > 0 ? std::sqrt(rough2 / static_cast<double>(counted)) : 0.0;
   out.spikes = counted > 0 ? static_cast<double>(spikes) / static_cast<double>(counted) : 0.0;
   return out;
+}
+
+int smoothing_iterations(const mesh::Mesh& mean, double smooth_mm, double units_per_mm) {
+  if (!(smooth_mm > 0.0) || mean.num_triangles() == 0) return 0;
+  double sum = 0.0;
+  for (Eigen::Index t = 0; t < mean.num_triangles(); ++t) {
+    const auto idx = mean.triangles.col(t);
+    for (int k = 0; k < 3; ++k) sum += (mean.positions.col(idx[k]) - mean.positions.col(idx[(k + 1) % 3])).norm();
+  }
+  const double h = sum / (3.0 * static_cast<double>(mean.num_triangles()));
+  if (!(h > 0.0)) return 0;
+  const double r = smooth_mm * units_per_mm / h;
+  return static_cast<int>(std::clamp(std::lround(r * r), 0L, 50L));
 }
 
 namespace {
@@ -105,10 +136,11 @@ std::string number(double x) {
 }  // namespace
 
 StatusOr<SelectionScore> score_example(const mesh::Mesh& warped, const mesh::Mesh& mean,
-                                       const SelectionOptions& options) {
+                                       const SelectionOptions& options, double units_per_mm) {
   SelectionScore s;
-  RMORPH_ASSIGN_OR_RETURN(s.caricature, measure_caricature(warped, mean, 2.0, options.spike_edges));
-  RMORPH_ASSIGN_OR_RETURN(s.antiface, measure_caricature(warped, mean, -1.0, options.spike_edges));
+  const int smooth = smoothing_iterations(mean, options.smooth_mm, units_per_mm);
+  RMORPH_ASSIGN_OR_RETURN(s.caricature, measure_caricature(warped, mean, 2.0, options.spike_edges, smooth));
+  RMORPH_ASSIGN_OR_RETURN(s.antiface, measure_caricature(warped, mean, -1.0, options.spike_edges, smooth));
   s.found = warped.has_mask() ? static_cast<double>(warped.num_valid()) / static_cast<double>(warped.num_vertices()) : 1.0;
   std::string reasons;
   const double t = options.threshold;

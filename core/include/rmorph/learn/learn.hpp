@@ -15,7 +15,8 @@
 //   7    select A_{j+1} ⊇ A_j: every new candidate's caricature (factor 2) and anti-face (factor −1) are
 //        scored for correspondence artefacts (selection.hpp); those at or below the threshold are accepted,
 //        at most `max_new_per_iteration` of them (lowest scores first) except at the last iteration; the
-//        person's `accept` / `reject` lists override the score.
+//        person's `accept` / `reject` lists override the score. A model needs two examples: when A would
+//        hold fewer, the unrejected example with the lowest score is taken even over the threshold.
 //   8    rebuild shape and texture models from {M'_i | i ∈ A_{j+1}} by PPCA-EM with missing data
 //   9    σ² by eq. 9 on the examples not in A_{j+1}; by 10-fold cross-validation on A_{j+1} at the loop's
 //        last iteration (all in, or `iterations` reached: where the paper's loop would go on, rmorph

@@ -4,7 +4,11 @@
 // For a warped example x (reference topology, `valid` marking found vertices) and the current mean m,
 // the caricature at factor f is c = m + f·(x − m) on the found vertices — in model terms instance(f·α)
 // for the example's own coefficients, computed vertex by vertex so that no model fit smooths the artefact
-// away. On the triangles with three found vertices and their edges, relative to the mean:
+// away. The displacement x − m is first low-passed over the found vertices (umbrella steps, as many as
+// (smooth_mm / mean edge length)², default 2 mm): a scanner's noise jitters each warped vertex by a
+// fraction of a millimetre, which at 1 mm edges would fold the caricature everywhere, while
+// correspondence artefacts are larger than that. On the triangles with three found vertices and their
+// edges, relative to the mean:
 //   - flipped: fraction of triangles whose normal turned more than 90° from the mean's;
 //   - edges:   RMS of log(edge length in c / in the mean) — stretching and compression;
 //   - rough:   RMS of the umbrella Laplacian of the displacement c − m over the found vertices, divided by
@@ -31,6 +35,8 @@ struct SelectionOptions {
   double spike_edges = 1.0;      ///< a spike: Laplacian above this many local edge lengths (default 1)
   double max_spikes = 0.005;     ///< fraction of vertices that are spikes (default 0.5 %)
   double min_found = 0.3;        ///< fewest found vertices, fraction (default 30 %)
+  /// Scale below which displacements count as noise, millimetres (default 2; 0: no smoothing).
+  double smooth_mm = 2.0;
 };
 
 /// The measures of one factor (caricature or anti-face).
@@ -51,13 +57,19 @@ struct SelectionScore {
 };
 
 /// The measures of the caricature c = mean + factor·(warped − mean). `warped` and `mean` share n vertices
-/// and the triangles of `mean` are used; a spike is a Laplacian above `spike_edges` local edge lengths.
-/// Errors: kInvalidArgument for a vertex count mismatch.
+/// and the triangles of `mean` are used; a spike is a Laplacian above `spike_edges` local edge lengths;
+/// the displacement is low-passed by `smooth_iterations` umbrella steps (x ← x/2 + mean of neighbours/2)
+/// first. Errors: kInvalidArgument for a vertex count mismatch.
 StatusOr<ArtefactMeasures> measure_caricature(const mesh::Mesh& warped, const mesh::Mesh& mean, double factor,
-                                              double spike_edges = 1.0);
+                                              double spike_edges = 1.0, int smooth_iterations = 0);
 
-/// Scores `warped` against `mean` at factors 2 and −1 (see the file comment). Errors as measure_caricature.
+/// Umbrella steps for a smoothing scale of `smooth_mm` on `mean`: round((smooth_mm·units_per_mm / h)²), h the
+/// mean edge length, at most 50; 0 when smooth_mm is 0.
+int smoothing_iterations(const mesh::Mesh& mean, double smooth_mm, double units_per_mm);
+
+/// Scores `warped` against `mean` at factors 2 and −1 (see the file comment); `units_per_mm`: the meshes'
+/// unit (1 for millimetres, 0.001 for metres). Errors as measure_caricature.
 StatusOr<SelectionScore> score_example(const mesh::Mesh& warped, const mesh::Mesh& mean,
-                                       const SelectionOptions& options = {});
+                                       const SelectionOptions& options = {}, double units_per_mm = 1.0);
 
 }  // namespace rmorph::learn
