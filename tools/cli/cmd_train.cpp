@@ -30,6 +30,8 @@
 #include "rmorph/io/ply.hpp"
 #include "rmorph/learn/checkpoint.hpp"
 #include "rmorph/learn/learn.hpp"
+#include "rmorph/model/linear_model.hpp"
+#include "rmorph/model/morphable_model.hpp"
 #include "rmorph/synth/scan.hpp"
 #include "terminal_progress.hpp"
 
@@ -116,9 +118,22 @@ StatusOr<eval::CorrespondenceError> truth_error(const learn::ExampleState& e, co
 StatusOr<std::vector<int>> parse_list(const std::string& list, const std::vector<std::string>& scans,
                                       const std::string& option) {
   std::vector<int> out;
-  std::stringstream ss(list);
+  // A list, or the name of a file holding one (one name per line, as the page's review saves it).
+  std::string text = list;
+  std::error_code ec;
+  if (!list.empty() && std::filesystem::is_regular_file(list, ec)) {
+    auto bytes = io::read_file(list);
+    if (!bytes.ok()) return bytes.status();
+    text.assign(bytes->begin(), bytes->end());
+  }
+  for (char& c : text) {
+    if (c == '\n' || c == '\r') c = ',';
+  }
+  std::stringstream ss(text);
   std::string item;
   while (std::getline(ss, item, ',')) {
+    while (!item.empty() && (item.back() == ' ' || item.back() == '\t')) item.pop_back();
+    while (!item.empty() && (item.front() == ' ' || item.front() == '\t')) item.erase(item.begin());
     if (item.empty()) continue;
     int found = -1;
     for (std::size_t i = 0; i < scans.size(); ++i) {
@@ -133,6 +148,43 @@ StatusOr<std::vector<int>> parse_list(const std::string& list, const std::vector
     out.push_back(found);
   }
   return out;
+}
+
+/// The final model with its training examples' names (file names, as --accept reads them) and eq. 8
+/// coefficients (α at σ²_shape, β at σ²_texture, on each warp's found vertices): what the page's review
+/// shows as caricature and anti-face.
+model::MorphableModel with_training(const learn::Learner& l, const std::vector<std::string>& paths) {
+  model::MorphableModel m = l.model();
+  m.training = {};
+  const bool textured = m.has_texture() && m.texture.components() > 0;
+  for (std::size_t i = 0; i < l.examples().size(); ++i) {
+    const learn::ExampleState& e = l.examples()[i];
+    if (!e.accepted || e.warped.num_vertices() != m.num_vertices()) continue;
+    const MaskX observed = model::coordinate_mask(e.warped.has_mask() ? e.warped.valid : MaskX::Ones(m.num_vertices()),
+                                                  m.num_vertices());  // 3n flags
+    auto shape = model::PartialInference::create(m.shape, observed, model::flatten(e.warped.positions));
+    if (!shape.ok()) {
+      std::fprintf(stderr, "rmorph: %s left out of the model's review data: %s\n", paths[i].c_str(),
+                   shape.status().message().c_str());
+      continue;
+    }
+    VectorXd beta;
+    if (textured && e.warped.has_colors()) {
+      auto tex = model::PartialInference::create(m.texture, observed, model::flatten(e.warped.colors));
+      if (!tex.ok()) {
+        std::fprintf(stderr, "rmorph: %s left out of the model's review data: %s\n", paths[i].c_str(),
+                     tex.status().message().c_str());
+        continue;
+      }
+      beta = tex->coefficients(m.texture.sigma2);
+    } else if (textured) {
+      beta = VectorXd::Zero(m.texture.components());
+    }
+    m.training.names.push_back(std::filesystem::path(paths[i]).filename().string());
+    m.training.alpha.push_back(shape->coefficients(m.shape.sigma2));
+    if (m.has_texture()) m.training.beta.push_back(beta.size() ? beta : VectorXd::Zero(m.texture.components()));
+  }
+  return m;
 }
 
 nlohmann::json number_or_null(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
@@ -363,7 +415,7 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
                  r->iteration, r->method.c_str(), r->accepted.size(), learner->scans().size(), r->components,
                  r->sigma2_shape, learner->model().unit.c_str(), r->sigma2_source.c_str(), r->df_shape);
   }
-  if (const Status s = io::write_model(a.out, learner->model()); !s.ok()) return fail(s);
+  if (const Status s = io::write_model(a.out, with_training(*learner, a.scans)); !s.ok()) return fail(s);
   if (const Status s = write_report(); !s.ok()) return fail(s);
   if (!a.warped.empty()) {
     std::error_code ec;
@@ -445,8 +497,10 @@ void add_train(CLI::App& app, Commands& commands) {
   sub->add_option("--reference", a->reference, "the reference scan (one of SCAN; default: automatic)");
   sub->add_option("--iterations", a->iterations, "iterations of the loop at most")->capture_default_str();
   sub->add_flag("--plain", a->plain, "the classic pipeline: flow against the reference, PCA, sigma2 = 0");
-  sub->add_option("--accept", a->accept, "comma-separated scans always accepted (path, file name, stem or index)");
-  sub->add_option("--reject", a->reject, "comma-separated scans never accepted");
+  sub->add_option("--accept", a->accept,
+                  "scans always accepted: comma-separated (path, file name, stem or index), or a file of names, one "
+                  "per line (the page's review list)");
+  sub->add_option("--reject", a->reject, "scans never accepted: the same forms");
   sub->add_flag("--resume", a->resume, "continue from the checkpoint");
   sub->add_option("--checkpoint", a->checkpoint, "checkpoint file (default MODEL.glb.ckpt)");
   sub->add_option("--report", a->report, "write a JSON report (per iteration sigma2, df, variances, accepted, errors)");

@@ -22,6 +22,13 @@ grep -q '"sigma2_source": "cv"' "$work/full.json" || fail "report's last iterati
 n=$(ls "$work"/warped/scan_*.ply 2>/dev/null | wc -l)
 [ "$n" = 8 ] || fail "expected 8 warped examples, got $n"
 grep -aq "property uchar valid" "$work/warped/scan_0003.ply" || fail "warped example lacks the valid property"
+# The model carries its training examples' names and coefficients for the page's review.
+grep -aq '"training":{"alpha":' "$work/full.glb" || fail "the model carries no training coefficients"
+grep -aq '"names":\["scan_0000.ply"' "$work/full.glb" || fail "the training names are not the scan file names"
+# The review's saved list (one file name per line) is what --accept reads.
+printf 'scan_0001.ply\nscan_0002.ply\n' >"$work/accepted.txt"
+"$rmorph" train "${scans[@]}" --out "$work/acc.glb" --iterations 1 --reference scan_0000 --accept "$work/accepted.txt" \
+  --report "$work/acc.json" 2>"$work/acc.err" || fail "train --accept FILE exited $?: $(tail -3 "$work/acc.err")"
 
 # Killed during iteration 2 (the checkpoint of iteration 1 exists), then resumed.
 "$rmorph" train "${scans[@]}" --out "$work/killed.glb" "${common[@]}" 2>"$work/killed.err" &
