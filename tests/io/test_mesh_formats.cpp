@@ -346,6 +346,19 @@ TEST_CASE("Draco GLB: round trip within quantization, all vertices kept, colours
   }
 }
 
+TEST_CASE("Draco GLB whose attribute accessor has an unknown component type is refused (a fuzzer finding)",
+          "[io][gltf][draco]") {
+  // libFuzzer (tools/fuzz/run.sh gltf) found this file: tinygltf sized the decoded buffer with a component
+  // size of −1 and asked for 4 GB. It must be one clear message, before any allocation.
+  const auto bytes = rmorph::io::read_file(rmorph::test::data_path("fuzz/draco_bad_component_type.glb"));
+  REQUIRE(bytes.ok());
+  const auto r = rmorph::io::read_mesh_bytes(*bytes, "fuzzed.glb");
+  REQUIRE_FALSE(r.ok());
+  INFO(r.status().message());
+  CHECK(r.status().message().rfind("fuzzed.glb: ", 0) == 0);
+  CHECK(r.status().message().find("component type") != std::string::npos);
+}
+
 #else
 TEST_CASE("Draco GLB writing is refused under Emscripten", "[io][gltf][draco]") {
   rmorph::io::GlbWriteOptions options;

@@ -363,6 +363,17 @@ inline Status precheck_structure(const json& doc, const Source& src) {
         if (attributes == nullptr || member(*attributes, it.key().c_str()) == nullptr) {
           return invalid_data(where + ": Draco attribute " + it.key() + " is not an attribute of the primitive");
         }
+        // tinygltf sizes the decoded buffer by the accessor's component size, which it takes as −1 for an
+        // unknown component type: a 4 GB allocation (found by the fuzzer).
+        const json& accessors = array_or_empty(doc, "accessors");
+        const auto acc = *as_int(member(*attributes, it.key().c_str()));  // in range: checked above
+        const auto ct = as_int(member(accessors[static_cast<std::size_t>(acc)], "componentType"));
+        if (!ct || (*ct != TINYGLTF_COMPONENT_TYPE_BYTE && *ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+                    *ct != TINYGLTF_COMPONENT_TYPE_SHORT && *ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+                    *ct != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT && *ct != TINYGLTF_COMPONENT_TYPE_FLOAT)) {
+          return invalid_data(where + ": the accessor of Draco attribute " + it.key() + " has component type " +
+                              (ct ? num(*ct) : std::string("(missing)")) + ", expected one of glTF's six");
+        }
       }
       const json& v = views[static_cast<std::size_t>(*view)];
       const auto b = static_cast<std::size_t>(*as_int(member(v, "buffer")));
