@@ -651,7 +651,7 @@ function setupReview(training) {
   if (!training) {
     ui.reviewBox.disabled = true;
     ui.reviewNote.textContent = 'Unavailable for this model: its file does not carry the coefficients of the ' +
-      'examples it was learnt from (the rmorph model file stores none so far), so there is nothing to review.';
+      'examples it was learnt from (models made by rmorph train carry them), so there is nothing to review.';
     return;
   }
   ui.reviewBox.disabled = false;

@@ -78,9 +78,9 @@ function plainInfo(info) {
 }
 
 /**
- * Whether a model GLB carries its training examples' coefficients (for the review panel). The rmorph model
- * file (core/io model_file, DESIGN.md §5) stores none so far; a `training` object in asset.extras.rmorph
- * with per-example `alpha` arrays would be the place. Returns { names, alpha, beta } or null.
+ * Whether a model GLB carries its training examples' coefficients (for the review panel): models written by
+ * `rmorph train` have asset.extras.rmorph.training = { names, alpha: [[k_s]], beta: [[k_t]] } (core/io
+ * model_file). Returns { names, alpha, beta } or null.
  */
 function trainingOf(bytes) {
   try {
