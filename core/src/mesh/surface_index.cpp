@@ -165,6 +165,21 @@ void SurfaceIndex::build_bvh() {
   }
 }
 
+void SurfaceIndex::test_triangle(const Vector3d& p, std::int32_t t, double& best2, ClosestPoint& best) const {
+  const Eigen::Vector3i& tri = tris_[static_cast<std::size_t>(t)];
+  Vector3d w;
+  const Vector3d q = closest_point_on_triangle(p, positions_.col(tri[0]).cast<double>(),
+                                               positions_.col(tri[1]).cast<double>(),
+                                               positions_.col(tri[2]).cast<double>(), &w);
+  const double d2 = (q - p).squaredNorm();
+  if (d2 < best2) {
+    best2 = d2;
+    best.triangle = source_[static_cast<std::size_t>(t)];
+    best.barycentric = w;
+    best.point = q;
+  }
+}
+
 void SurfaceIndex::bvh_closest(const Vector3d& p, double& best2, ClosestPoint& best) const {
   const auto box2 = [&](const Node& n) {
     double d = 0.0;
@@ -181,25 +196,11 @@ void SurfaceIndex::bvh_closest(const Vector3d& p, double& best2, ClosestPoint& b
   std::int32_t stack[kStack];
   int top = 0;
   stack[top++] = 0;
-  const auto test = [&](std::int32_t t) {
-    const Eigen::Vector3i& tri = tris_[static_cast<std::size_t>(t)];
-    Vector3d w;
-    const Vector3d q = closest_point_on_triangle(p, positions_.col(tri[0]).cast<double>(),
-                                                 positions_.col(tri[1]).cast<double>(),
-                                                 positions_.col(tri[2]).cast<double>(), &w);
-    const double d2 = (q - p).squaredNorm();
-    if (d2 < best2) {
-      best2 = d2;
-      best.triangle = source_[static_cast<std::size_t>(t)];
-      best.barycentric = w;
-      best.point = q;
-    }
-  };
   while (top > 0) {
     const Node& n = nodes_[static_cast<std::size_t>(stack[--top])];
     if (box2(n) >= best2) continue;
     if (n.count > 0) {
-      for (std::int32_t i = n.first; i < n.first + n.count; ++i) test(bvh_tris_[static_cast<std::size_t>(i)]);
+      for (std::int32_t i = n.first; i < n.first + n.count; ++i) test_triangle(p, bvh_tris_[static_cast<std::size_t>(i)], best2, best);
       continue;
     }
     const double d0 = box2(nodes_[static_cast<std::size_t>(n.first)]);
@@ -251,18 +252,7 @@ ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const
             const std::int32_t t = items_[static_cast<std::size_t>(i)];
             if (stamp_[static_cast<std::size_t>(t)] == query_) continue;
             stamp_[static_cast<std::size_t>(t)] = query_;
-            const Eigen::Vector3i& tri = tris_[static_cast<std::size_t>(t)];
-            Vector3d w;
-            const Vector3d q = closest_point_on_triangle(p, positions_.col(tri[0]).cast<double>(),
-                                                         positions_.col(tri[1]).cast<double>(),
-                                                         positions_.col(tri[2]).cast<double>(), &w);
-            const double d2 = (q - p).squaredNorm();
-            if (d2 < best2) {
-              best2 = d2;
-              best.triangle = source_[static_cast<std::size_t>(t)];
-              best.barycentric = w;
-              best.point = q;
-            }
+            test_triangle(p, t, best2, best);
           }
         }
       }

@@ -57,6 +57,8 @@ class SurfaceIndex {
   void build_bvh();
   /// Refines (best2, best) with the BVH: only triangles strictly nearer than sqrt(best2) are taken.
   void bvh_closest(const Vector3d& p, double& best2, ClosestPoint& best) const;
+  /// Takes triangle t (index into tris_) as `best` when it is strictly nearer to p than sqrt(best2).
+  void test_triangle(const Vector3d& p, std::int32_t t, double& best2, ClosestPoint& best) const;
   mutable std::vector<std::uint32_t> stamp_;
   mutable std::uint32_t query_ = 0;
 };
