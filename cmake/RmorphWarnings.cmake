@@ -15,7 +15,10 @@ if(EMSCRIPTEN)
   target_link_options(rmorph_options INTERFACE -msimd128)
 endif()
 if(RMORPH_SANITIZE AND NOT EMSCRIPTEN)
-  target_compile_options(rmorph_options INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+  # -O1 after the Debug -O0: Eigen's expression templates at -O0 made the sanitized learning tests
+  # about 150x slower than Release (665 s for a 4.5 s test, CI stop 11); -O1 is what the sanitizers'
+  # own documentation suggests for usable speed. Assertions (no NDEBUG) and the sanitizers stay on.
+  target_compile_options(rmorph_options INTERFACE -O1 -fsanitize=address,undefined -fno-omit-frame-pointer
                                                   -fno-sanitize-recover=undefined)
   target_link_options(rmorph_options INTERFACE -fsanitize=address,undefined)
 endif()
