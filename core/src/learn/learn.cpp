@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "rmorph/align/align.hpp"
+#include "rmorph/common/threads.hpp"
 
 namespace rmorph::learn {
 namespace {
@@ -35,35 +36,6 @@ std::uint64_t splitmix64(std::uint64_t x) {
 std::uint64_t example_seed(std::uint64_t seed, int iteration, int example) {
   return splitmix64(splitmix64(splitmix64(seed) ^ static_cast<std::uint64_t>(iteration)) ^
                     static_cast<std::uint64_t>(example));
-}
-
-int thread_count(int requested) {
-#ifdef __EMSCRIPTEN__
-  (void)requested;
-  return 1;
-#else
-  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  return std::clamp(requested > 0 ? requested : hw, 1, 64);
-#endif
-}
-
-/// fn(i) for i ∈ [0, count) on `threads` workers pulling the next index (serial under Emscripten).
-template <class F>
-void parallel_for(int count, int threads, const F& fn) {
-#ifdef __EMSCRIPTEN__
-  (void)threads;
-  for (int i = 0; i < count; ++i) fn(i);
-#else
-  std::atomic<int> next{0};
-  const auto work = [&] {
-    for (int i = next++; i < count; i = next++) fn(i);
-  };
-  const int workers = std::clamp(threads, 1, std::max(1, count));
-  std::vector<std::thread> pool;
-  for (int w = 1; w < workers; ++w) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
-#endif
 }
 
 /// Per-vertex mean fill of the missing vertices (plain mode: no missing-data handling); vertices no

@@ -20,8 +20,9 @@
 #include <limits>
 #include <numbers>
 #include <string>
-#include <thread>
 #include <utility>
+
+#include "rmorph/common/threads.hpp"
 
 namespace rmorph::model {
 
@@ -76,29 +77,6 @@ Status ExampleData::check() const {
 namespace {
 
 constexpr Eigen::Index kVertexBlock = 1024;  // vertices per blocked pass (3072 rows)
-
-/// Runs fn(part) for part ∈ [0, parts), in parallel natively (std::thread), serially under Emscripten.
-template <class F>
-void run_parts(int parts, const F& fn) {
-#ifdef __EMSCRIPTEN__
-  for (int p = 0; p < parts; ++p) fn(p);
-#else
-  std::vector<std::thread> pool;
-  for (int p = 1; p < parts; ++p) pool.emplace_back([&fn, p] { fn(p); });
-  fn(0);
-  for (auto& t : pool) t.join();
-#endif
-}
-
-int thread_count(int requested) {
-#ifdef __EMSCRIPTEN__
-  (void)requested;
-  return 1;
-#else
-  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  return std::clamp(requested > 0 ? requested : hw, 1, 64);
-#endif
-}
 
 /// [begin, end) of part p of `parts` equal slices of [0, count).
 std::pair<Eigen::Index, Eigen::Index> slice(Eigen::Index count, int parts, int p) {
@@ -259,7 +237,7 @@ EmStepReport PpcaEm::step() {
     sweep();
     pass1(0);
   } else {
-    run_parts(workers, [&](int p) { p == 0 ? sweep() : pass1(p - 1); });
+    parallel_for(workers, workers, [&](int p) { p == 0 ? sweep() : pass1(p - 1); });
   }
   MatrixXd proj = proj_part[0];
   VectorXd rnorm2 = rnorm_part[0];
@@ -276,7 +254,7 @@ EmStepReport PpcaEm::step() {
   std::vector<MatrixXd> a_part(static_cast<std::size_t>(workers), MatrixXd::Zero(k1, k1));
   std::vector<double> ll_part(static_cast<std::size_t>(workers), 0.0);
   const double log2pi = std::log(2.0 * std::numbers::pi);
-  run_parts(workers, [&](int p) {
+  parallel_for(workers, workers, [&](int p) {
     const auto [ja, jb] = slice(m, workers, p);
     MatrixXd mj(k, k), t(k1, k1);
     for (Eigen::Index j = ja; j < jb; ++j) {
@@ -317,7 +295,7 @@ EmStepReport PpcaEm::step() {
   // along the vertex order by the same state changes), and E‖x‖² gets c̃ᵣSᵣc̃ᵣᵀ on missing rows. Then
   // [cᵣ x̄ᵣ] ← Bᵣ A⁻¹ row by row, which needs only this row's old values.
   std::vector<double> esq_part(static_cast<std::size_t>(workers), 0.0), fit_part(static_cast<std::size_t>(workers), 0.0);
-  run_parts(workers, [&](int p) {
+  parallel_for(workers, workers, [&](int p) {
     const auto [va, vb] = slice(n, workers, p);
     MatrixXd s = MatrixXd::Zero(k1, k1);
     Eigen::Index missing_now = 0;
