@@ -28,7 +28,7 @@
 //                         event; the worker's own time for it; request sent → worker starts it; worker
 //                         posts → page receives; input → frame drawn; page start → ready)
 //     progressLog         [{ phase, fraction, message, at (performance.now) }] of the latest load request
-//     reviewEnabled, reviewNote
+//     reviewEnabled, reviewNote, reviewThumbnails (thumbnails drawn in the review grid)
 
 import { Viewer, PANELS } from './viewer.js';
 import { WorkerClient, CancelledError } from './worker-client.js';
@@ -118,6 +118,8 @@ const page = {
   timings: { sliderToPositions: [], sliderWorkerMs: [], sliderQueueMs: [], sliderReturnMs: [], sliderToFrame: [], readyAt: null },
   progressLog: [], // the progress events of the latest load request
   completionTimer: null, // a completion waiting for the slider to rest
+  review: { drawn: 0, total: 0, filling: false }, // the review grid's thumbnails (drawn of total)
+  modelFile: null, // the File of the model opened by the user (null: the embedded default); Cancel reopens it
 };
 
 function setStatus(text, kind = 'info') {
@@ -153,7 +155,7 @@ function setPhase(phase) {
 
 function checkIdle() {
   if (page.phase !== 'ready' || page.inFlight > 0 || page.pendingSigma2 !== null || page.exploreInFlight ||
-      page.explorePending !== null || page.completionTimer !== null || client.busy) return;
+      page.explorePending !== null || page.completionTimer !== null || page.review.filling || client.busy) return;
   const waiters = page.idleWaiters.splice(0);
   for (const resolve of waiters) resolve();
 }
@@ -560,7 +562,25 @@ async function openFile(file, type) {
     ? { bytes, name: file.name, sigma2: null }
     : { bytes, name: file.name, sigma2: currentSigma2() };
   setStatus(`Reading ${file.name}…`);
-  await runLoad(type, payload, [bytes]).catch(() => {});
+  const ok = await runLoad(type, payload, [bytes]).catch(() => false);
+  if (ok && type === REQUEST.loadModel) page.modelFile = file;
+}
+
+/** Reopens the user's model after a cancel (the respawned worker starts from the default). */
+async function reopenModel(file) {
+  let bytes;
+  try {
+    bytes = await file.arrayBuffer();
+  } catch (e) {
+    page.modelFile = null;
+    showError(new Error(`${file.name}: could not be read again after the cancel (${e?.message ?? e}); the default model is loaded`));
+    return false;
+  }
+  setStatus(`Cancelled; reopening ${file.name}…`);
+  const session = page.session;
+  const ok = await runLoad(REQUEST.loadModel, { bytes, name: file.name, sigma2: null }, [bytes]).catch(() => false);
+  if (!ok && session === page.session) page.modelFile = null; // failed (shown): the default stays
+  return ok;
 }
 
 function takeInput(input, type) {
@@ -646,8 +666,12 @@ ui.exportModel.addEventListener('click', () => {
 
 // --- Review (the paper's supervisor) ---------------------------------------------------------------------
 
+/** Thumbnail size of the review grid, CSS pixels (drawn at the device pixel ratio, up to 2). */
+const THUMB_W = 62, THUMB_H = 74;
+
 function setupReview(training) {
   ui.reviewList.replaceChildren();
+  page.review = { drawn: 0, total: 0, filling: false };
   if (!training) {
     ui.reviewBox.disabled = true;
     ui.reviewNote.textContent = 'Unavailable for this model: its file does not carry the coefficients of the ' +
@@ -655,37 +679,86 @@ function setupReview(training) {
     return;
   }
   ui.reviewBox.disabled = false;
-  ui.reviewNote.textContent = `${training.names.length} training examples. Show each one's caricature (×2) and ` +
-    'anti-face (×−1) in the Explore panel; untick the ones that look wrong; save the list for rmorph train --accept.';
+  ui.reviewNote.textContent = `${training.names.length} training examples, each as its caricature (×2) and ` +
+    'anti-face (×−1), where correspondence errors show most. Click a face to see it large in the Explore ' +
+    'panel; untick the ones that look wrong; save the list for rmorph train --accept.';
+  const ratio = Math.min(window.devicePixelRatio || 1, 2);
+  const canvases = [];
   training.names.forEach((name, i) => {
-    const row = document.createElement('div');
-    row.className = 'review-row';
+    const card = document.createElement('div');
+    card.className = 'review-row';
+    card.setAttribute('role', 'group');
+    card.setAttribute('aria-label', name);
     const check = document.createElement('input');
     Object.assign(check, { type: 'checkbox', checked: true, id: `review-${i}` });
     check.dataset.name = name;
+    check.addEventListener('change', () => card.classList.toggle('rejected', !check.checked));
     const label = document.createElement('label');
     label.htmlFor = check.id;
     label.textContent = name;
-    const show = (factor, text) => {
+    label.title = name;
+    const head = document.createElement('div');
+    head.className = 'review-head';
+    head.append(check, label);
+    const faces = document.createElement('div');
+    faces.className = 'review-faces';
+    for (const [factor, text] of [[2, 'caricature'], [-1, 'anti-face']]) {
       const b = document.createElement('button');
       b.type = 'button';
-      b.textContent = text;
+      b.className = 'review-face';
+      b.title = `${name}: show the ${text} in the Explore panel`;
+      const canvas = document.createElement('canvas');
+      canvas.width = Math.round(THUMB_W * ratio);
+      canvas.height = Math.round(THUMB_H * ratio);
+      canvas.style.width = `${THUMB_W}px`;
+      canvas.style.height = `${THUMB_H}px`;
+      canvas.dataset.factor = String(factor);
+      const caption = document.createElement('span');
+      caption.textContent = text;
+      b.append(canvas, caption);
       b.addEventListener('click', () => showReviewFace(i, factor));
-      return b;
-    };
-    row.append(check, label, show(2, 'caricature'), show(-1, 'anti-face'));
-    ui.reviewList.append(row);
+      faces.append(b);
+      canvases.push({ index: i, factor, canvas });
+    }
+    card.append(head, faces);
+    ui.reviewList.append(card);
   });
+  fillReviewThumbnails(canvases);
+}
+
+/**
+ * Draws the review grid's thumbnails one face at a time (one worker request each, so the slider and the
+ * other requests interleave); stops when the model changes or the page is cancelled.
+ */
+async function fillReviewThumbnails(canvases) {
+  const review = page.review;
+  const session = page.session;
+  const triangles = page.model.triangles;
+  review.total = canvases.length;
+  if (!viewer.available) return;
+  review.filling = true;
+  try {
+    for (const { index, factor, canvas } of canvases) {
+      const face = await client.call(REQUEST.review, { index, factor });
+      if (review !== page.review || session !== page.session) return;
+      if (viewer.drawThumbnail(face, triangles, canvas)) review.drawn += 1;
+      await new Promise((r) => setTimeout(r, 0)); // let input and other replies in between
+    }
+  } catch (e) {
+    if (!(e instanceof CancelledError) && review === page.review && session === page.session) showError(e);
+  } finally {
+    review.filling = false;
+    checkIdle();
+  }
 }
 
 async function showReviewFace(i, factor) {
   const session = page.session;
   try {
-    const { faces } = await client.call(REQUEST.review, { factor: 2 });
+    const face = await client.call(REQUEST.review, { index: i, factor });
     if (session !== page.session) return;
-    const f = factor < 0 ? faces[i].anti : faces[i].caricature;
-    onExplore({ positions: f.positions, colors: f.colors });
-    setStatus(`${faces[i].name}: ${factor < 0 ? 'anti-face' : 'caricature'}.`);
+    onExplore({ positions: face.positions, colors: face.colors });
+    setStatus(`${face.name}: ${factor < 0 ? 'anti-face' : 'caricature'}.`);
   } catch (e) {
     if (!(e instanceof CancelledError) && session === page.session) showError(e);
   }
@@ -726,8 +799,14 @@ function start() {
 
 ui.cancel.addEventListener('click', () => {
   client.terminate();
-  setStatus('Cancelled; reloading the default model…');
-  start().then((ok) => { if (ok) resolveReady(); }, rejectReady);
+  const file = page.modelFile;
+  setStatus(file ? `Cancelled; restarting and reopening ${file.name}…` : 'Cancelled; reloading the default model…');
+  start()
+    .then(async (ok) => {
+      // A cancel during this reopening is a new session: its start() takes over from here.
+      if (ok && file && page.modelFile === file) ok = await reopenModel(file);
+      if (ok) resolveReady();
+    }, rejectReady);
 });
 
 start().then((ok) => {
@@ -783,6 +862,7 @@ window.rmorphPage = Object.freeze({
       timings: structuredClone(page.timings),
       progressLog: page.progressLog.map((p) => ({ ...p })),
       reviewEnabled: !ui.reviewBox.disabled,
+      reviewThumbnails: page.review.drawn,
       reviewNote: ui.reviewNote.textContent,
     };
   },

@@ -31,8 +31,9 @@
  *   explore?: ExploreParams }} ExportGlbRequest
  *   A face as a GLB; `done.result` is { bytes: ArrayBuffer }.
  * @typedef {{ type: 'exportModel', id: number }} ExportModelRequest  the model GLB, { bytes }.
- * @typedef {{ type: 'review', id: number, factor: number }} ReviewRequest
- *   Caricature and anti-face of every training example (models that carry their coefficients only).
+ * @typedef {{ type: 'review', id: number, index: number, factor: number }} ReviewRequest
+ *   Training example `index` with its coefficients scaled by `factor` (eq. 10; 2: caricature, −1: anti-face),
+ *   for models that carry their training coefficients; `done.result` is { name, positions, colors }.
  * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | CompleteRequest |
  *   ExploreRequest | ExportGlbRequest | ExportModelRequest | ReviewRequest} Request
  */

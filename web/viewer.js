@@ -22,6 +22,28 @@ const ALWAYS_COLOURED = new Set(['distance', 'completion']);
 const BACKGROUND = 0x22262e;
 const FOV_DEG = 30;
 
+/**
+ * A scene and a camera lit the page's way: a key light that follows the camera (shape reads from every
+ * angle), a fill, and a sky/ground ambient. @returns {[THREE.Scene, THREE.PerspectiveCamera]}
+ */
+function litScene() {
+  const scene = new THREE.Scene();
+  const camera = new THREE.PerspectiveCamera(FOV_DEG, 1, 0.001, 100);
+  scene.add(camera);
+  const key = new THREE.DirectionalLight(0xfff6ee, 2.6);
+  key.position.set(-0.9, 0.9, 0.8);
+  camera.add(key);
+  camera.add(key.target); // target at the camera's origin → light along the camera's view direction
+  key.target.position.set(0, 0, -1);
+  const fill = new THREE.DirectionalLight(0xeef2ff, 0.45);
+  fill.position.set(1, -0.1, 0.5);
+  camera.add(fill);
+  camera.add(fill.target);
+  fill.target.position.set(0, 0, -1);
+  scene.add(new THREE.HemisphereLight(0xf2f4ff, 0x3a3028, 0.7));
+  return [scene, camera];
+}
+
 export class Viewer {
   /**
    * @param {HTMLElement} container an element the canvas fills (its size is followed)
@@ -76,21 +98,7 @@ export class Viewer {
     r.domElement.setAttribute('role', 'img');
     container.prepend(r.domElement);
 
-    this.scene = new THREE.Scene();
-    this.camera = new THREE.PerspectiveCamera(FOV_DEG, 1, 0.001, 100);
-    this.scene.add(this.camera);
-    // A key light that follows the camera (shape reads from every angle), a fill, and a sky/ground ambient.
-    const key = new THREE.DirectionalLight(0xfff6ee, 2.6);
-    key.position.set(-0.9, 0.9, 0.8);
-    this.camera.add(key);
-    this.camera.add(key.target); // target at the camera's origin → light along the camera's view direction
-    key.target.position.set(0, 0, -1);
-    const fill = new THREE.DirectionalLight(0xeef2ff, 0.45);
-    fill.position.set(1, -0.1, 0.5);
-    this.camera.add(fill);
-    this.camera.add(fill.target);
-    fill.target.position.set(0, 0, -1);
-    this.scene.add(new THREE.HemisphereLight(0xf2f4ff, 0x3a3028, 0.7));
+    [this.scene, this.camera] = litScene();
 
     this.controls = new OrbitControls(this.camera, r.domElement);
     this.controls.enableDamping = false;
@@ -263,6 +271,82 @@ export class Viewer {
   positionsOf(panel) {
     const m = this.meshes[panel];
     return m ? Float32Array.from(m.geometry.getAttribute('position').array) : null;
+  }
+
+  /**
+   * Draws a face of the model's topology into a 2D canvas (its width × height), from the framed "home"
+   * pose of the main view with the same lights, coloured or clay as the colour switch says: the review
+   * grid's thumbnails. One offscreen target and mesh are kept and reused for every call.
+   * @param {{ positions: Float32Array, colors: Float32Array | null }} face
+   * @param {Uint32Array} triangles
+   * @param {HTMLCanvasElement} canvas
+   * @returns {boolean} whether it was drawn (false without WebGL)
+   */
+  drawThumbnail(face, triangles, canvas) {
+    if (!this.renderer) return false;
+    const w = canvas.width, h = canvas.height;
+    if (!this.thumb) {
+      const [scene, camera] = litScene();
+      const material = new THREE.MeshStandardMaterial({ roughness: 0.62, metalness: 0, side: THREE.DoubleSide });
+      const mesh = new THREE.Mesh(new THREE.BufferGeometry(), material);
+      scene.add(mesh);
+      this.thumb = { scene, camera, mesh, target: null, pixels: null };
+    }
+    const t = this.thumb;
+    if (!t.target || t.target.width !== w || t.target.height !== h) {
+      t.target?.dispose();
+      t.target = new THREE.WebGLRenderTarget(w, h, { samples: 4 });
+      t.target.texture.colorSpace = THREE.SRGBColorSpace; // the renderer encodes into it as on screen
+      t.pixels = new Uint8Array(4 * w * h);
+    }
+    const g = t.mesh.geometry;
+    const pos = g.getAttribute('position');
+    if (!pos || pos.array.length !== face.positions.length || g.getIndex()?.array !== triangles) {
+      g.dispose();
+      t.mesh.geometry = new THREE.BufferGeometry();
+      t.mesh.geometry.setAttribute('position', new THREE.BufferAttribute(Float32Array.from(face.positions), 3));
+      t.mesh.geometry.setIndex(new THREE.BufferAttribute(triangles, 1));
+    } else {
+      pos.array.set(face.positions);
+      pos.needsUpdate = true;
+    }
+    const geometry = t.mesh.geometry;
+    const coloured = Boolean(face.colors) && this.coloursOn;
+    if (coloured) {
+      const col = geometry.getAttribute('color');
+      if (col && col.array.length === face.colors.length) {
+        col.array.set(face.colors);
+        col.needsUpdate = true;
+      } else {
+        geometry.setAttribute('color', new THREE.BufferAttribute(Float32Array.from(face.colors), 3));
+      }
+    }
+    if (t.mesh.material.vertexColors !== coloured) {
+      t.mesh.material.vertexColors = coloured;
+      t.mesh.material.needsUpdate = true;
+    }
+    t.mesh.material.color.set(coloured ? 0xffffff : 0xb8b0a8);
+    geometry.computeVertexNormals();
+    geometry.computeBoundingSphere();
+    t.camera.position.copy(this.home.position);
+    t.camera.near = this.camera.near;
+    t.camera.far = this.camera.far;
+    t.camera.aspect = w / h;
+    t.camera.up.set(0, 1, 0);
+    t.camera.lookAt(this.home.target);
+    t.camera.updateProjectionMatrix();
+    const r = this.renderer;
+    r.setRenderTarget(t.target);
+    r.setScissorTest(false);
+    r.clear();
+    r.render(t.scene, t.camera);
+    r.readRenderTargetPixels(t.target, 0, 0, w, h, t.pixels);
+    r.setRenderTarget(null);
+    const image = new ImageData(w, h);
+    const row = 4 * w;
+    for (let y = 0; y < h; ++y) image.data.set(t.pixels.subarray((h - 1 - y) * row, (h - y) * row), y * row); // GL is bottom-up
+    canvas.getContext('2d').putImageData(image, 0, 0);
+    return true;
   }
 
   /** 'all' (side by side) or one of PANELS. */

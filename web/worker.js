@@ -501,16 +501,20 @@ const handlers = {
     return { result: { bytes: bytes.buffer }, transfer: [bytes.buffer] };
   },
 
-  async [REQUEST.review]({ factor }) {
+  async [REQUEST.review]({ index, factor }) {
     if (!training) throw new Error('this model carries no training coefficients to review');
-    const faces = training.names.map((name, i) => {
-      const alpha = Float64Array.from(training.alpha[i]);
-      const beta = training.beta ? Float64Array.from(training.beta[i]) : new Float64Array(0);
-      const car = model.caricature(alpha, beta, factor);
-      const anti = model.caricature(alpha, beta, -1);
-      return { name, caricature: { positions: car.positions, colors: car.colors }, anti: { positions: anti.positions, colors: anti.colors } };
-    });
-    return { result: { faces } };
+    if (!Number.isInteger(index) || index < 0 || index >= training.names.length) {
+      throw new Error(`review: there is no training example ${index} (the model has ${training.names.length})`);
+    }
+    const alpha = Float64Array.from(training.alpha[index]);
+    const beta = training.beta ? Float64Array.from(training.beta[index]) : new Float64Array(0);
+    const face = model.caricature(alpha, beta, factor);
+    const positions = ownBuffer(face.positions);
+    const colors = ownBuffer(face.colors);
+    return {
+      result: { name: training.names[index], positions, colors },
+      transfer: [positions.buffer, ...(colors ? [colors.buffer] : [])],
+    };
   },
 };
 

@@ -1,15 +1,19 @@
-// Browser test of the review panel (issue 8 item 7, the paper's supervisor). No model rmorph writes carries
-// its training examples' coefficients yet (core/io model_file), so the test adds the object the page reads
-// — asset.extras.rmorph.training = { names, alpha: [[k_s]], beta: [[k_t]] } — to the default model's JSON
-// chunk, opens that model, shows a caricature and an anti-face, rejects one example and saves the list
-// `rmorph train --accept` reads (one scan file name per line). It also checks that the default model
-// leaves the panel disabled with a sentence saying why.
+// Browser test of the review panel (issue 8 item 7, the paper's supervisor). The test adds the object the
+// page reads — asset.extras.rmorph.training = { names, alpha: [[k_s]], beta: [[k_t]] }, what
+// `rmorph train` writes — to the default model's JSON chunk, opens that model, shows a caricature and an
+// anti-face, rejects one example and saves the list `rmorph train --accept` reads (one scan file name per
+// line). It also checks that the default model leaves the panel disabled with a sentence saying why, and
+// that cancelling a fit keeps the model the user opened.
 
 import { describe, it, before, after } from 'node:test';
 import assert from 'node:assert/strict';
+import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
+import os from 'node:os';
 import path from 'node:path';
-import { artifactDir, launchChromium, requireAssembledPage, startServer, webRoot } from './helpers.mjs';
+import { artifactDir, launchChromium, repoRoot, requireAssembledPage, startServer, webRoot } from './helpers.mjs';
+
+const cli = process.env.RMORPH_CLI ?? path.join(repoRoot, 'build', 'native-release', 'tools', 'rmorph');
 
 const T = (id) => `[data-testid="${id}"]`;
 
@@ -75,6 +79,23 @@ describe('rmorph page: review panel', { timeout: 180_000 }, () => {
     assert.equal(r.statusKind, 'info', r.status);
     assert.equal(r.reviewEnabled, true);
     assert.equal(await page.locator('#review-list .review-row').count(), 3);
+    // The grid: every example's caricature and anti-face drawn as a thumbnail; each shows a face (not only
+    // background), and example 0's two differ (its α₀ is 1.5 along component 1).
+    assert.equal(r.reviewThumbnails, 6);
+    const thumbs = await page.evaluate(() => Array.from(document.querySelectorAll('#review-list canvas'), (c) => {
+      const { data } = c.getContext('2d').getImageData(0, 0, c.width, c.height);
+      const bg = [data[0], data[1], data[2]]; // a corner is background
+      let face = 0;
+      for (let i = 0; i < data.length; i += 4) {
+        if (Math.abs(data[i] - bg[0]) + Math.abs(data[i + 1] - bg[1]) + Math.abs(data[i + 2] - bg[2]) > 30) face += 1;
+      }
+      return { face: face / (c.width * c.height), pixels: Array.from(data) };
+    }));
+    assert.equal(thumbs.length, 6);
+    for (const [i, t] of thumbs.entries()) assert.ok(t.face > 0.1 && t.face < 0.9, `thumbnail ${i} shows a face (${t.face.toFixed(3)} of it)`);
+    const diff = thumbs[0].pixels.reduce((n, v, i) => n + (Math.abs(v - thumbs[1].pixels[i]) > 24 ? 1 : 0), 0) / thumbs[0].pixels.length;
+    assert.ok(diff > 0.01, `example 0's caricature and anti-face thumbnails differ (${diff.toFixed(4)})`);
+    await page.locator(T('review')).screenshot({ path: path.join(artifactDir, 'review-grid.png') });
 
     // The caricature (×2) of example 0 minus its anti-face (×−1) is 3·α₀ along component 1: compare with
     // the explore panel's own caricature slider at the same coefficients through the mean.
@@ -101,5 +122,30 @@ describe('rmorph page: review panel', { timeout: 180_000 }, () => {
     fs.mkdirSync(artifactDir, { recursive: true });
     await dl.saveAs(file);
     assert.equal(fs.readFileSync(file, 'utf8'), 'scan_a.ply\nscan_c.ply\n');
+  });
+
+  it('cancelling a fit keeps the model the user opened', async () => {
+    assert.ok(fs.existsSync(cli), `${cli} is missing: build the native CLI or set RMORPH_CLI`);
+    const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'rmorph-review-test-'));
+    try {
+      execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '9', '--vertices', '20000:20000', '--missing', '0.3']);
+      const scan = fs.readFileSync(path.join(dir, 'scan_0000.ply'));
+      const g0 = (await state()).generation;
+      await page.locator(T('scan-input')).setInputFiles({ name: 'scan_0000.ply', mimeType: 'application/octet-stream', buffer: scan });
+      await page.waitForFunction(() => window.rmorphPage.state().progressLog.some((p) => p.phase === 'align' || p.phase === 'fit'),
+        null, { timeout: 30_000 });
+      await page.click(T('cancel'));
+      // The respawned worker starts on the default model, then the page reopens the user's file.
+      await page.waitForFunction(() => window.rmorphPage.state().modelName === 'reviewed.glb' &&
+        window.rmorphPage.state().phase === 'ready', null, { timeout: 60_000 });
+      await idle();
+      const c = await state();
+      assert.equal(c.generation, g0 + 1, 'cancel started a new worker');
+      assert.equal(c.statusKind, 'info', c.status);
+      assert.equal(c.reviewEnabled, true, 'the reopened model still carries its training examples');
+      assert.equal(await page.locator('#review-list .review-row').count(), 3);
+    } finally {
+      fs.rmSync(dir, { recursive: true, force: true });
+    }
   });
 });
