@@ -65,3 +65,37 @@ TEST_CASE("correspond: fit + flow against closest points, zero flow, fit only an
   // fit-only (correspond.hpp).
   if (fit_flow >= fit_only) WARN("fit+flow does not beat fit-only on these scans");
 }
+
+TEST_CASE("correspond --reference: the reference's unit is guessed, so a millimetre reference meets a millimetre scan",
+          "[fit][correspond]") {
+  // A complete scan as the reference, a partial scan of another face, both in the same unit: before, the
+  // reference model was always in metres and no vertex matched a millimetre scan.
+  for (const double unit_factor : {1000.0, 100.0, 1.0, 1000.0 / 25.4}) {
+    synth::ScanOptions ro = test::fit_scan_options(0.0, 0, unit_factor);
+    ro.outlier_fraction = 0.0;
+    const auto reference = synth::make_scan(test::fit_class(), ro, 81);
+    REQUIRE(reference.ok());
+    const auto scan = synth::make_scan(test::fit_class(), test::fit_scan_options(0.3, 10, unit_factor), 82);
+    REQUIRE(scan.ok());
+    auto rm = fit::reference_model(reference->mesh);
+    REQUIRE(rm.ok());
+    const bool inches = unit_factor < 50 && unit_factor > 30;
+    CHECK(rm->model.unit == (unit_factor == 1000.0 ? "mm" : unit_factor == 100.0 ? "cm" : inches ? "mm" : "m"));
+    CHECK(rm->reference_per_model_unit == Approx(inches ? 1.0 / 25.4 : 1.0));
+    CHECK(rm->model.num_vertices() == reference->mesh.num_vertices());
+    CHECK(rm->model.texture.mean.size() == 3 * reference->mesh.num_vertices());
+    fit::CorrespondOptions o;
+    o.method = fit::CorrespondMethod::kClosestMean;
+    const auto c = fit::correspond(rm->model, scan->mesh, o);
+    REQUIRE(c.ok());
+    INFO("unit factor " << unit_factor);
+    CHECK(c->found_fraction > 0.5);
+  }
+  // A reference must be complete; the message names it.
+  mesh::Mesh holed = synth::make_scan(test::fit_class(), test::fit_scan_options(0.0, 0, 1000), 83)->mesh;
+  holed.valid = MaskX::Ones(holed.num_vertices());
+  holed.valid[0] = 0;
+  const auto bad = fit::reference_model(holed, true, "ref.ply");
+  CHECK(bad.status().code() == StatusCode::kInvalidArgument);
+  CHECK(bad.status().message().find("ref.ply has missing vertices") == 0);
+}

@@ -40,21 +40,6 @@ const std::vector<std::pair<std::string, fit::CorrespondMethod>>& methods() {
   return m;
 }
 
-/// A model of the reference mesh alone (no components): what the alignment-only methods need.
-model::MorphableModel reference_model(const mesh::Mesh& reference) {
-  model::MorphableModel m;
-  m.shape.mean = model::flatten(reference.positions);
-  m.shape.basis = MatrixXf::Zero(m.shape.mean.size(), 0);
-  if (reference.has_colors()) {
-    m.texture.mean = model::flatten(reference.colors);
-    m.texture.basis = MatrixXf::Zero(m.texture.mean.size(), 0);
-  }
-  m.triangles = reference.triangles;
-  m.generator = "reference mesh";
-  return m;
-}
-
-
 int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
   if (args.model.empty() == args.reference.empty()) return usage_error(command, "give exactly one of --model and --reference");
   fit::CorrespondOptions options;
@@ -81,7 +66,9 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
     if (ref->has_mask() && ref->num_valid() != ref->num_vertices()) {
       return fail(invalid_data(args.reference + ": a reference must have every vertex valid"));
     }
-    mm = reference_model(*ref);
+    auto rm = fit::reference_model(*ref, true, args.reference);
+    if (!rm.ok()) return fail(rm.status());
+    mm = std::move(rm->model);
     const auto model_fit = options.method;
     if (model_fit == fit::CorrespondMethod::kFitFlow || model_fit == fit::CorrespondMethod::kFitOnly ||
         model_fit == fit::CorrespondMethod::kZeroFlow) {

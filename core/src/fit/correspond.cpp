@@ -5,6 +5,8 @@
 
 #include <chrono>
 #include <cmath>
+#include <string>
+#include <utility>
 
 namespace rmorph::fit {
 namespace {
@@ -129,6 +131,28 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
   out.flow_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   report_progress(progress, "flow", 1.0, "warped");
   return out;
+}
+
+StatusOr<ReferenceModel> reference_model(const mesh::Mesh& reference, bool with_texture, const std::string& name) {
+  if (reference.has_mask() && reference.num_valid() != reference.num_vertices()) {
+    return invalid_argument(name + " has missing vertices; a reference must have every vertex valid");
+  }
+  RMORPH_ASSIGN_OR_RETURN(const align::UnitGuess unit, align::guess_unit(reference));
+  const bool metric = unit.unit == "m" || unit.unit == "cm" || unit.unit == "mm";
+  const double scale = metric ? 1.0 : unit.units_per_metre / 1000.0;
+  model::MorphableModel m;
+  m.unit = metric ? unit.unit : std::string("mm");
+  const Matrix3Xf positions = reference.positions / static_cast<float>(scale);
+  m.shape.mean = model::flatten(positions);
+  m.shape.basis = MatrixXf::Zero(m.shape.mean.size(), 0);
+  if (with_texture && reference.has_colors()) {
+    m.texture.mean = model::flatten(reference.colors);
+    m.texture.basis = MatrixXf::Zero(m.texture.mean.size(), 0);
+  }
+  m.triangles = reference.triangles;
+  m.num_examples = 1;
+  m.generator = "reference mesh";
+  return ReferenceModel{std::move(m), scale};
 }
 
 }  // namespace rmorph::fit

@@ -177,35 +177,17 @@ StatusOr<Learner> Learner::create(std::vector<mesh::Mesh> scans, std::vector<std
   const mesh::Mesh& rs = scans[static_cast<std::size_t>(ref)];
   const std::string& rname = names[static_cast<std::size_t>(ref)];
   if (rej.count(ref)) return invalid_argument("learn: the reference " + rname + " cannot be rejected");
-  if (rs.has_mask() && rs.num_valid() != rs.num_vertices()) {
-    return invalid_argument("learn: the reference " + rname + " has missing vertices; choose another reference");
-  }
-  RMORPH_ASSIGN_OR_RETURN(const align::UnitGuess unit, align::guess_unit(rs));
+  bool texture = options.texture;
+  for (const auto& s : scans) texture = texture && s.has_colors();
+  // Step 1: the model is the reference (its topology, frame and unit; inches become millimetres).
+  RMORPH_ASSIGN_OR_RETURN(fit::ReferenceModel rm, fit::reference_model(rs, texture, "learn: the reference " + rname));
 
   Learner l;
   l.options_ = options;
   l.reference_ = ref;
-  // Step 1: the model is the reference (its topology, frame and unit; inches become millimetres).
   model::MorphableModel& mm = l.model_;
-  double model_to_scan = 1.0;
-  if (unit.unit == "m" || unit.unit == "cm" || unit.unit == "mm") {
-    mm.unit = unit.unit;
-  } else {
-    mm.unit = "mm";
-    model_to_scan = unit.units_per_metre / 1000.0;
-  }
-  const Matrix3Xf ref_pos = rs.positions / static_cast<float>(model_to_scan);
-  mm.shape.mean = model::flatten(ref_pos);
-  mm.shape.basis = MatrixXf::Zero(mm.shape.mean.size(), 0);
-  bool texture = options.texture;
-  for (const auto& s : scans) texture = texture && s.has_colors();
-  if (texture) {
-    mm.texture.mean = model::flatten(rs.colors);
-    mm.texture.basis = MatrixXf::Zero(mm.texture.mean.size(), 0);
-  }
-  l.reference_scale_ = model_to_scan;
-  mm.triangles = rs.triangles;
-  mm.num_examples = 1;
+  mm = std::move(rm.model);
+  l.reference_scale_ = rm.reference_per_model_unit;
   mm.generator = options.plain ? "rmorph train --plain" : "rmorph train";
   l.examples_.resize(static_cast<std::size_t>(m));
   l.scans_ = std::move(scans);

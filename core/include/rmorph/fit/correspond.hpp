@@ -73,4 +73,18 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
                                     const CorrespondOptions& options = {}, const std::string& scan_name = "scan",
                                     ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
 
+/// A model of one reference mesh alone (no components): what the alignment-only methods, `rmorph
+/// correspond --reference` and the learning loop's step 1 start from.
+struct ReferenceModel {
+  model::MorphableModel model;  ///< the reference's topology, frame, colours (if asked and present) and unit
+  /// Reference units per model unit: 1, except for a reference in inches, whose model is in millimetres
+  /// (then 1/25.4); model positions = reference positions / this.
+  double reference_per_model_unit = 1.0;
+};
+/// The unit is guessed from the reference's size (align::guess_unit: a head is about 0.2 m), so a
+/// reference in mm, cm or m gives a model in that unit; inches become millimetres. Every vertex must be
+/// valid (kInvalidArgument names `name` otherwise); the unit guess's errors pass on.
+StatusOr<ReferenceModel> reference_model(const mesh::Mesh& reference, bool with_texture = true,
+                                         const std::string& name = "the reference");
+
 }  // namespace rmorph::fit
