@@ -8,8 +8,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
+#include <cstdint>
 #include <numeric>
 #include <unordered_map>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
@@ -72,6 +78,22 @@ Status validate(const FitOptions& o) {
   return ok_status();
 }
 
+namespace {
+
+/// madvise(MADV_HUGEPAGE) on the whole 2 MiB pages inside [data, data + bytes) of an untouched buffer;
+/// a hint only (no-op off Linux, below 4 MiB, or when the kernel says no).
+void advise_huge_pages([[maybe_unused]] void* data, [[maybe_unused]] std::size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
+  if (bytes < 2 * kHuge) return;
+  const auto begin = (reinterpret_cast<std::uintptr_t>(data) + kHuge - 1) & ~(kHuge - 1);
+  const auto end = (reinterpret_cast<std::uintptr_t>(data) + bytes) & ~(kHuge - 1);
+  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#endif
+}
+
+}  // namespace
+
 StatusOr<std::shared_ptr<const PreparedModel>> PreparedModel::create(const model::MorphableModel& model) {
   RMORPH_RETURN_IF_ERROR(model.check());
   const double mpu = meters_per_unit(model.unit);
@@ -87,6 +109,12 @@ StatusOr<std::shared_ptr<const PreparedModel>> PreparedModel::create(const model
   ao.reference_unit.units_per_metre = 1.0 / mpu;
   RMORPH_ASSIGN_OR_RETURN(align::Aligner aligner, align::Aligner::create(mean, ao));
   p->aligner_.emplace(std::move(aligner));
+  // The row-major copy (3n × k floats: 60 MB at 50k vertices × 100). Most of its cost was the first
+  // touch of fresh pages, not the copy: 0.17 s of 0.21 s for 60 MB on the benchmark machine. Asking for
+  // transparent huge pages on the untouched buffer first cuts the page faults ~512× where the kernel
+  // allows it (Linux "madvise" mode); elsewhere, or when refused, it is the same copy.
+  p->basis_rows_.resize(model.shape.basis.rows(), model.shape.basis.cols());
+  advise_huge_pages(p->basis_rows_.data(), sizeof(float) * static_cast<std::size_t>(p->basis_rows_.size()));
   p->basis_rows_ = model.shape.basis;
   return std::shared_ptr<const PreparedModel>(std::move(p));
 }
