@@ -118,7 +118,7 @@ const page = {
   timings: { sliderToPositions: [], sliderWorkerMs: [], sliderQueueMs: [], sliderReturnMs: [], sliderToFrame: [], readyAt: null },
   progressLog: [], // the progress events of the latest load request
   completionTimer: null, // a completion waiting for the slider to rest
-  review: { drawn: 0, total: 0, filling: false }, // the review grid's thumbnails (drawn of total)
+  review: { drawn: 0, total: 0, filling: false, canvases: [] }, // the review grid's thumbnails (drawn of total)
   modelFile: null, // the File of the model opened by the user (null: the embedded default); Cancel reopens it
 };
 
@@ -194,6 +194,7 @@ ui.resetView.addEventListener('click', () => viewer.resetView());
 ui.colours.addEventListener('change', () => {
   viewer.setColoursEnabled(ui.colours.checked);
   showCompletion();
+  redrawReviewThumbnails();
 });
 
 // --- Worker events -------------------------------------------------------------------------------------
@@ -671,7 +672,7 @@ const THUMB_W = 62, THUMB_H = 74;
 
 function setupReview(training) {
   ui.reviewList.replaceChildren();
-  page.review = { drawn: 0, total: 0, filling: false };
+  page.review = { drawn: 0, total: 0, filling: false, canvases: [] };
   if (!training) {
     ui.reviewBox.disabled = true;
     ui.reviewNote.textContent = 'Unavailable for this model: its file does not carry the coefficients of the ' +
@@ -723,6 +724,15 @@ function setupReview(training) {
     card.append(head, faces);
     ui.reviewList.append(card);
   });
+  page.review.canvases = canvases;
+  fillReviewThumbnails(canvases);
+}
+
+/** Draws the review grid again (colours switched): a new fill; the one in progress, if any, stops. */
+function redrawReviewThumbnails() {
+  const canvases = page.review.canvases;
+  if (!canvases?.length) return;
+  page.review = { drawn: 0, total: 0, filling: false, canvases };
   fillReviewThumbnails(canvases);
 }
 

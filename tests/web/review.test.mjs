@@ -96,6 +96,19 @@ describe('rmorph page: review panel', { timeout: 180_000 }, () => {
     const diff = thumbs[0].pixels.reduce((n, v, i) => n + (Math.abs(v - thumbs[1].pixels[i]) > 24 ? 1 : 0), 0) / thumbs[0].pixels.length;
     assert.ok(diff > 0.01, `example 0's caricature and anti-face thumbnails differ (${diff.toFixed(4)})`);
     await page.locator(T('review')).screenshot({ path: path.join(artifactDir, 'review-grid.png') });
+    // Colours off: the thumbnails are drawn again in clay (they change), and back on.
+    const firstPixels = () => page.evaluate(() => {
+      const c = document.querySelector('#review-list canvas');
+      return Array.from(c.getContext('2d').getImageData(0, 0, c.width, c.height).data);
+    });
+    await page.locator(T('colours')).uncheck();
+    await idle();
+    assert.equal((await state()).reviewThumbnails, 6, 'redrawn after the colour switch');
+    const clay = await firstPixels();
+    const changed = clay.reduce((n, v, i) => n + (Math.abs(v - thumbs[0].pixels[i]) > 24 ? 1 : 0), 0) / clay.length;
+    assert.ok(changed > 0.01, `the clay thumbnail differs from the coloured one (${changed.toFixed(4)})`);
+    await page.locator(T('colours')).check();
+    await idle();
 
     // The caricature (×2) of example 0 minus its anti-face (×−1) is 3·α₀ along component 1: compare with
     // the explore panel's own caricature slider at the same coefficients through the mean.
