@@ -118,7 +118,7 @@ const page = {
   timings: { sliderToPositions: [], sliderWorkerMs: [], sliderQueueMs: [], sliderReturnMs: [], sliderToFrame: [], readyAt: null },
   progressLog: [], // the progress events of the latest load request
   completionTimer: null, // a completion waiting for the slider to rest
-  review: { drawn: 0, total: 0, filling: false, canvases: [] }, // the review grid's thumbnails (drawn of total)
+  review: { drawn: 0, filling: false, canvases: [] }, // the review grid: its thumbnails, how many are drawn
   modelFile: null, // the File of the model opened by the user (null: the embedded default); Cancel reopens it
 };
 
@@ -672,7 +672,7 @@ const THUMB_W = 62, THUMB_H = 74;
 
 function setupReview(training) {
   ui.reviewList.replaceChildren();
-  page.review = { drawn: 0, total: 0, filling: false, canvases: [] };
+  page.review = { drawn: 0, filling: false, canvases: [] };
   if (!training) {
     ui.reviewBox.disabled = true;
     ui.reviewNote.textContent = 'Unavailable for this model: its file does not carry the coefficients of the ' +
@@ -732,7 +732,7 @@ function setupReview(training) {
 function redrawReviewThumbnails() {
   const canvases = page.review.canvases;
   if (!canvases?.length) return;
-  page.review = { drawn: 0, total: 0, filling: false, canvases };
+  page.review = { drawn: 0, filling: false, canvases };
   fillReviewThumbnails(canvases);
 }
 
@@ -744,7 +744,6 @@ async function fillReviewThumbnails(canvases) {
   const review = page.review;
   const session = page.session;
   const triangles = page.model.triangles;
-  review.total = canvases.length;
   if (!viewer.available) return;
   review.filling = true;
   try {

@@ -63,10 +63,7 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
   } else {
     auto ref = io::read_mesh(args.reference);
     if (!ref.ok()) return fail(ref.status());
-    if (ref->has_mask() && ref->num_valid() != ref->num_vertices()) {
-      return fail(invalid_data(args.reference + ": a reference must have every vertex valid"));
-    }
-    auto rm = fit::reference_model(*ref, true, args.reference);
+    auto rm = fit::reference_model(*ref, true, args.reference);  // refuses missing vertices, naming the file
     if (!rm.ok()) return fail(rm.status());
     mm = std::move(rm->model);
     const auto model_fit = options.method;

@@ -13,7 +13,6 @@
 #include <limits>
 #include <mutex>
 #include <set>
-#include <thread>
 
 #include "rmorph/align/align.hpp"
 #include "rmorph/common/threads.hpp"

@@ -33,8 +33,8 @@ printf 'scan_0001.ply\nscan_0002.ply\n' >"$work/accepted.txt"
 # Killed during iteration 2 (the checkpoint of iteration 1 exists), then resumed.
 "$rmorph" train "${scans[@]}" --out "$work/killed.glb" "${common[@]}" 2>"$work/killed.err" &
 pid=$!
-# Polled until the checkpoint appears or the run ends, however slow the build (sanitizers): CTest's own
-# timeout bounds the wait.
+# Polled until the checkpoint appears or the run ends, however slow the build (sanitizers): the run
+# always ends (finished or failed), so the wait needs no bound of its own.
 while [ ! -s "$work/killed.glb.ckpt" ] && kill -0 $pid 2>/dev/null; do sleep 0.05; done
 kill -9 $pid 2>/dev/null
 wait $pid 2>/dev/null
