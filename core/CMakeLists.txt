@@ -9,6 +9,7 @@ add_library(rmorph_core STATIC
   src/model/linear_model.cpp
   src/model/morphable_model.cpp
   src/model/ppca.cpp
+  src/model/synthesizer.cpp
   src/eval/model_metrics.cpp
   src/synth/simple_face.cpp
   src/synth/face_class.cpp

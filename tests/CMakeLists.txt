@@ -8,6 +8,7 @@ set(RMORPH_TEST_SOURCES
   mesh/test_mesh.cpp
   model/test_linear_model.cpp
   model/test_morphable_model.cpp
+  model/test_synthesizer.cpp
   model/test_ppca.cpp
   eval/test_model_metrics.cpp
   io/test_file.cpp

@@ -22,3 +22,7 @@ file(WRITE "${CMAKE_BINARY_DIR}/package.json" "{ \"type\": \"commonjs\" }\n")
 add_executable(rmorph_bench_fit_wasm "${PROJECT_SOURCE_DIR}/tools/bench/bench_fit.cpp")
 target_link_libraries(rmorph_bench_fit_wasm PRIVATE rmorph::core rmorph_options)
 target_link_options(rmorph_bench_fit_wasm PRIVATE -sALLOW_MEMORY_GROWTH=1 -sENVIRONMENT=node -sEXIT_RUNTIME=1)
+# The σ² slider benchmark under node (issue 5 asks for the wasm figure and the wasm/native ratio).
+add_executable(rmorph_bench_slider_wasm "${PROJECT_SOURCE_DIR}/tools/bench/bench_slider.cpp")
+target_link_libraries(rmorph_bench_slider_wasm PRIVATE rmorph::core rmorph_options)
+target_link_options(rmorph_bench_slider_wasm PRIVATE -sALLOW_MEMORY_GROWTH=1 -sENVIRONMENT=node -sEXIT_RUNTIME=1)

@@ -111,6 +111,19 @@ TEST_CASE("Reconstructor: one factorisation, many σ², same answers as reconstr
   // More regularization, a worse fit to the observed part (monotone in σ²).
   CHECK(r->observed_rms(1e-8) < r->observed_rms(1e-5));
   CHECK(r->observed_rms(1e-5) < r->observed_rms(1e-2));
+  // Through a shared Synthesizer: the same positions to float rounding; one made for another model is refused.
+  const auto synth = std::make_shared<const Synthesizer>(m.shape);
+  auto rs = Reconstructor::create(m, partial, synth);
+  REQUIRE(rs.ok());
+  for (double s2 : {0.0, 1e-6}) {
+    const mesh::Mesh a = rs->at(s2, 1e-3), b = r->at(s2, 1e-3);
+    CHECK((a.positions - b.positions).cwiseAbs().maxCoeff() < 1e-6f);
+    CHECK(a.colors == b.colors);
+    CHECK(a.triangles == b.triangles);
+  }
+  const MorphableModel other = *build_model(faces(6, 900));
+  CHECK(Reconstructor::create(other, synth::random_simple_face(1, kSmall), synth).status().message() ==
+        "the shape synthesizer was made for another model");
   mesh::Mesh bad = partial;
   bad.positions(0, 100) = std::nanf("");
   bad.valid[100] = 1;

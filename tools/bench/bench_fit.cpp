@@ -20,20 +20,12 @@
 #include "rmorph/synth/face_class.hpp"
 #include "rmorph/synth/scan.hpp"
 #include "rmorph/synth/simple_face.hpp"
+#include "bench_util.hpp"
 
 using namespace rmorph;
-using Clock = std::chrono::steady_clock;
-
-namespace {
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
-}  // namespace
+using bench::Clock;
+using bench::median;
+using bench::since;
 
 int main(int argc, char** argv) {
   const int reps = argc > 1 ? std::max(1, std::atoi(argv[1])) : 7;

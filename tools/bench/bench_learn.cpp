@@ -15,20 +15,12 @@
 #include "rmorph/learn/learn.hpp"
 #include "rmorph/synth/face_class.hpp"
 #include "rmorph/synth/scan.hpp"
+#include "bench_util.hpp"
 
 using namespace rmorph;
-using Clock = std::chrono::steady_clock;
-
-namespace {
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
-}
-
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
-}  // namespace
+using bench::Clock;
+using bench::median;
+using bench::since;
 
 int main(int argc, char** argv) {
   const int count = argc > 1 ? std::max(2, std::atoi(argv[1])) : 20;

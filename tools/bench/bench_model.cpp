@@ -1,7 +1,8 @@
 // Benchmarks of the model of the paper's sec. 3: PPCA by EM with missing data (time per iteration and to
 // convergence) against plain PCA of the same data (the baseline, Gram route), and the σ² slider
-// (Reconstructor::at: O(k²) + s̄ + Cα) at 50,000 vertices × 199 components against the bare s̄ + Cα and
-// against the memory bandwidth (one read pass over the same 119 MB of float32, in the same process).
+// (Reconstructor::at with a Synthesizer: O(k²) + s̄ + Cα) at 50,000 vertices × 199 components against the
+// bare s̄ + Cα over the column-major basis, the same through the Synthesizer's panels, and the memory
+// bandwidth (one read pass over the same 119 MB of float32, in the same process).
 // Run: rmorph_bench_model --benchmark_repetitions=15 --benchmark_report_aggregates_only=true and compare
 // the medians within one run. Sizes: state.range(0) vertices on a 250-column grid, range(1) examples; each
 // example loses about 20 % of its vertices in three round holes at random places (as scans lose eyes,
@@ -21,7 +22,9 @@
 
 #include "rmorph/model/morphable_model.hpp"
 #include "rmorph/model/ppca.hpp"
+#include "rmorph/model/synthesizer.hpp"
 #include "rmorph/synth/simple_face.hpp"
+#include "bench_util.hpp"
 
 namespace {
 
@@ -115,6 +118,7 @@ BENCHMARK(BM_PcaBaseline)->Args({50000, 200})->Args({10000, 50})->Unit(benchmark
 struct Slider {
   model::MorphableModel model;
   mesh::Mesh partial;
+  std::shared_ptr<const model::Synthesizer> synth;
   Slider() {
     const Eigen::Index n = 50000, k = 199;
     model.shape.mean = VectorXf::Zero(3 * n);
@@ -124,6 +128,7 @@ struct Slider {
     partial.positions = Matrix3Xf::Random(3, n);
     partial.valid = MaskX::Ones(n);
     for (Eigen::Index v = 0; v < n / 4; ++v) partial.valid[v] = 0;
+    synth = std::make_shared<const model::Synthesizer>(model.shape);
   }
 };
 const Slider& slider() {
@@ -133,7 +138,8 @@ const Slider& slider() {
 
 void BM_Slider_50k_199(benchmark::State& state) {
   const Slider& s = slider();
-  const model::Reconstructor r = *model::Reconstructor::create(s.model, s.partial);
+  // As the page holds it: the eq. 8 factorisation and the model's Synthesizer made once.
+  const model::Reconstructor r = *model::Reconstructor::create(s.model, s.partial, s.synth);
   double s2 = 1e-4;
   for (auto _ : state) {
     benchmark::DoNotOptimize(r.at(s2, 0.0));
@@ -149,15 +155,16 @@ void BM_Synthesize_50k_199_Baseline(benchmark::State& state) {  // the bare s̄ 
 }
 BENCHMARK(BM_Synthesize_50k_199_Baseline)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-/// Σ p[0, count) with 16 independent float lanes (vectorises without -ffast-math).
-float lane_sum(const float* p, std::size_t count) {
-  float acc[16] = {};
-  std::size_t i = 0;
-  for (; i + 16 <= count; i += 16)
-    for (int l = 0; l < 16; ++l) acc[l] += p[i + static_cast<std::size_t>(l)];
-  for (; i < count; ++i) acc[0] += p[i];
-  return std::accumulate(acc, acc + 16, 0.0f);
+void BM_Synthesizer_50k_199(benchmark::State& state) {  // the same product through the panel layout
+  const Slider& s = slider();
+  const VectorXd alpha = VectorXd::Ones(199);
+  VectorXf out(s.model.shape.dim());
+  for (auto _ : state) {
+    s.synth->synthesize_to(alpha, Eigen::Map<VectorXf>(out.data(), out.size()));
+    benchmark::DoNotOptimize(out.data());
+  }
 }
+BENCHMARK(BM_Synthesizer_50k_199)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_ReadC_Bandwidth_Baseline(benchmark::State& state) {  // range(0) threads summing the same 119 MB
   const Slider& s = slider();
@@ -168,8 +175,8 @@ void BM_ReadC_Bandwidth_Baseline(benchmark::State& state) {  // range(0) threads
     std::vector<float> sums(parts);
     std::vector<std::thread> pool;
     for (std::size_t t = 1; t < parts; ++t)
-      pool.emplace_back([&, t] { sums[t] = lane_sum(p + count * t / parts, count * (t + 1) / parts - count * t / parts); });
-    sums[0] = lane_sum(p, count / parts);
+      pool.emplace_back([&, t] { sums[t] = bench::lane_sum(p + count * t / parts, count * (t + 1) / parts - count * t / parts); });
+    sums[0] = bench::lane_sum(p, count / parts);
     for (auto& t : pool) t.join();
     benchmark::DoNotOptimize(sums);
   }

@@ -13,13 +13,10 @@
 #include <numeric>
 #include <unordered_map>
 
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
-
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 
+#include "rmorph/common/memory.hpp"
 #include "rmorph/model/linear_model.hpp"
 
 namespace rmorph::fit {
@@ -77,22 +74,6 @@ Status validate(const FitOptions& o) {
   }
   return ok_status();
 }
-
-namespace {
-
-/// madvise(MADV_HUGEPAGE) on the whole 2 MiB pages inside [data, data + bytes) of an untouched buffer;
-/// a hint only (no-op off Linux, below 4 MiB, or when the kernel says no).
-void advise_huge_pages([[maybe_unused]] void* data, [[maybe_unused]] std::size_t bytes) {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
-  if (bytes < 2 * kHuge) return;
-  const auto begin = (reinterpret_cast<std::uintptr_t>(data) + kHuge - 1) & ~(kHuge - 1);
-  const auto end = (reinterpret_cast<std::uintptr_t>(data) + bytes) & ~(kHuge - 1);
-  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#endif
-}
-
-}  // namespace
 
 StatusOr<std::shared_ptr<const PreparedModel>> PreparedModel::create(const model::MorphableModel& model) {
   RMORPH_RETURN_IF_ERROR(model.check());

@@ -113,7 +113,8 @@ mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const Ve
 
 mesh::Mesh mean_mesh(const MorphableModel& model) { return instance(model, VectorXd(), VectorXd()); }
 
-StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const mesh::Mesh& example) {
+StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const mesh::Mesh& example,
+                                              std::shared_ptr<const Synthesizer> shape) {
   const Eigen::Index n = model.num_vertices();
   if (example.num_vertices() != n) {
     return invalid_argument("the example has " + std::to_string(example.num_vertices()) +
@@ -121,9 +122,13 @@ StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const
   }
   if (example.has_mask() && example.valid.size() != n) return invalid_argument("the example's mask has the wrong size");
   if (example.num_valid() == 0) return invalid_argument("the example has no observed vertex");
+  if (shape && (shape->dim() != model.shape.dim() || shape->components() != model.shape.components())) {
+    return invalid_argument("the shape synthesizer was made for another model");
+  }
   const MaskX mask = coordinate_mask(example.valid, n);
   Reconstructor r;
   r.model_ = &model;
+  r.shape_synth_ = std::move(shape);
   RMORPH_ASSIGN_OR_RETURN(r.shape_, PartialInference::create(model.shape, mask, flatten(example.positions)));
   if (model.has_texture() && example.has_colors() && example.colors.cols() == n) {
     RMORPH_ASSIGN_OR_RETURN(r.texture_, PartialInference::create(model.texture, mask, flatten(example.colors)));
@@ -135,7 +140,10 @@ mesh::Mesh Reconstructor::at(double sigma2_shape, double sigma2_texture) const {
   assert(sigma2_shape >= 0.0 && sigma2_texture >= 0.0);
   // With every coordinate observed, PartialInference is exactly eq. 6 (tested), so one path serves both.
   const VectorXd beta = texture_ ? texture_->coefficients(sigma2_texture) : VectorXd();
-  return instance(*model_, shape_.coefficients(sigma2_shape), beta);
+  if (!shape_synth_) return instance(*model_, shape_.coefficients(sigma2_shape), beta);
+  mesh::Mesh out = instance(*model_, VectorXd(), beta);  // mean positions, overwritten below
+  shape_synth_->synthesize_to(shape_.coefficients(sigma2_shape), Eigen::Map<VectorXf>(out.positions.data(), out.positions.size()));
+  return out;
 }
 
 double Reconstructor::observed_rms(double sigma2_shape) const {

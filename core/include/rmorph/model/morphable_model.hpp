@@ -2,6 +2,7 @@
 // and one for texture on the same triangles K, with the training metadata the model file stores.
 #pragma once
 
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -9,6 +10,7 @@
 #include "rmorph/mesh/mesh.hpp"
 #include "rmorph/model/linear_model.hpp"
 #include "rmorph/model/ppca.hpp"
+#include "rmorph/model/synthesizer.hpp"
 
 namespace rmorph::model {
 
@@ -67,8 +69,11 @@ StatusOr<mesh::Mesh> reconstruct(const MorphableModel& model, const mesh::Mesh& 
 class Reconstructor {
  public:
   /// `example`: n vertices in model topology; `valid` marks the observed ones (empty = all). Errors as for
-  /// `reconstruct`, plus NaN/Inf at an observed vertex.
-  static StatusOr<Reconstructor> create(const MorphableModel& model, const mesh::Mesh& example);
+  /// `reconstruct`, plus NaN/Inf at an observed vertex. `shape`: optional, a Synthesizer of model.shape
+  /// (made once per model and shared by the reconstructions of many examples); at() then synthesizes
+  /// positions through it (about 3× faster at 50,000 vertices × 199 components, see synthesizer.hpp).
+  static StatusOr<Reconstructor> create(const MorphableModel& model, const mesh::Mesh& example,
+                                        std::shared_ptr<const Synthesizer> shape = nullptr);
 
   /// The reconstruction at σ²_shape, σ²_texture (each ≥ 0), every vertex valid (mean texture when the
   /// example has no colour).
@@ -84,9 +89,12 @@ class Reconstructor {
   /// How unsure the completion is: per vertex, the posterior variance of the reconstructed position,
   /// tr(C_v Σ_α C_vᵀ) over its 3 coordinates (unit²; n values; 0 at σ² = 0). O(n·k²).
   [[nodiscard]] VectorXd vertex_variance(double sigma2_shape) const;
+  /// The shape Synthesizer given to create() (null if none).
+  [[nodiscard]] const std::shared_ptr<const Synthesizer>& shape_synthesizer() const { return shape_synth_; }
 
  private:
   const MorphableModel* model_ = nullptr;
+  std::shared_ptr<const Synthesizer> shape_synth_;
   PartialInference shape_;
   std::optional<PartialInference> texture_;
 };
