@@ -19,6 +19,8 @@ val ModelHandle::load(const val& bytes, const std::string& name) {
   example_.reset();  // it points into the model it replaces
   fit_abort();
   prepared_.reset();  // so does the fit's preparation
+  synth_.reset();
+  slider_mesh_ = mesh::Mesh();
   model_ = std::make_unique<model::MorphableModel>(std::move(model).value());
   return val::undefined();
 }
@@ -41,6 +43,11 @@ val ModelHandle::info() const {
   return out;
 }
 
+const std::shared_ptr<const model::Synthesizer>& ModelHandle::shape_synthesizer() {
+  if (!synth_) synth_ = std::make_shared<const model::Synthesizer>(model_->shape);
+  return synth_;
+}
+
 namespace {
 val not_loaded() { return error_to_js(invalid_argument("no model is loaded")); }
 }  // namespace
@@ -58,7 +65,7 @@ val ModelHandle::set_example(const val& mesh) {
   mesh::ValidateOptions lenient;
   lenient.reject_duplicate_triangles = false;
   if (const Status s = mesh::validate(*example, lenient); !s.ok()) return error_to_js(s.with_context("example"));
-  auto r = model::Reconstructor::create(*model_, *example);
+  auto r = model::Reconstructor::create(*model_, *example, shape_synthesizer());
   if (!r.ok()) return error_to_js(r.status());
   example_ = std::move(r).value();
   example_mesh_ = std::move(example).value();
@@ -84,27 +91,27 @@ val ModelHandle::reconstruct_arrays(double sigma2_shape, double sigma2_texture, 
   if (Status s = check_sigma2(sigma2_texture); !s.ok()) return error_to_js(s);
   // Shape only unless asked: the σ² slider moves σ²_shape, so the colours stay as they were (half the
   // work of Reconstructor::at, which synthesizes both).
-  mesh::Mesh m;
-  m.positions.resize(3, model_->num_vertices());
-  model::synthesize_to(model_->shape, example_->shape_coefficients(sigma2_shape),
-                       Eigen::Map<VectorXf>(m.positions.data(), m.positions.size()));
-  m.triangles = model_->triangles;
-  val out = val::object();
-  out.set("positions", val(emscripten::typed_memory_view(static_cast<std::size_t>(m.positions.size()), m.positions.data()))
-                           .call<val>("slice"));
+  val colors = val::null();
   if (with_colors) {
     const mesh::Mesh full = example_->at(sigma2_shape, sigma2_texture);
-    out.set("colors", full.has_colors() ? val(emscripten::typed_memory_view(static_cast<std::size_t>(full.colors.size()),
-                                                                            full.colors.data()))
-                                              .call<val>("slice")
-                                        : val::null());
-  } else {
-    out.set("colors", val::null());
+    if (full.has_colors()) {
+      colors = val(emscripten::typed_memory_view(static_cast<std::size_t>(full.colors.size()), full.colors.data()))
+                   .call<val>("slice");
+    }
   }
+  mesh::Mesh& m = slider_mesh_;
+  if (m.triangles.cols() != model_->triangles.cols()) m.triangles = model_->triangles;  // once per model
+  m.positions.resize(3, model_->num_vertices());
+  example_->shape_synthesizer()->synthesize_to(example_->shape_coefficients(sigma2_shape),
+                                               Eigen::Map<VectorXf>(m.positions.data(), m.positions.size()));
   // Normals here (area-weighted, core/mesh): about 10× cheaper than three.js's computeVertexNormals.
-  const Matrix3Xf normals = mesh::vertex_normals(m);
-  out.set("normals", val(emscripten::typed_memory_view(static_cast<std::size_t>(normals.size()), normals.data()))
-                         .call<val>("slice"));
+  slider_normals_ = mesh::vertex_normals(m);
+  // Views into this handle's buffers, not copies: rmorph.js copies them out before anything else runs in
+  // the module (the next allocation may move or reuse them), into arrays the caller may recycle.
+  val out = val::object();
+  out.set("positions", val(emscripten::typed_memory_view(static_cast<std::size_t>(m.positions.size()), m.positions.data())));
+  out.set("normals", val(emscripten::typed_memory_view(static_cast<std::size_t>(slider_normals_.size()), slider_normals_.data())));
+  out.set("colors", colors);
   return out;
 }
 
@@ -207,7 +214,7 @@ val ModelHandle::fit_finish() {
   if (!r.ok()) return error_to_js(r.status());
   fit::FitResult& fr = *r;
   // The warped scan becomes the example: eq. 8 on its observed (matched) vertices.
-  auto rec = model::Reconstructor::create(*model_, fr.warped);
+  auto rec = model::Reconstructor::create(*model_, fr.warped, shape_synthesizer());
   if (!rec.ok()) return error_to_js(rec.status().with_context("the fitted scan"));
   example_ = std::move(rec).value();
   example_mesh_ = fr.warped;

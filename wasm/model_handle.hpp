@@ -31,7 +31,9 @@ class ModelHandle {
   emscripten::val reconstruct(double sigma2_shape, double sigma2_texture) const;
   /// Only the arrays the viewer updates: { positions, colors, normals (area-weighted unit vertex normals) }
   /// of `reconstruct`, no triangles copied (the σ² slider's hot path); colors are null unless
-  /// `with_colors` (they depend on σ²_texture only). { error } without example or for a bad σ².
+  /// `with_colors` (they depend on σ²_texture only). positions and normals are views of this handle's
+  /// buffers, valid until the next call into the module (rmorph.js copies them at once); colors is a copy.
+  /// { error } without example or for a bad σ².
   emscripten::val reconstruct_arrays(double sigma2_shape, double sigma2_texture, bool with_colors) const;
   /// number or { error }.
   emscripten::val observed_rms(double sigma2_shape) const;
@@ -74,6 +76,13 @@ class ModelHandle {
   mesh::Mesh example_mesh_;  // the example given to the Reconstructor (model topology, `valid` mask)
   std::unique_ptr<mesh::Mesh> fit_scan_;  // stable address for the Fitter
   std::shared_ptr<const fit::PreparedModel> prepared_;  // of model_, made by the first fit
+  // s̄ + Cα of model_->shape in the panel layout (a second copy of C: 2.5 MB for the default model, 119 MB
+  // at 50,000 vertices × 199), made by the first example; the σ² slider's positions come from it.
+  std::shared_ptr<const model::Synthesizer> synth_;
+  // reconstruct_arrays' output, kept between calls (it returns views of these; rmorph.js copies them).
+  mutable mesh::Mesh slider_mesh_;
+  mutable Matrix3Xf slider_normals_;
+  const std::shared_ptr<const model::Synthesizer>& shape_synthesizer();
   std::optional<fit::Fitter> fitter_;
 };
 

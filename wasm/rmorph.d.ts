@@ -51,7 +51,8 @@ export interface Model {
    * positions (and colors unless `withColors` is false, default true) of reconstruct() and area-weighted
    * vertex normals, no triangles copied: the σ² slider's hot path (colours depend on σ²_texture only).
    */
-  reconstructArrays(sigma2Shape: number, sigma2Texture?: number, withColors?: boolean):
+  reconstructArrays(sigma2Shape: number, sigma2Texture?: number, withColors?: boolean,
+                    into?: { positions?: Float32Array, normals?: Float32Array }):
     { positions: Float32Array, colors: Float32Array | null, normals: Float32Array };
   /** RMS distance (model unit) between the example and its reconstruction over the observed vertices. */
   observedRms(sigma2Shape: number): number;

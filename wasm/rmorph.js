@@ -48,11 +48,17 @@ class Model {
     checkSigma2(sigma2Texture, 'sigma2Texture');
     return unwrap(this.#live().reconstruct(sigma2Shape, sigma2Texture));
   }
-  /** { positions, colors, normals } of reconstruct() without the triangles (the slider's hot path). */
-  reconstructArrays(sigma2Shape, sigma2Texture = this.#info.sigma2Texture, withColors = true) {
+  /**
+   * { positions, colors, normals } of reconstruct() without the triangles (the slider's hot path).
+   * `into.positions` / `into.normals`: Float32Arrays of 3n to fill and return instead of new ones (a
+   * caller that recycles its arrays saves a fresh allocation per move); others are ignored.
+   */
+  reconstructArrays(sigma2Shape, sigma2Texture = this.#info.sigma2Texture, withColors = true, into = {}) {
     checkSigma2(sigma2Shape, 'sigma2Shape');
     checkSigma2(sigma2Texture, 'sigma2Texture');
-    return unwrap(this.#live().reconstructArrays(sigma2Shape, sigma2Texture, Boolean(withColors)));
+    const r = unwrap(this.#live().reconstructArrays(sigma2Shape, sigma2Texture, Boolean(withColors)));
+    // r.positions and r.normals view the module's memory: copied out before any other call.
+    return { positions: copyOut(r.positions, into?.positions), normals: copyOut(r.normals, into?.normals), colors: r.colors };
   }
   observedRms(sigma2Shape) {
     checkSigma2(sigma2Shape, 'sigma2Shape');
@@ -85,6 +91,15 @@ class Model {
     if (this.#handle !== null) this.#handle.delete();
     this.#handle = null;
   }
+}
+
+/** `view` copied into `target` when that is a Float32Array of its length (and not detached), else a new copy. */
+function copyOut(view, target) {
+  if (target instanceof Float32Array && target.length === view.length) {
+    target.set(view);
+    return target;
+  }
+  return view.slice();
 }
 
 export async function createRmorph(factory, moduleArgs = {}, options = {}) {

@@ -19,6 +19,7 @@
 //     reconstructionPositions   Float32Array copy of the shown reconstruction's positions (or null)
 //     explorePositions          Float32Array copy of the explore face's positions (or null)
 //     reconstructRequests, maxInFlight  how many reconstructions were asked for; the most at once (≤ 1)
+//     recycledArrays      how many of the worker's reconstruction arrays were given back and refilled
 //     webgl, frames, view, shownPanels, panels (the non-empty ones), coloursOn
 //     fit                 the last fit's { ms, vertices, matchedFraction } or null
 //     heatScaleMm         the heat map's top value (mm), null without
@@ -99,7 +100,7 @@ const page = {
   statusKind: 'info',
   model: null, // { name, info, scale, triangles, training }
   example: null, // { name, kind, observed } or null
-  shown: { sigma2: null, df: null, observedRms: null, positions: null, distance: null },
+  shown: { sigma2: null, df: null, observedRms: null, positions: null },
   completion: null, // { mesh, observed }
   heat: null, // { maxMm, unitMm }
   curves: null,
@@ -111,6 +112,7 @@ const page = {
   exploreInFlight: false,
   explorePending: null,
   reconstructRequests: 0,
+  recycledArrays: 0, // the worker's count of reconstruction arrays refilled instead of allocated
   session: 0, // bumped by cancel: replies of an older session are ignored
   idleWaiters: [],
   inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
@@ -274,7 +276,9 @@ function onCurves({ df, rms }) {
   plots.rms.setPosition(Number(ui.slider.value));
 }
 
-function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance, workerMs, queueMs, postedAt }) {
+function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance, workerMs, queueMs, postedAt,
+                           recycledArrays }) {
+  page.recycledArrays = recycledArrays ?? page.recycledArrays;
   const asked = page.inputAt.get(sigma2);
   if (asked !== undefined) {
     page.timings.sliderToPositions.push(performance.now() - asked);
@@ -284,7 +288,6 @@ function onReconstruction({ sigma2, df, observedRms, positions, colors, normals,
     page.inputAt.clear();
     page.frameWaitFrom = asked;
   }
-  page.shown = { sigma2, df, observedRms, positions, distance };
   const unit = page.model.info.unit;
   const mm = mmPerUnit(unit);
   ui.df.textContent = `df = ${df.toFixed(2)}`;
@@ -292,16 +295,20 @@ function onReconstruction({ sigma2, df, observedRms, positions, colors, normals,
   const position = page.model.scale.positionOf(sigma2);
   plots.df.setPosition(sigma2 === 0 ? 0 : position);
   plots.rms.setPosition(sigma2 === 0 ? 0 : position);
+  let copied = false; // whether the viewer copied `positions` into a mesh it already had
   if (!positions) {
     viewer.setMesh('reconstruction', null);
     viewer.setMesh('distance', null);
   } else {
-    if (!viewer.updateVertices('reconstruction', positions, colors, normals)) {
-      viewer.setMesh('reconstruction', { positions, colors, triangles: page.model.triangles });
-    }
+    copied = viewer.updateVertices('reconstruction', positions, colors, normals);
+    if (!copied) viewer.setMesh('reconstruction', { positions, colors, triangles: page.model.triangles });
     showDistance(positions, normals, distance);
   }
+  page.shown = { sigma2, df, observedRms, positions: copied ? viewer.positionsOf('reconstruction') : positions };
   if (asked !== undefined) viewer.render(); // draw now, not at the next animation frame
+  // The arrays the viewer copied go back to the worker, which refills them on the next move.
+  const spare = [copied ? positions : null, normals, distance].filter(Boolean).map((a) => a.buffer);
+  if (spare.length) client.send(REQUEST.recycle, { buffers: spare }, spare);
 }
 
 function showDistance(positions, normals, distance) {
@@ -858,6 +865,7 @@ window.rmorphPage = Object.freeze({
       reconstructionPositions: page.shown.positions ? Float32Array.from(page.shown.positions) : null,
       explorePositions: page.explore.positions ? Float32Array.from(page.explore.positions) : null,
       reconstructRequests: page.reconstructRequests,
+      recycledArrays: page.recycledArrays,
       maxInFlight: page.maxInFlight,
       webgl: viewer.available,
       frames: viewer.frames,

@@ -34,6 +34,11 @@
  * @typedef {{ type: 'review', id: number, index: number, factor: number }} ReviewRequest
  *   Training example `index` with its coefficients scaled by `factor` (eq. 10; 2: caricature, −1: anti-face),
  *   for models that carry their training coefficients; `done.result` is { name, positions, colors }.
+ * @typedef {{ type: 'recycle', buffers: ArrayBuffer[] }} RecycleMessage
+ *   Not a request (no id, no reply, handled at once rather than queued): a reconstruction's arrays given
+ *   back after the page copied them into its meshes, for the worker to fill again on the next σ² move
+ *   instead of allocating fresh ones (a new 600 KB array at 50,000 vertices cost ~1.5 ms of page faults
+ *   on the test machine).
  * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | CompleteRequest |
  *   ExploreRequest | ExportGlbRequest | ExportModelRequest | ReviewRequest} Request
  */
@@ -83,6 +88,7 @@ export const REQUEST = Object.freeze({
   exportGlb: 'exportGlb',
   exportModel: 'exportModel',
   review: 'review',
+  recycle: 'recycle',
 });
 
 export const EVENT = Object.freeze({

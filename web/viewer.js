@@ -231,6 +231,11 @@ export class Viewer {
     return { left: (i % cols) / cols, top: Math.floor(i / cols) / rows, width: 1 / cols, height: 1 / rows };
   }
 
+  /** The position array of a panel's mesh (live: the next update overwrites it), or null. */
+  positionsOf(panel) {
+    return this.meshes[panel]?.geometry.getAttribute('position').array ?? null;
+  }
+
   /**
    * Updates a panel's positions (and colours) in place: the same vertex count as shown, same triangles.
    * Falls back to nothing when the panel is empty or the count differs (the caller then uses setMesh).

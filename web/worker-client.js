@@ -78,6 +78,11 @@ export class WorkerClient {
     });
   }
 
+  /** Posts a message that wants no reply (e.g. REQUEST.recycle); nothing happens without a worker. */
+  send(type, payload = {}, transfer = []) {
+    this.worker?.postMessage({ ...payload, type }, transfer);
+  }
+
   #failAll(error) {
     const pending = [...this.pending.values()];
     this.pending.clear();

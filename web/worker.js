@@ -179,10 +179,24 @@ function observedRmsAt(sigma2) {
   return model.observedRms(sigma2);
 }
 
+// Buffers the page gave back (REQUEST.recycle), refilled by the next reconstruction instead of new ones.
+const spareBuffers = [];
+const MAX_SPARE_BUFFERS = 12;
+
+let recycledArrays = 0; // how many arrays float32() served from spareBuffers (sent with each reconstruction)
+
+/** A Float32Array of `length` on a recycled buffer of exactly that size, or a new one. */
+function float32(length) {
+  const i = spareBuffers.findIndex((b) => b.byteLength === 4 * length);
+  if (i < 0) return new Float32Array(length);
+  recycledArrays += 1;
+  return new Float32Array(spareBuffers.splice(i, 1)[0]);
+}
+
 /** Per vertex |reconstruction − example| over the observed vertices (model unit), −1 elsewhere. */
 function distanceToExample(positions) {
   const n = positions.length / 3;
-  const d = new Float32Array(n);
+  const d = float32(n);
   const p = example.positions, valid = example.valid;
   for (let i = 0; i < n; ++i) {
     if (valid && !valid[i]) { d[i] = -1; continue; }
@@ -204,14 +218,15 @@ function postReconstruction(sigma2, { withDistance = true, withColors = true, se
     post({ type: EVENT.reconstruction, sigma2, df, observedRms: null, positions: null, colors: null, distance: null });
     return;
   }
-  const r = model.reconstructArrays(sigma2, model.info.sigma2Texture, withColors);
+  const n3 = 3 * model.info.vertices;
+  const r = model.reconstructArrays(sigma2, model.info.sigma2Texture, withColors, { positions: float32(n3), normals: float32(n3) });
   const positions = ownBuffer(r.positions);
   const colors = ownBuffer(r.colors);
   const normals = ownBuffer(r.normals);
   const observedRms = observedRmsAt(sigma2);
   const distance = withDistance ? distanceToExample(positions) : null;
   const workerMs = performance.now() - t0;
-  post({ type: EVENT.reconstruction, sigma2, df, observedRms, positions, colors, normals, distance, workerMs,
+  post({ type: EVENT.reconstruction, sigma2, df, observedRms, positions, colors, normals, distance, workerMs, recycledArrays,
          queueMs: sentAt === null ? null : startedAt - sentAt, postedAt: clock() },
     [positions, colors, normals, distance].filter(Boolean).map((a) => a.buffer));
 }
@@ -522,6 +537,12 @@ let queue = Promise.resolve();
 
 self.addEventListener('message', (event) => {
   const request = event.data;
+  if (request?.type === REQUEST.recycle) {
+    for (const b of request.buffers ?? []) {
+      if (b instanceof ArrayBuffer && b.byteLength > 0 && spareBuffers.length < MAX_SPARE_BUFFERS) spareBuffers.push(b);
+    }
+    return;
+  }
   queue = queue.then(async () => {
     const handler = handlers[request?.type];
     try {

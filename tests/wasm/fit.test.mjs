@@ -124,6 +124,22 @@ test('coefficients, caricature and the fast path agree with reconstruct(); compl
   const shapeOnly = model.reconstructArrays(s2, model.info.sigma2Texture, false);
   assert.equal(shapeOnly.colors, null);
   assert.deepEqual(Array.from(shapeOnly.positions), Array.from(full.positions));
+  // The module hands out views of its own buffers; what reconstructArrays returns must be copies that a
+  // later call does not overwrite, or the caller's `into` arrays, filled.
+  const other = model.reconstructArrays(s2 * 1e3, model.info.sigma2Texture, false);
+  const otherPositions = Array.from(other.positions), otherNormals = Array.from(other.normals);
+  model.reconstructArrays(s2, model.info.sigma2Texture, false);
+  assert.deepEqual(Array.from(other.positions), otherPositions);
+  assert.deepEqual(Array.from(other.normals), otherNormals);
+  assert.ok(otherPositions.some((v, i) => v !== full.positions[i]), 'another σ², other positions');
+  const into = { positions: new Float32Array(full.positions.length), normals: new Float32Array(full.positions.length) };
+  const filled = model.reconstructArrays(s2, model.info.sigma2Texture, false, into);
+  assert.equal(filled.positions, into.positions);
+  assert.equal(filled.normals, into.normals);
+  assert.deepEqual(Array.from(filled.positions), Array.from(full.positions));
+  assert.deepEqual(Array.from(filled.normals), Array.from(fast.normals));
+  const wrongSize = model.reconstructArrays(s2, model.info.sigma2Texture, false, { positions: new Float32Array(3) });
+  assert.equal(wrongSize.positions.length, full.positions.length, 'a target of the wrong length is not used');
   // Normals: unit length, and pointing out of the face (+Z) at the nose-tip-ish front vertex.
   const nrm = fast.normals;
   assert.equal(nrm.length, full.positions.length);

@@ -126,6 +126,14 @@ describe('rmorph page', { timeout: 240_000 }, () => {
     assert.ok(s1.df < s0.df, `df fell: ${s0.df} → ${s1.df}`);
     const moved = positionsOf(s1).reduce((m, v, i) => Math.max(m, Math.abs(v - s0.reconstructionPositions[i])), 0);
     assert.ok(moved > 0, 'the reconstruction moved');
+    // The page gives each move's arrays back and the worker refills them: two more moves, one at a time,
+    // each get their positions, normals and distance from the arrays of the move before.
+    for (const key of ['ArrowLeft', 'ArrowRight']) {
+      await page.keyboard.press(key);
+      await idle();
+    }
+    const recycled = (await state()).recycledArrays - s1.recycledArrays;
+    assert.ok(recycled >= 6, `${recycled} arrays recycled over 2 moves`);
 
     for (let i = 0; i < 6; ++i) await page.keyboard.press('ArrowLeft');
     await idle();
