@@ -20,6 +20,8 @@
 //     explorePositions          Float32Array copy of the explore face's positions (or null)
 //     reconstructRequests, maxInFlight  how many reconstructions were asked for; the most at once (≤ 1)
 //     recycledArrays      how many of the worker's reconstruction arrays were given back and refilled
+//     sliderStates, sliderStateMoves  slider positions precomputed for this example (0: none); σ² moves
+//                         shown from them
 //     webgl, frames, view, shownPanels, panels (the non-empty ones), coloursOn
 //     fit                 the last fit's { ms, vertices, matchedFraction } or null
 //     heatScaleMm         the heat map's top value (mm), null without
@@ -38,14 +40,16 @@ import { Sigma2Scale, formatSigma2, mmPerUnit } from './sigma2-scale.js';
 import { SliderPlot } from './plots.js';
 import { heatColors, heatScale, provenanceColors } from './colormap.js';
 
-// The query string may name another model and example of the same site (?model=M.glb&example=E.ply) and a
-// smaller scan size limit (?maxScanBytes=N, for tests); nothing else is read from it.
+// The query string may name another model and example of the same site (?model=M.glb&example=E.ply), a
+// smaller scan size limit (?maxScanBytes=N, for tests) and turn the slider's precomputed states off
+// (?sliderStates=0: every σ² move asks the worker, as for large models); nothing else is read from it.
 const query = new URLSearchParams(location.search);
 const sameSite = (v, fallback) => (v && !/^[a-z][a-z0-9+.-]*:|^\/\//i.test(v) ? v : fallback);
 const DEFAULTS = Object.freeze({
   modelUrl: sameSite(query.get('model'), 'default_model.glb'),
   exampleUrl: sameSite(query.get('example'), 'default_example.ply'),
   wasmUrl: 'rmorph_web.wasm',
+  sliderStates: query.get('sliderStates') !== '0',
 });
 const SCAN_LIMIT = Math.min(MAX_SCAN_BYTES, Number(query.get('maxScanBytes')) || MAX_SCAN_BYTES);
 const EXPORT_NAME = 'rmorph-reconstruction.glb';
@@ -113,6 +117,10 @@ const page = {
   explorePending: null,
   reconstructRequests: 0,
   recycledArrays: 0, // the worker's count of reconstruction arrays refilled instead of allocated
+  // The reconstruction at every slider position of the current example (small models: worker.js
+  // postSliderStates), or null; a σ² move is then shown from it without asking the worker.
+  sliderStates: null,
+  sliderStateMoves: 0, // σ² moves shown from sliderStates
   session: 0, // bumped by cancel: replies of an older session are ignored
   idleWaiters: [],
   inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
@@ -216,6 +224,7 @@ function onEvent(event) {
     case EVENT.reconstruction: onReconstruction(event); break;
     case EVENT.completion: onCompletion(event); break;
     case EVENT.curves: onCurves(event); break;
+    case EVENT.sliderStates: page.sliderStates = { ...event, n: event.distance.length / event.sigma2.length }; break;
     case EVENT.explore: onExplore(event); break;
     case EVENT.error: showError(new Error(event.message)); break;
     default: break;
@@ -230,6 +239,7 @@ const plots = {
 function onModel({ name, info, mean, training }) {
   const scale = new Sigma2Scale(info.sigma2Shape);
   page.model = { name, info, scale, triangles: mean.triangles, training };
+  page.sliderStates = null;
   ui.slider.max = String(scale.max);
   ui.slider.value = String(scale.defaultPosition);
   ui.modelTick.value = String(scale.refPosition);
@@ -252,6 +262,7 @@ function onModel({ name, info, mean, training }) {
 
 function onExample({ name, kind, partial, observed }) {
   page.example = partial ? { name, kind, observed } : null;
+  page.sliderStates = null; // of the example before
   viewer.setMesh('example', partial);
   page.heat = null;
   page.completion = null;
@@ -276,15 +287,32 @@ function onCurves({ df, rms }) {
   plots.rms.setPosition(Number(ui.slider.value));
 }
 
+/** Shows slider position `position` from page.sliderStates; false when there are none (or a request is out). */
+function showSliderState(position) {
+  const st = page.sliderStates;
+  if (!st || page.inFlight > 0 || !(position >= 0 && position < st.sigma2.length)) return false;
+  const n3 = 3 * st.n;
+  page.sliderStateMoves += 1;
+  onReconstruction({ sigma2: st.sigma2[position], df: st.df[position], observedRms: st.rms[position], colors: null,
+                     positions: st.positions.subarray(n3 * position, n3 * (position + 1)),
+                     normals: st.normals.subarray(n3 * position, n3 * (position + 1)),
+                     distance: st.distance.subarray(st.n * position, st.n * (position + 1)), fromStates: true });
+  return true;
+}
+
 function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance, workerMs, queueMs, postedAt,
-                           recycledArrays }) {
+                           recycledArrays, fromStates = false }) {
+  // With slider states, the worker's answer to an older request must not replace what a move showed since.
+  if (!fromStates && page.sliderStates && sigma2 !== currentSigma2()) return;
   page.recycledArrays = recycledArrays ?? page.recycledArrays;
   const asked = page.inputAt.get(sigma2);
   if (asked !== undefined) {
     page.timings.sliderToPositions.push(performance.now() - asked);
-    page.timings.sliderWorkerMs.push(workerMs);
-    page.timings.sliderQueueMs.push(queueMs);
-    page.timings.sliderReturnMs.push(performance.timeOrigin + performance.now() - postedAt);
+    if (!fromStates) {
+      page.timings.sliderWorkerMs.push(workerMs);
+      page.timings.sliderQueueMs.push(queueMs);
+      page.timings.sliderReturnMs.push(performance.timeOrigin + performance.now() - postedAt);
+    }
     page.inputAt.clear();
     page.frameWaitFrom = asked;
   }
@@ -301,13 +329,14 @@ function onReconstruction({ sigma2, df, observedRms, positions, colors, normals,
     viewer.setMesh('distance', null);
   } else {
     copied = viewer.updateVertices('reconstruction', positions, colors, normals);
-    if (!copied) viewer.setMesh('reconstruction', { positions, colors, triangles: page.model.triangles });
+    // (A slider state is a view into page.sliderStates: a new mesh gets a copy, never the view itself.)
+    if (!copied) viewer.setMesh('reconstruction', { positions: fromStates ? positions.slice() : positions, colors, triangles: page.model.triangles });
     showDistance(positions, normals, distance);
   }
   page.shown = { sigma2, df, observedRms, positions: copied ? viewer.positionsOf('reconstruction') : positions };
   if (asked !== undefined) viewer.render(); // draw now, not at the next animation frame
   // The arrays the viewer copied go back to the worker, which refills them on the next move.
-  const spare = [copied ? positions : null, normals, distance].filter(Boolean).map((a) => a.buffer);
+  const spare = fromStates ? [] : [copied ? positions : null, normals, distance].filter(Boolean).map((a) => a.buffer);
   if (spare.length) client.send(REQUEST.recycle, { buffers: spare }, spare);
 }
 
@@ -428,7 +457,7 @@ ui.slider.addEventListener('input', () => {
   const text = formatSigma2(sigma2, page.model.info.unit);
   ui.sigma2Text.textContent = text;
   ui.slider.setAttribute('aria-valuetext', text);
-  requestReconstruction(sigma2);
+  if (!showSliderState(Number(ui.slider.value))) requestReconstruction(sigma2);
   if (page.explore.touched) requestExplore();
 });
 
@@ -866,6 +895,8 @@ window.rmorphPage = Object.freeze({
       explorePositions: page.explore.positions ? Float32Array.from(page.explore.positions) : null,
       reconstructRequests: page.reconstructRequests,
       recycledArrays: page.recycledArrays,
+      sliderStates: page.sliderStates ? page.sliderStates.sigma2.length : 0,
+      sliderStateMoves: page.sliderStateMoves,
       maxInFlight: page.maxInFlight,
       webgl: viewer.available,
       frames: viewer.frames,

@@ -71,6 +71,11 @@
  * @typedef {{ type: 'completion', sigma2: number, mesh: DisplayMesh | null, observed: Uint8Array | null }} CompletionEvent
  * @typedef {{ type: 'curves', sigma2: Float64Array, df: Float64Array, rms: Float64Array | null }} CurvesEvent
  *   df and observed RMS (model unit) at every slider position.
+ * @typedef {{ type: 'sliderStates', sigma2: Float64Array, df: Float64Array, rms: Float64Array,
+ *   positions: Float32Array, normals: Float32Array, distance: Float32Array }} SliderStatesEvent
+ *   For small models, after each example: the reconstruction at every slider position p (σ² = sigma2[p]),
+ *   positions and normals 3n floats and distance n floats per position, one after the other; the page
+ *   shows a σ² move from these without asking (ReconstructionEvent's fields, position by position).
  * @typedef {{ type: 'explore', positions: Float32Array, colors: Float32Array | null, base: string,
  *   pinned: boolean, fitted: boolean }} ExploreEvent
  * @typedef {{ type: 'done', id: number, result?: object }} DoneReply
@@ -99,6 +104,7 @@ export const EVENT = Object.freeze({
   reconstruction: 'reconstruction',
   completion: 'completion',
   curves: 'curves',
+  sliderStates: 'sliderStates',
   explore: 'explore',
   done: 'done',
   error: 'error',

@@ -166,7 +166,7 @@ function postCurves() {
     df[p] = model.df(sigma2[p]);
     if (rms) rms[p] = model.observedRms(sigma2[p]);
   }
-  curves = { sigma2, rms };
+  curves = { sigma2, df, rms };
   post({ type: EVENT.curves, sigma2, df, rms });
 }
 
@@ -193,10 +193,9 @@ function float32(length) {
   return new Float32Array(spareBuffers.splice(i, 1)[0]);
 }
 
-/** Per vertex |reconstruction − example| over the observed vertices (model unit), −1 elsewhere. */
-function distanceToExample(positions) {
+/** Per vertex |reconstruction − example| over the observed vertices (model unit), −1 elsewhere (into `d`). */
+function distanceToExample(positions, d = float32(positions.length / 3)) {
   const n = positions.length / 3;
-  const d = float32(n);
   const p = example.positions, valid = example.valid;
   for (let i = 0; i < n; ++i) {
     if (valid && !valid[i]) { d[i] = -1; continue; }
@@ -268,6 +267,29 @@ function inModelTopology(mesh) {
   return true;
 }
 
+// Small models: the reconstruction at every slider position, computed once per example and kept by the
+// page, which then shows a σ² move without a round trip to this worker (the browser holds a worker's
+// reply back until its next frame after a key press: 10-13 ms of waiting against 0.5 ms of work at the
+// default model's size). Up to SLIDER_STATES_BYTES (the default model: 82 positions, 21 MB, ~70 ms
+// measured under node).
+const SLIDER_STATES_BYTES = 32 * 1024 * 1024;
+let sliderStatesWanted = true;
+
+function postSliderStates() {
+  if (!example || !sliderStatesWanted || !curves) return;
+  const n = model.info.vertices, count = curves.sigma2.length;
+  if (count * 7 * n * 4 > SLIDER_STATES_BYTES) return;
+  const positions = new Float32Array(count * 3 * n), normals = new Float32Array(count * 3 * n);
+  const distance = new Float32Array(count * n);
+  for (let p = 0; p < count; ++p) {
+    const at = { positions: positions.subarray(3 * n * p, 3 * n * (p + 1)), normals: normals.subarray(3 * n * p, 3 * n * (p + 1)) };
+    const r = model.reconstructArrays(curves.sigma2[p], model.info.sigma2Texture, false, at);
+    distanceToExample(r.positions, distance.subarray(n * p, n * (p + 1)));
+  }
+  post({ type: EVENT.sliderStates, sigma2: curves.sigma2.slice(), df: curves.df.slice(), rms: curves.rms.slice(),
+         positions, normals, distance }, [positions.buffer, normals.buffer, distance.buffer]);
+}
+
 /** All shown state after a new example: the scan panel, the fit, the reconstruction, completion, curves. */
 function postAllForExample(sigma2, scanShown = null) {
   postExample(scanShown);
@@ -277,6 +299,7 @@ function postAllForExample(sigma2, scanShown = null) {
   postCurves();
   postReconstruction(sigma2);
   postCompletion(sigma2);
+  postSliderStates();
 }
 
 async function loadDraco() {
@@ -352,7 +375,8 @@ function exploreCoefficients({ sigma2, factor, shapeOffsets, textureOffsets, mor
 }
 
 const handlers = {
-  async [REQUEST.init]({ modelUrl, exampleUrl, wasmUrl }) {
+  async [REQUEST.init]({ modelUrl, exampleUrl, wasmUrl, sliderStates = true }) {
+    sliderStatesWanted = sliderStates;
     progress('wasm', 0, 'Loading the wasm module…');
     // The three downloads start together; the module compiles while the model and example arrive.
     const modelDownload = fetchBytes(modelUrl, 'model', 'Downloading the default model…', 0.5, 0.8);

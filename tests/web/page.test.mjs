@@ -47,6 +47,15 @@ describe('rmorph page', { timeout: 240_000 }, () => {
     p.on('worker', (w) => w.on('console', (msg) => { if (msg.type() === 'error') consoleErrors.push(`worker console: ${msg.text()}`); }));
   }
 
+  /** 40 σ² input events in one task, from position 80 down to 41 (the model's σ²). */
+  const sweep = (p) => p.evaluate(() => {
+    const el = document.querySelector('[data-testid="sigma2-slider"]');
+    for (let pos = 80; pos >= 41; --pos) {
+      el.value = String(pos);
+      el.dispatchEvent(new Event('input', { bubbles: true }));
+    }
+  });
+
   /** Waits for the status line to show an error and returns its text. */
   async function waitForError() {
     await page.waitForFunction(() => window.rmorphPage.state().statusKind === 'error', null, { timeout: 20_000 });
@@ -126,14 +135,10 @@ describe('rmorph page', { timeout: 240_000 }, () => {
     assert.ok(s1.df < s0.df, `df fell: ${s0.df} → ${s1.df}`);
     const moved = positionsOf(s1).reduce((m, v, i) => Math.max(m, Math.abs(v - s0.reconstructionPositions[i])), 0);
     assert.ok(moved > 0, 'the reconstruction moved');
-    // The page gives each move's arrays back and the worker refills them: two more moves, one at a time,
-    // each get their positions, normals and distance from the arrays of the move before.
-    for (const key of ['ArrowLeft', 'ArrowRight']) {
-      await page.keyboard.press(key);
-      await idle();
-    }
-    const recycled = (await state()).recycledArrays - s1.recycledArrays;
-    assert.ok(recycled >= 6, `${recycled} arrays recycled over 2 moves`);
+    // The default model is small: every position was precomputed for the example, and moves ask nothing.
+    assert.equal(s1.sliderStates, s1.sliderMax + 1);
+    assert.ok(s1.sliderStateMoves - s0.sliderStateMoves >= 1, 'the moves were shown from the slider states');
+    assert.equal(s1.reconstructRequests, s0.reconstructRequests);
 
     for (let i = 0; i < 6; ++i) await page.keyboard.press('ArrowLeft');
     await idle();
@@ -163,21 +168,63 @@ describe('rmorph page', { timeout: 240_000 }, () => {
     const ends = await state();
     assert.ok(Math.abs(ends.sigma2 / (ends.sigma2Model * 1e4) - 1) < 1e-9, 'the right end is σ²_model · 1e4');
 
-    // Coalescing: 40 input events in one task give at most 2 requests, and the last σ² is the one shown.
-    const before = (await state()).reconstructRequests;
-    await page.evaluate(() => {
-      const el = document.querySelector('[data-testid="sigma2-slider"]');
-      for (let p = 80; p >= 41; --p) {
-        el.value = String(p);
-        el.dispatchEvent(new Event('input', { bubbles: true }));
-      }
-    });
+    // 40 input events in one task: each shown from the states, none asks the worker; the last one stays.
+    const before = await state();
+    await sweep(page);
     await idle();
     const after = await state();
-    assert.ok(after.reconstructRequests - before <= 2, `${after.reconstructRequests - before} requests for 40 inputs`);
-    assert.equal(after.maxInFlight, 1);
+    assert.equal(after.reconstructRequests, before.reconstructRequests);
+    assert.equal(after.sliderStateMoves - before.sliderStateMoves, 40);
     assert.equal(after.sliderPosition, 41);
     assert.equal(after.sigma2, after.sigma2Model);
+  });
+
+  it('σ² slider without precomputed states (as for large models): the same faces from the worker', async () => {
+    // A second page with ?sliderStates=0 asks the worker on every move; at the same slider positions it
+    // must show exactly what the first page shows from its states (both run reconstructArrays).
+    const other = await context.newPage();
+    watch(other);
+    try {
+      await other.goto(`${server.url}?sliderStates=0`);
+      await other.evaluate(() => window.rmorphPage.ready);
+      await other.evaluate(() => window.rmorphPage.whenIdle());
+      const stateOf = (p) => p.evaluate(() => window.rmorphPage.state());
+      assert.equal((await stateOf(other)).sliderStates, 0);
+      for (const pos of [0, 23, 41, 64]) {
+        for (const p of [page, other]) {
+          await p.locator(T('sigma2-slider')).fill(String(pos));
+          await p.evaluate(() => window.rmorphPage.whenIdle());
+        }
+        const a = await state(), b = await stateOf(other);
+        assert.equal(b.sigma2, a.sigma2);
+        assert.equal(b.df, a.df);
+        assert.equal(b.observedRms, a.observedRms);
+        assert.deepEqual(Array.from(b.reconstructionPositions), Array.from(a.reconstructionPositions), `position ${pos}`);
+      }
+      // The page gives each move's arrays back and the worker refills them: two moves, one at a time, each
+      // get their positions, normals and distance from the arrays of the move before.
+      await other.locator(T('sigma2-slider')).focus();
+      const r0 = (await stateOf(other)).recycledArrays;
+      for (const key of ['ArrowLeft', 'ArrowRight']) {
+        await other.keyboard.press(key);
+        await other.evaluate(() => window.rmorphPage.whenIdle());
+      }
+      const recycled = (await stateOf(other)).recycledArrays - r0;
+      assert.ok(recycled >= 6, `${recycled} arrays recycled over 2 moves`);
+      // Coalescing: 40 input events in one task give at most 2 requests, and the last σ² is the one shown.
+      const before = await stateOf(other);
+      await sweep(other);
+      await other.evaluate(() => window.rmorphPage.whenIdle());
+      const after = await stateOf(other);
+      assert.ok(after.reconstructRequests - before.reconstructRequests <= 2,
+        `${after.reconstructRequests - before.reconstructRequests} requests for 40 inputs`);
+      assert.equal(after.maxInFlight, 1);
+      assert.equal(after.sliderStateMoves, 0);
+      assert.equal(after.sliderPosition, 41);
+      assert.equal(after.sigma2, after.sigma2Model);
+    } finally {
+      await other.close();
+    }
   });
 
   it('exports a valid GLB of the reconstruction', async () => {

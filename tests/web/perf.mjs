@@ -43,14 +43,16 @@ function linkedRoot(dir, extra) {
 /** 30 σ² moves by the arrow keys (alternating, one at a time): the page's own timing samples. */
 async function sliderTimings(page) {
   const idle = () => page.evaluate(() => window.rmorphPage.whenIdle());
-  const before = await page.evaluate(() => window.rmorphPage.state().timings);
+  const start = await page.evaluate(() => window.rmorphPage.state());
+  const before = start.timings;
   await page.locator(T('sigma2-slider')).focus();
   for (let i = 0; i < MOVES; ++i) {
     await page.keyboard.press(i % 2 ? 'ArrowLeft' : 'ArrowRight');
     await idle();
     await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
   }
-  const t = await page.evaluate(() => window.rmorphPage.state().timings);
+  const after = await page.evaluate(() => window.rmorphPage.state());
+  const t = after.timings;
   const positions = t.sliderToPositions.slice(before.sliderToPositions.length);
   const frame = t.sliderToFrame.slice(before.sliderToFrame.length);
   const worker = t.sliderWorkerMs.slice(before.sliderWorkerMs.length);
@@ -60,7 +62,9 @@ async function sliderTimings(page) {
   assert.equal(frame.length, MOVES, 'one frame timing per move');
   return { toPositionsMs: median(positions), workerMs: median(worker), toWorkerMs: median(queue), backMs: median(back),
            toFrameMs: median(frame),
-           maxToFrameMs: Math.max(...frame), samples: MOVES };
+           maxToFrameMs: Math.max(...frame), samples: MOVES,
+           // moves shown from the page's precomputed slider states (small models; no worker figures then)
+           fromStates: after.sliderStateMoves - start.sliderStateMoves };
 }
 
 describe('rmorph page timings', { timeout: 900_000 }, () => {

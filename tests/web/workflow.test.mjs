@@ -236,7 +236,12 @@ describe('rmorph page: the whole workflow', { timeout: 600_000 }, () => {
     const seen = [];
     for (let i = 1; i <= 8; ++i) {
       await page.mouse.move(at(s0.sliderPosition / s0.sliderMax + (0.45 * i) / 8), y);
-      await page.waitForFunction((n) => window.rmorphPage.state().reconstructRequests > n, seen.at(-1)?.reconstructRequests ?? s0.reconstructRequests);
+      // Each move is shown from the worker (a request) or from the precomputed slider states.
+      const shown = (s) => s.reconstructRequests + s.sliderStateMoves;
+      await page.waitForFunction((n) => {
+        const s = window.rmorphPage.state();
+        return s.reconstructRequests + s.sliderStateMoves > n;
+      }, shown(seen.at(-1) ?? s0));
       await idle();
       seen.push(await state());
     }
