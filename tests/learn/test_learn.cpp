@@ -28,6 +28,17 @@ const synth::FaceClass& learn_class() {
   return fc;
 }
 
+/// Scans of [lo, hi] vertices with `missing` of the face gone, ±10°, in millimetres.
+synth::ScanOptions scan_options(int lo, int hi, double missing) {
+  synth::ScanOptions o;
+  o.min_vertices = lo;
+  o.max_vertices = hi;
+  o.missing = missing;
+  o.rotate_deg = 10;
+  o.unit_factor = 1000;
+  return o;
+}
+
 constexpr int kScans = 10;
 
 /// 10 scans, 1500–2200 vertices, 20–35 % missing, ±10°, millimetres; scan 0 the most complete.
@@ -35,12 +46,7 @@ const std::vector<synth::Scan>& learn_scans() {
   static const std::vector<synth::Scan> scans = [] {
     std::vector<synth::Scan> out;
     for (int i = 0; i < kScans; ++i) {
-      synth::ScanOptions o;
-      o.min_vertices = i == 0 ? 2200 : 1500;
-      o.max_vertices = 2200;
-      o.missing = i == 0 ? 0.1 : 0.2 + 0.15 * (i % 2);
-      o.rotate_deg = 10;
-      o.unit_factor = 1000;
+      const auto o = scan_options(i == 0 ? 2200 : 1500, 2200, i == 0 ? 0.1 : 0.2 + 0.15 * (i % 2));
       out.push_back(*synth::make_scan(learn_class(), o, 500 + static_cast<std::uint64_t>(i)));
     }
     return out;
@@ -313,6 +319,28 @@ TEST_CASE("learn: a resumed run equals an uninterrupted one, on any thread count
   REQUIRE(again.ok());
   CHECK(again->done());
   CHECK(again->serialize() == bytes);
+}
+
+TEST_CASE("choose_reference: the same choice on any thread count; cancellation stops it", "[learn]") {
+  // Five scans of about the same completeness, so that three are candidates and each is aligned to four
+  // others (the threaded part).
+  std::vector<mesh::Mesh> scans;
+  for (int i = 0; i < 5; ++i)
+    scans.push_back(synth::make_scan(learn_class(), scan_options(1500, 2000, 0.1), 900 + static_cast<std::uint64_t>(i))->mesh);
+  int candidates = 0;
+  CallbackProgress count([&](std::string_view, double, std::string_view message) { candidates += message == "typicality"; });
+  const auto one = learn::choose_reference(scans, &count, nullptr, 1);
+  CHECK(candidates >= 2);
+  const auto two = learn::choose_reference(scans, nullptr, nullptr, 2);
+  REQUIRE(one.ok());
+  REQUIRE(two.ok());
+  CHECK(*one == *two);
+  CHECK(*one >= 0);
+  CHECK(*one < 5);
+  CancelToken cancel;
+  cancel.cancel();
+  const auto stopped = learn::choose_reference(scans, nullptr, &cancel, 2);
+  CHECK(stopped.status().code() == StatusCode::kCancelled);
 }
 
 TEST_CASE("learn: bad input gives a clear Status", "[learn]") {

@@ -48,8 +48,9 @@ const model::ExampleData& data(Eigen::Index n, Eigen::Index m) {
     for (Eigen::Index j = 0; j < m; ++j)
       for (Eigen::Index i = 0; i < d; ++i) slot->values(i, j) += static_cast<float>(0.05 * rng.gaussian());
     slot->observed = model::VertexMask::Ones(n, m);
-    // Three discs of 1/15 of the vertices each (overlaps make it a little less than 20 %).
-    const double radius = std::sqrt(static_cast<double>(n) / 15.0 / 3.14159265358979);
+    // Three discs of 1/12 of the vertices each: overlaps and the parts of discs that fall off the grid
+    // leave about 20 % missing (the figure; 1/15 gave 16.5 %). The fraction is printed.
+    const double radius = std::sqrt(static_cast<double>(n) / 12.0 / 3.14159265358979);
     for (Eigen::Index j = 0; j < m; ++j) {
       for (int h = 0; h < 3; ++h) {
         const double cx = rng.uniform() * cols, cy = rng.uniform() * static_cast<double>(grid_rows);

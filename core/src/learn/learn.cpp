@@ -89,7 +89,7 @@ Status validate(const LearnOptions& o) {
 }
 
 StatusOr<int> choose_reference(const std::vector<mesh::Mesh>& scans, ProgressSink* progress,
-                               const CancelToken* cancel) {
+                               const CancelToken* cancel, int threads) {
   struct Candidate {
     int index;
     double area;  // m²
@@ -117,19 +117,22 @@ StatusOr<int> choose_reference(const std::vector<mesh::Mesh>& scans, ProgressSin
     const mesh::Mesh& ref = scans[static_cast<std::size_t>(cands[c].index)];
     RMORPH_ASSIGN_OR_RETURN(const align::Aligner aligner, align::Aligner::create(ref));
     const auto ref_unit = align::guess_unit(ref);
-    std::vector<double> rms;
     const int others = static_cast<int>(scans.size()) - 1, take = std::min(8, others);
-    for (int t = 0; t < take; ++t) {
+    // Each alignment writes its own slot (a failed one counts as infinitely far), so the order the
+    // threads finish in does not matter; Aligner::align is const.
+    std::vector<double> rms(static_cast<std::size_t>(take), std::numeric_limits<double>::infinity());
+    std::atomic<bool> was_cancelled{false};
+    parallel_for(take, thread_count(threads), [&](int t) {
       int j = static_cast<int>((static_cast<long long>(t) * others) / take);
       if (j >= cands[c].index) ++j;  // skip the candidate itself
       auto a = aligner.align(scans[static_cast<std::size_t>(j)], nullptr, cancel);
-      if (!a.ok()) {
-        if (a.status().code() == StatusCode::kCancelled) return a.status();
-        rms.push_back(std::numeric_limits<double>::infinity());
-        continue;
+      if (a.ok()) {
+        rms[static_cast<std::size_t>(t)] = a->rms / ref_unit->units_per_metre;
+      } else if (a.status().code() == StatusCode::kCancelled) {
+        was_cancelled = true;
       }
-      rms.push_back(a->rms / ref_unit->units_per_metre);
-    }
+    });
+    if (was_cancelled || is_cancelled(cancel)) return cancelled("choosing the reference cancelled");
     std::nth_element(rms.begin(), rms.begin() + static_cast<std::ptrdiff_t>(rms.size() / 2), rms.end());
     const double med = rms[rms.size() / 2];
     if (med < best_rms) {
@@ -169,7 +172,7 @@ StatusOr<Learner> Learner::create(std::vector<mesh::Mesh> scans, std::vector<std
   }
   int ref = options.reference;
   if (ref == -1) {
-    RMORPH_ASSIGN_OR_RETURN(ref, choose_reference(scans, progress, cancel));
+    RMORPH_ASSIGN_OR_RETURN(ref, choose_reference(scans, progress, cancel, options.threads));
   } else if (ref < 0 || ref >= m) {
     return invalid_argument("learn: reference index " + std::to_string(ref) + " is not a scan (0.." + std::to_string(m - 1) + ")");
   }

@@ -209,10 +209,12 @@ class Learner {
 /// m² (each scan's unit guessed by core/align); candidates are the scans with at least 90 % of the largest
 /// area (at most 3, largest first); typicality is the median trimmed RMS (in metres) of up to 8 other
 /// scans (evenly spaced indices) rigidly aligned to the candidate; the candidate with the smallest median
-/// wins (ties: the larger area). Scans with missing vertices are not candidates. Errors: no candidate
-/// (every scan has missing vertices or an unknown unit), the alignment's; kCancelled.
+/// wins (ties: the larger area). Scans with missing vertices are not candidates. The alignments of one
+/// candidate run on `threads` workers (0: hardware concurrency; 1 in wasm); the choice does not depend
+/// on it. Errors: no candidate (every scan has missing vertices or an unknown unit), the alignment's;
+/// kCancelled.
 StatusOr<int> choose_reference(const std::vector<mesh::Mesh>& scans, ProgressSink* progress = nullptr,
-                               const CancelToken* cancel = nullptr);
+                               const CancelToken* cancel = nullptr, int threads = 0);
 
 struct LearnResult {
   model::MorphableModel model;

@@ -1,13 +1,14 @@
-// s̄ + Cα (eq. 5 without noise; eq. 10 for a face of the model) for many α with one model: the sliders of
-// the page (σ², caricature, morph) and Reconstructor::at. A copy of the model's mean and basis laid out
-// for one sequential pass.
+// s̄ + Cα (eq. 5 without noise; eq. 10 for a face of the model) for many α with one model: the page's σ²
+// slider (through Reconstructor::at and the wasm handle's reconstructArrays). A copy of the model's mean
+// and basis laid out for one sequential pass.
 //
 // Layout: C (d×k, float32) in panels of kPanel = 32 consecutive coordinates; inside a panel, column j's
 // 32 entries are contiguous, then column j + 1's (panel p holds C(32p + r, j) at p·32k + 32j + r). One
 // synthesis reads the d·k floats front to back and keeps 32 accumulators per panel. The model's own
 // column-major C read row block by row block touches k streams at once, which the hardware prefetchers
 // do not follow: at 50,000 vertices × 199 components (119 MB) that read ran at about a third of the
-// memory bandwidth (tools/bench/bench_model.cpp measures both against a plain read of the same bytes).
+// memory bandwidth, the panels at about its full speed (tools/bench/bench_model.cpp and bench_slider.cpp
+// measure both against a plain read of the same bytes).
 #pragma once
 
 #include <vector>
