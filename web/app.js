@@ -330,7 +330,10 @@ function onReconstruction({ sigma2, df, observedRms, positions, colors, normals,
   } else {
     copied = viewer.updateVertices('reconstruction', positions, colors, normals);
     // (A slider state is a view into page.sliderStates: a new mesh gets a copy, never the view itself.)
-    if (!copied) viewer.setMesh('reconstruction', { positions: fromStates ? positions.slice() : positions, colors, triangles: page.model.triangles });
+    if (!copied) {
+      viewer.setMesh('reconstruction', { positions: fromStates ? positions.slice() : positions, colors,
+                                         triangles: page.model.triangles });
+    }
     showDistance(positions, normals, distance);
   }
   page.shown = { sigma2, df, observedRms, positions: copied ? viewer.positionsOf('reconstruction') : positions };
