@@ -22,7 +22,8 @@ common=(-std=c++20 -O1 -g -fno-omit-frame-pointer -Icore/include -Icore/src/io -
 lib_flags=("${common[@]}" -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined)
 bin_flags=("${common[@]}" -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined)
 srcs=(core/src/common/status.cpp core/src/mesh/mesh.cpp core/src/model/linear_model.cpp
-      core/src/model/morphable_model.cpp core/src/model/ppca.cpp core/src/io/file.cpp core/src/io/ply.cpp
+      core/src/model/morphable_model.cpp core/src/model/ppca.cpp core/src/model/synthesizer.cpp
+      core/src/io/file.cpp core/src/io/ply.cpp
       core/src/io/obj.cpp core/src/io/stl.cpp core/src/io/gltf_mesh.cpp core/src/io/mesh_io.cpp
       core/src/io/image_decode.cpp core/src/io/model_file.cpp core/src/io/tinygltf_impl.cpp)
 # The library objects once (without the fuzzer's main; rebuilt when a source or header is newer), then
