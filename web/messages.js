@@ -37,8 +37,8 @@
  * @typedef {{ type: 'recycle', buffers: ArrayBuffer[] }} RecycleMessage
  *   Not a request (no id, no reply, handled at once rather than queued): a reconstruction's arrays given
  *   back after the page copied them into its meshes, for the worker to fill again on the next σ² move
- *   instead of allocating fresh ones (a new 600 KB array at 50,000 vertices cost ~1.5 ms of page faults
- *   on the test machine).
+ *   instead of allocating fresh ones (a new 600 KB array at 50,000 vertices cost ~1.5 ms on the test machine,
+ *   refilling an old one 0.008 ms).
  * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | CompleteRequest |
  *   ExploreRequest | ExportGlbRequest | ExportModelRequest | ReviewRequest} Request
  */

@@ -13,8 +13,8 @@ namespace rmorph {
 /// madvise(MADV_HUGEPAGE) on the whole 2 MiB pages inside [data, data + bytes) of a buffer not yet
 /// touched; a hint only (no-op off Linux, below 4 MiB, or when the kernel says no). Measured on the
 /// benchmark machine: allocating and first touching 60 MB of 4 kB pages took 0.17 s, copying into memory
-/// already touched 0.04 s; with huge pages the faults cost ~512× less where the kernel runs transparent
-/// huge pages in "madvise" mode.
+/// already touched 0.04 s. A 2 MiB page needs one fault where 4 kB pages need 512, where the kernel runs
+/// transparent huge pages in "madvise" mode.
 inline void advise_huge_pages([[maybe_unused]] void* data, [[maybe_unused]] std::size_t bytes) {
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
   constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;

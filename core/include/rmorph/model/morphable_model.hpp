@@ -71,7 +71,7 @@ class Reconstructor {
   /// `example`: n vertices in model topology; `valid` marks the observed ones (empty = all). Errors as for
   /// `reconstruct`, plus NaN/Inf at an observed vertex. `shape`: optional, a Synthesizer of model.shape
   /// (made once per model and shared by the reconstructions of many examples); at() then synthesizes
-  /// positions through it (at 50,000 vertices × 199 components 1.8–2.6× faster natively, 1.3–1.5× in
+  /// positions through it (at 50,000 vertices × 199 components 1.7–2.6× faster natively, 1.3–1.6× in
   /// wasm: tools/bench/bench_slider.cpp).
   static StatusOr<Reconstructor> create(const MorphableModel& model, const mesh::Mesh& example,
                                         std::shared_ptr<const Synthesizer> shape = nullptr);
