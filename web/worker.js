@@ -270,8 +270,8 @@ function inModelTopology(mesh) {
 // Small models: the reconstruction at every slider position, computed once per example and kept by the
 // page, which then shows a σ² move without a round trip to this worker (the browser holds a worker's
 // reply back until its next frame after a key press: 10-13 ms of waiting against 0.5 ms of work at the
-// default model's size). Up to SLIDER_STATES_BYTES, about 14,000 vertices (the default model: 82 positions, 21 MB, ~70 ms
-// measured under node).
+// default model's size). Up to SLIDER_STATES_BYTES, about 14,000 vertices (the default model: 82
+// positions, 21 MB, ~70 ms measured under node).
 const SLIDER_STATES_BYTES = 32 * 1024 * 1024;
 let sliderStatesWanted = true;
 
