@@ -76,7 +76,7 @@ Status ExampleData::check() const {
 
 namespace {
 
-constexpr Eigen::Index kVertexBlock = 1024;  // vertices per blocked pass (3072 rows)
+constexpr Eigen::Index kVertexBlock = 256;  // vertices per blocked pass (768 rows; float64 work blocks of 768×m per thread)
 
 /// [begin, end) of part p of `parts` equal slices of [0, count).
 std::pair<Eigen::Index, Eigen::Index> slice(Eigen::Index count, int parts, int p) {
@@ -169,7 +169,7 @@ StatusOr<PpcaEm> PpcaEm::create(const ExampleData& data, const EmOptions& option
   const MatrixXd vs = v / std::sqrt(static_cast<double>(m));
   for (Eigen::Index v0 = 0; v0 < n; v0 += kVertexBlock) {
     const Eigen::Index v1 = std::min(n, v0 + kVertexBlock);
-    em.basis_.middleRows(3 * v0, 3 * (v1 - v0)) = centred_rows(data, em.offset_, v0, v1) * vs;
+    em.basis_.middleRows(3 * v0, 3 * (v1 - v0)) = (centred_rows(data, em.offset_, v0, v1) * vs).cast<float>();
   }
   return em;
 }
@@ -198,12 +198,13 @@ EmStepReport PpcaEm::step() {
   MatrixXd full_gram = MatrixXd::Zero(k, k);
   auto sweep = [&]() {
     Eigen::Index from = 0;  // rows [3·from, 3·v) not yet in P
+    MatrixXd cb;            // those rows of C in float64
     for (Eigen::Index v = 0; v <= n; ++v) {
       const auto [e0, e1] = events(v);
       if (e0 == e1 && v < n && v - from < kVertexBlock) continue;
       if (v > from) {
-        full_gram.selfadjointView<Eigen::Lower>().rankUpdate(
-            basis_.middleRows(3 * from, 3 * (v - from)).transpose());
+        cb = basis_.middleRows(3 * from, 3 * (v - from)).cast<double>();
+        full_gram.selfadjointView<Eigen::Lower>().rankUpdate(cb.transpose());
         from = v;
       }
       for (auto e = e0; e < e1; ++e) {
@@ -221,6 +222,7 @@ EmStepReport PpcaEm::step() {
   std::vector<double> osq_part(static_cast<std::size_t>(pass_parts), 0.0);
   auto pass1 = [&](int p) {
     const auto [va, vb] = slice(n, pass_parts, p);
+    MatrixXd cb;
     for (Eigen::Index v0 = va; v0 < vb; v0 += kVertexBlock) {
       const Eigen::Index v1 = std::min(vb, v0 + kVertexBlock);
       MatrixXd y = centred_rows(data, offset_, v0, v1);
@@ -228,8 +230,8 @@ EmStepReport PpcaEm::step() {
       for (Eigen::Index j = 0; j < m; ++j)
         for (Eigen::Index v = v0; v < v1; ++v)
           if (data.is_observed(v, j)) y.col(j).segment<3>(3 * (v - v0)) -= mean_.segment<3>(3 * v);
-      proj_part[static_cast<std::size_t>(p)].noalias() +=
-          basis_.middleRows(3 * v0, y.rows()).transpose() * y;
+      cb = basis_.middleRows(3 * v0, y.rows()).cast<double>();
+      proj_part[static_cast<std::size_t>(p)].noalias() += cb.transpose() * y;
       rnorm_part[static_cast<std::size_t>(p)] += y.colwise().squaredNorm().transpose();
     }
   };
@@ -328,7 +330,7 @@ EmStepReport PpcaEm::step() {
       b.noalias() = centred_rows(data, offset_, v0, v1) * alpha1.transpose();
       if (any_missing) {
         ct.resize(rows, k1);
-        ct.leftCols(k) = basis_.middleRows(r0, rows);
+        ct.leftCols(k) = basis_.middleRows(r0, rows).cast<double>();
         ct.col(k) = mean_.segment(r0, rows);
         Eigen::Index u = v0;  // start of the current run of constant S
         for (Eigen::Index v = v0 + 1; v <= v1; ++v) {
@@ -346,7 +348,7 @@ EmStepReport PpcaEm::step() {
       }
       w.noalias() = b * a_inv;
       fit += w.cwiseProduct(b).sum();
-      basis_.middleRows(r0, rows) = w.leftCols(k);
+      basis_.middleRows(r0, rows) = w.leftCols(k).cast<float>();
       mean_.segment(r0, rows) = w.col(k);
     }
     esq_part[static_cast<std::size_t>(p)] = esq;
@@ -384,35 +386,47 @@ EmStepReport PpcaEm::step() {
 }
 
 namespace {
-/// Eigen-decomposition of CᵀC (descending): C V has orthogonal columns with norms √λ.
-std::pair<VectorXd, MatrixXd> orthogonal_rotation(const MatrixXd& basis) {
+/// Eigen-decomposition of CᵀC (descending; accumulated in float64 over row blocks): C V has orthogonal
+/// columns with norms √λ.
+std::pair<VectorXd, MatrixXd> orthogonal_rotation(const MatrixXf& basis) {
   MatrixXd gram = MatrixXd::Zero(basis.cols(), basis.cols());
+  MatrixXd cb;
   for (Eigen::Index r0 = 0; r0 < basis.rows(); r0 += 3 * kVertexBlock) {
     const Eigen::Index rows = std::min<Eigen::Index>(3 * kVertexBlock, basis.rows() - r0);
-    gram.selfadjointView<Eigen::Lower>().rankUpdate(basis.middleRows(r0, rows).transpose());
+    cb = basis.middleRows(r0, rows).cast<double>();
+    gram.selfadjointView<Eigen::Lower>().rankUpdate(cb.transpose());
   }
   Eigen::SelfAdjointEigenSolver<MatrixXd> eig(gram);  // reads the lower triangle
   return {eig.eigenvalues().reverse().cwiseMax(0.0), eig.eigenvectors().rowwise().reverse()};
 }
+
+/// c ← c V in place, one row block at a time in float64.
+void rotate_rows(const MatrixXd& v, MatrixXf* c) {
+  MatrixXd cb;
+  for (Eigen::Index r0 = 0; r0 < c->rows(); r0 += 3 * kVertexBlock) {
+    const Eigen::Index rows = std::min<Eigen::Index>(3 * kVertexBlock, c->rows() - r0);
+    cb = c->middleRows(r0, rows).cast<double>() * v;
+    c->middleRows(r0, rows) = cb.cast<float>();
+  }
+}
 }  // namespace
 
-LinearModel PpcaEm::model() const {
-  LinearModel out;
-  out.mean = (offset_ + mean_).cast<float>();
-  const auto [lambda, v] = orthogonal_rotation(basis_);
-  out.basis.resize(basis_.rows(), basis_.cols());
-  for (Eigen::Index r0 = 0; r0 < basis_.rows(); r0 += 3 * kVertexBlock) {
-    const Eigen::Index rows = std::min<Eigen::Index>(3 * kVertexBlock, basis_.rows() - r0);
-    out.basis.middleRows(r0, rows) = (basis_.middleRows(r0, rows) * v).cast<float>();
-  }
-  out.w = lambda.cwiseSqrt();
-  out.sigma2 = sigma2_;
+LinearModel PpcaEm::model() const { return finish(basis_); }
+
+LinearModel PpcaEm::release_model() {
+  LinearModel out = finish(std::move(basis_));
+  basis_ = MatrixXf();  // the object is spent
   return out;
 }
 
-LinearModel PpcaEm::release_model() {
-  LinearModel out = model();
-  basis_ = MatrixXd();  // the object is spent
+LinearModel PpcaEm::finish(MatrixXf c) const {
+  LinearModel out;
+  out.mean = (offset_ + mean_).cast<float>();
+  const auto [lambda, v] = orthogonal_rotation(c);
+  rotate_rows(v, &c);
+  out.basis = std::move(c);
+  out.w = lambda.cwiseSqrt();
+  out.sigma2 = sigma2_;
   return out;
 }
 

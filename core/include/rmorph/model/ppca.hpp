@@ -84,7 +84,11 @@ struct EmStepReport {
 /// [α; 1]); the missing coordinates are latent too, which makes each step exact EM with one (k+1)×(k+1)
 /// system for all rows, so the observed-data log-likelihood never decreases. Maximum-likelihood
 /// normalisation (1/m, not 1/(m − 1)). Stepped: create(), then step() until a report says converged (or
-/// call fit_ppca). C is held in float64 and updated in place, row block by row block (no second d×k copy).
+/// call fit_ppca). Memory beyond the data: C once, in float32 (d×k, about the data's size when k = m − 1),
+/// updated in place row block by row block; m·(k+1)² float64 per-example statistics; a few row blocks of
+/// float64 work space per thread. All arithmetic is in float64; only C's storage is float32, so each
+/// M-step rounds C (relative 6e-8), which can cost a log-likelihood loss of that order squared over σ²
+/// per coordinate — visible only with σ² on the floor (see EmOptions::sigma2_floor).
 class PpcaEm {
  public:
   /// Holds a pointer to `data`, which must outlive the object. Initialises from PCA of the mean-imputed
@@ -100,16 +104,19 @@ class PpcaEm {
   [[nodiscard]] int iterations() const { return iteration_; }
   /// The current parameters as a LinearModel: columns of C rotated to be orthogonal (C = UW), σ² = EM's.
   [[nodiscard]] LinearModel model() const;
-  /// As model(), then frees C (fit_ppca's last call); the object is spent.
+  /// As model(), rotating C in place into the result (no second d×k copy); the object is spent.
   LinearModel release_model();
 
  private:
+  /// The model with basis c V (c rotated in place; V from the eigen-decomposition of cᵀc).
+  LinearModel finish(MatrixXf c) const;
+
   const ExampleData* data_ = nullptr;
   EmOptions options_;
   int threads_ = 1;
   VectorXd offset_;   ///< d: the observed mean per coordinate, subtracted from the data for precision
   VectorXd mean_;     ///< d: x̄ − offset
-  MatrixXd basis_;    ///< d×k: C (float64: rounding C to float32 after each M-step breaks monotonicity near σ² → 0)
+  MatrixXf basis_;    ///< d×k: C, stored in float32 (the data's precision), computed with in float64 blocks
   double sigma2_ = 0.0;
   double floor_ = 0.0;
   double observed_coordinates_ = 0.0;
