@@ -111,6 +111,28 @@ TEST_CASE("EM recovers a known PPCA with 30 % of vertices missing; held-out and 
   }
 }
 
+TEST_CASE("CV σ² ignores vertices that no training example of a fold observes", "[model][em][eq9]") {
+  // A complete reference among partial examples: vertices 0–14 are observed by example 0 alone. In the
+  // fold that holds example 0 out, no model exists there (EM leaves those coordinates at 0); before this
+  // was handled, they entered eq. 9 with the example's whole coordinates as the "residual" and σ² came out
+  // at 0.153 here against the true 0.04 (on the default model's data: 14.3 mm² against 0.084).
+  const Truth t = make_truth(60, 4, 0.04, 21, 20.0);
+  ExampleData data = draw(t, 120, Missing::kNone, 0.0, 22);
+  synth::Rng rng(23);
+  data.observed = VertexMask::Ones(data.num_vertices(), data.count());
+  for (Eigen::Index j = 1; j < data.count(); ++j)
+    for (Eigen::Index v = 0; v < data.num_vertices(); ++v)
+      if (v < 15 || rng.uniform() < 0.1) data.observed(v, j) = 0;
+  CrossValidationOptions cv;
+  cv.folds = 5;
+  cv.em.components = 4;
+  cv.em.max_iterations = 60;
+  auto s2 = estimate_sigma2_cv(data, cv);
+  REQUIRE(s2.ok());
+  CAPTURE(*s2, t.sigma2);
+  CHECK(*s2 == Approx(t.sigma2).epsilon(0.10));
+}
+
 TEST_CASE("EM is stepped, honours k = m − 1 by default, cancels, and refuses bad input", "[model][em]") {
   const Truth t = make_truth(10, 2, 0.01, 3);
   const ExampleData data = draw(t, 8, Missing::kRandom, 0.2, 4);

@@ -512,7 +512,26 @@ StatusOr<double> estimate_sigma2_cv(const ExampleData& data, const CrossValidati
       RMORPH_ASSIGN_OR_RETURN(EmResult r, fit_ppca(tr, em, nullptr, cancel));
       model = std::move(r.model);
     }
-    RMORPH_RETURN_IF_ERROR(add_parts(model, te, &parts).with_context("fold " + std::to_string(f)));
+    // A vertex that no training example of this fold observes has no model there (EM leaves it at the
+    // offset, 0): eq. 9 cannot use it, so it is taken as missing in the held-out examples. This happens
+    // when one example alone covers a region (a complete reference scan among partial ones).
+    const Eigen::Index n = data.num_vertices();
+    std::vector<std::uint8_t> seen(static_cast<std::size_t>(n), tr.observed.size() == 0 ? 1 : 0);
+    for (Eigen::Index i = 0; i < tr.observed.cols(); ++i)
+      for (Eigen::Index v = 0; v < n; ++v) seen[static_cast<std::size_t>(v)] |= tr.observed(v, i) != 0 ? 1 : 0;
+    ExampleData te_known = te;
+    if (te_known.observed.size() == 0) te_known.observed = VertexMask::Ones(n, te.count());
+    std::vector<Eigen::Index> keep;
+    for (Eigen::Index j = 0; j < te.count(); ++j) {
+      Eigen::Index left = 0;
+      for (Eigen::Index v = 0; v < n; ++v) {
+        if (seen[static_cast<std::size_t>(v)] == 0) te_known.observed(v, j) = 0;
+        left += te_known.observed(v, j) != 0 ? 1 : 0;
+      }
+      if (left > 0) keep.push_back(j);
+    }
+    if (static_cast<Eigen::Index>(keep.size()) != te.count()) te_known = te_known.subset(keep);
+    RMORPH_RETURN_IF_ERROR(add_parts(model, te_known, &parts).with_context("fold " + std::to_string(f)));
   }
   report_progress(progress, "cv", 1.0);
   return heldout_fixed_point(parts);

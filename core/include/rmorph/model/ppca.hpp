@@ -156,7 +156,9 @@ struct CrossValidationOptions {
 
 /// σ² by k-fold cross-validation: example j goes to fold j mod folds; for each fold the model is rebuilt
 /// from the other folds and eq. 9 (eq. 8 reconstructions) is pooled over all held-out examples:
-/// σ² = Σ_folds Σⱼ z'ⱼᵀ(z'ⱼ − ẑ'ⱼ(σ²)) / Σ d'ⱼ, iterated to its fixed point as above. Reports phase "cv".
+/// σ² = Σ_folds Σⱼ z'ⱼᵀ(z'ⱼ − ẑ'ⱼ(σ²)) / Σ d'ⱼ, iterated to its fixed point as above. A vertex that no
+/// training example of a fold observes has no model in that fold and counts as missing in its held-out
+/// examples (which are left out if nothing else of them is observed). Reports phase "cv".
 /// Errors: m < 3, data.check(), a fold model failing; kCancelled.
 StatusOr<double> estimate_sigma2_cv(const ExampleData& data, const CrossValidationOptions& options = {},
                                     ProgressSink* progress = nullptr, const CancelToken* cancel = nullptr);
