@@ -40,6 +40,9 @@ add_custom_command(
   COMMENT "Writing the GLBs the glTF validator checks"
   VERBATIM)
 add_custom_target(rmorph_written_glbs ALL DEPENDS ${RMORPH_WRITTEN_GLBS})
+# Ordered after the default model's own target, so that the Makefile generator's copy of its rule in this
+# target finds the model made and does not train it a second time in parallel.
+add_dependencies(rmorph_written_glbs rmorph_default_model)
 
 if(RMORPH_BUILD_TESTS)
   add_subdirectory(cli/tests)

@@ -1,4 +1,4 @@
-// The simple face generator and the default model built from it.
+// The simple face generator and the simple-face model built from it.
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -46,12 +46,12 @@ TEST_CASE("a simple face has head-like proportions and a nose in front", "[synth
   CHECK(f.has_colors());
 }
 
-TEST_CASE("the default model is a model of faces with σ² estimated", "[synth][model]") {
-  synth::DefaultModelOptions o;
+TEST_CASE("the simple-face model is a model of faces with σ² estimated", "[synth][model]") {
+  synth::SimpleFaceModelOptions o;
   o.examples = 10;
   o.heldout = 4;
   o.face = {24, 30, 0.0003, 0.01};
-  auto m = synth::make_default_model(o);
+  auto m = synth::make_simple_face_model(o);
   REQUIRE(m.ok());
   CHECK(m->check().ok());
   CHECK(m->shape.components() == 9);

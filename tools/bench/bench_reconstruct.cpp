@@ -15,8 +15,8 @@ struct Fixture {
   model::MorphableModel model;
   mesh::Mesh partial;
   Fixture() {
-    synth::DefaultModelOptions o;  // the default model's size: 5120 vertices, 23 components
-    model = *synth::make_default_model(o);
+    synth::SimpleFaceModelOptions o;  // the default model's size: 5120 vertices, 23 components
+    model = *synth::make_simple_face_model(o);
     partial = synth::random_simple_face(999, o.face);
     partial.valid = synth::demo_hole_mask(partial);
   }
@@ -49,7 +49,7 @@ void BM_SliderStep_Refactorise(benchmark::State& state) {  // baseline
 BENCHMARK(BM_SliderStep_Refactorise)->Unit(benchmark::kMicrosecond);
 
 void BM_BuildDefaultModel(benchmark::State& state) {
-  for (auto _ : state) benchmark::DoNotOptimize(synth::make_default_model());
+  for (auto _ : state) benchmark::DoNotOptimize(synth::make_simple_face_model());
 }
 BENCHMARK(BM_BuildDefaultModel)->Unit(benchmark::kMillisecond)->Iterations(3);
 

@@ -1,4 +1,5 @@
-// A procedural face on the cylindrical grid of the paper's sec. 2.1 (φ, h, r), used for the default model.
+// A procedural face on the cylindrical grid of the paper's sec. 2.1 (φ, h, r), which the procedural
+// face class (face_class.cpp) linearises and the tests use directly.
 // Random numbers: splitmix64 (Steele, Lea & Flood, "Fast splittable pseudorandom number generators",
 // OOPSLA 2014) and the Box–Muller transform.
 #include "rmorph/synth/simple_face.hpp"
@@ -193,26 +194,26 @@ MaskX demo_hole_mask(const mesh::Mesh& face) {
   return valid;
 }
 
-StatusOr<model::MorphableModel> make_default_model(const DefaultModelOptions& options, ProgressSink* progress,
+StatusOr<model::MorphableModel> make_simple_face_model(const SimpleFaceModelOptions& options, ProgressSink* progress,
                                                    const CancelToken* cancel) {
-  if (options.examples < 2) return invalid_argument("the default model needs at least 2 examples");
+  if (options.examples < 2) return invalid_argument("a simple-face model needs at least 2 examples");
   if (options.heldout < 0) return invalid_argument("the number of held-out faces must be >= 0");
   const double total = options.examples + options.heldout + 1.0;
   std::vector<mesh::Mesh> faces;
   faces.reserve(static_cast<std::size_t>(options.examples));
   for (int i = 0; i < options.examples; ++i) {
     if (is_cancelled(cancel)) return cancelled();
-    report_progress(progress, "default-model", i / total, "generating faces");
+    report_progress(progress, "simple-face-model", i / total, "generating faces");
     faces.push_back(random_simple_face(options.seed + i, options.face));
   }
-  report_progress(progress, "default-model", options.examples / total, "PCA");
+  report_progress(progress, "simple-face-model", options.examples / total, "PCA");
   RMORPH_ASSIGN_OR_RETURN(model::MorphableModel model, model::build_model(faces));
   if (options.heldout > 0) {
     const Eigen::Index n = model.num_vertices();
     MatrixXf shapes(3 * n, options.heldout), colors(3 * n, options.heldout);
     for (int i = 0; i < options.heldout; ++i) {
       if (is_cancelled(cancel)) return cancelled();
-      report_progress(progress, "default-model", (options.examples + 1 + i) / total, "held-out faces");
+      report_progress(progress, "simple-face-model", (options.examples + 1 + i) / total, "held-out faces");
       const mesh::Mesh f = random_simple_face(options.seed + options.examples + i, options.face);
       shapes.col(i) = model::flatten(f.positions);
       colors.col(i) = model::flatten(f.colors);
@@ -220,9 +221,9 @@ StatusOr<model::MorphableModel> make_default_model(const DefaultModelOptions& op
     RMORPH_ASSIGN_OR_RETURN(model.shape.sigma2, model::estimate_sigma2_heldout(model.shape, shapes));
     RMORPH_ASSIGN_OR_RETURN(model.texture.sigma2, model::estimate_sigma2_heldout(model.texture, colors));
   }
-  report_progress(progress, "default-model", 1.0, "done");
+  report_progress(progress, "simple-face-model", 1.0, "done");
   model.unit = "m";
-  model.generator = "rmorph default-model (simple procedural faces, seed " + std::to_string(options.seed) + ")";
+  model.generator = "rmorph simple-face model (simple procedural faces, seed " + std::to_string(options.seed) + ")";
   return model;
 }
 

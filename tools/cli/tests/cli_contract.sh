@@ -73,7 +73,7 @@ node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"
   "$work/info.json" || fail "info --json values are implausible"
 
 # A failed write never replaces a good file: an unwritable output directory leaves nothing behind.
-expect 1 1 "cannot write" -- "$rmorph" default-model --out "$work/no/such/dir/m.glb" --examples 3 --heldout 0
+expect 1 1 "cannot write" -- "$rmorph" default-model --out "$work/no/such/dir/m.glb" --examples 3 --iterations 1
 
 # synth then build: a small data set, a model from its complete faces (one topology), and the errors.
 expect 0 - "wrote 3 scans" -- "$rmorph" synth --out "$work/ds" --count 3 --seed 5 --vertices 4000:5000

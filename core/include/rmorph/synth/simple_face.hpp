@@ -1,6 +1,6 @@
-// A simple procedural face generator: enough to build the embedded default model and to test the model
-// slice with faces that look like faces. (The ground-truth scan generator with its own tessellations,
-// holes, poses and noise is `rmorph synth`; this is its small precursor.)
+// A simple procedural face generator: the procedural face class (face_class.hpp) linearises it, and
+// tests build models of faces that look like faces from it. (The ground-truth scan generator with its
+// own tessellations, holes, poses and noise is `rmorph synth`; this is its small precursor.)
 //
 // Geometry: a grid over the cylinder of DESIGN.md §1 (φ = atan2(x, z) from −φ_max to φ_max, h = y), the
 // radius r(φ, h) an elliptic head section plus smooth features (nose, brows, eye sockets, cheeks, lips,
@@ -63,17 +63,19 @@ mesh::Mesh random_simple_face(std::uint64_t seed, const SimpleFaceOptions& optio
 /// forehead above an artificial boundary (about a quarter of the face), returning the n-vector mask.
 MaskX demo_hole_mask(const mesh::Mesh& face);
 
-struct DefaultModelOptions {
+struct SimpleFaceModelOptions {
   int examples = 24;      ///< training faces (default 24, so 23 components)
   int heldout = 8;        ///< faces for the held-out σ² estimate of eq. 9 (default 8)
   std::uint64_t seed = 1; ///< seed of the first face; face i uses seed + i
   SimpleFaceOptions face{96, 96, 0.0003, 0.01};  ///< 0.3 mm scanner-like noise, 1 % colour noise
 };
 
-/// The embedded default model: plain PCA of `examples` generated faces, σ²_shape and σ²_texture
-/// estimated on `heldout` further faces by eq. 9. Unit "m". Reports phase "default-model" to `progress`;
-/// returns kCancelled when `cancel` is set between faces.
-StatusOr<model::MorphableModel> make_default_model(const DefaultModelOptions& options = {},
+/// A model of simple faces in true correspondence (one grid topology, no registration): plain PCA of
+/// `examples` generated faces, σ²_shape and σ²_texture estimated on `heldout` further faces by eq. 9. Unit
+/// "m". Tests and benchmarks use it where a model must not depend on the learning loop (the page's default
+/// model is `rmorph default-model`'s, learnt from raw scans). Reports phase "simple-face-model" to
+/// `progress`; returns kCancelled when `cancel` is set between faces.
+StatusOr<model::MorphableModel> make_simple_face_model(const SimpleFaceModelOptions& options = {},
                                                    ProgressSink* progress = nullptr,
                                                    const CancelToken* cancel = nullptr);
 
