@@ -126,7 +126,9 @@ void add_default_model(CLI::App& app, Commands& commands) {
                                      "Make the embedded default model: rmorph train on generated scans");
   sub->add_option("--out", a->out, "output model (.glb)")->required();
   sub->add_option("--example", a->example, "also write a further scan in the model's topology (.ply, valid property)");
-  sub->add_option("--examples", a->examples, "generated scans to train on")->check(CLI::Range(3, 10000))->capture_default_str();
+  sub->add_option("--examples", a->examples, "generated scans to train on")
+      ->check(CLI::Range(3, 10000))
+      ->capture_default_str();
   sub->add_option("--iterations", a->iterations, "iterations of the learning loop at most")
       ->check(CLI::Range(1, 100))->capture_default_str();
   sub->add_option("--seed", a->seed, "seed of the data set and the fits")->capture_default_str();

@@ -76,7 +76,8 @@ Status ExampleData::check() const {
 
 namespace {
 
-constexpr Eigen::Index kVertexBlock = 256;  // vertices per blocked pass (768 rows; float64 work blocks of 768×m per thread)
+// Vertices per blocked pass: 768 rows, so each thread's float64 work blocks are 768 × m (a few of them).
+constexpr Eigen::Index kVertexBlock = 256;
 
 /// [begin, end) of part p of `parts` equal slices of [0, count).
 std::pair<Eigen::Index, Eigen::Index> slice(Eigen::Index count, int parts, int p) {
