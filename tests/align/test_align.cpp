@@ -301,6 +301,40 @@ TEST_CASE("initial alignment recovers the true similarity of scans of the mean f
   }
 }
 
+TEST_CASE("initial alignment ignores vertices no triangle uses (stray vertices at the origin)", "[align]") {
+  // A registered example written to a format without a mask keeps its missing vertices, unused, at the
+  // origin (here as many as 40 % of the scan's vertices). Before they were ignored, they pulled the
+  // centroid, axes and size guess and the alignment failed.
+  const synth::FaceClass& fc = mean_only_class();
+  auto aligner = align::Aligner::create(fc.reference);
+  REQUIRE(aligner.ok());
+  auto scan = synth::make_scan(fc, issue_scan_options(1000.0), 131);
+  REQUIRE(scan.ok());
+  mesh::Mesh stray = scan->mesh;
+  const Eigen::Index n = stray.num_vertices(), extra = n * 2 / 3;
+  stray.positions.conservativeResize(3, n + extra);
+  stray.positions.rightCols(extra).setZero();
+  if (stray.has_colors()) {
+    stray.colors.conservativeResize(3, n + extra);
+    stray.colors.rightCols(extra).setZero();
+  }
+  if (stray.has_mask()) {
+    stray.valid.conservativeResize(n + extra);
+    stray.valid.tail(extra).setOnes();  // observed, as a format without a mask reads them
+  }
+  REQUIRE(mesh::validate(stray).ok());
+  auto g = align::guess_unit(stray);
+  REQUIRE(g.ok());
+  CHECK(g->units_per_metre == Approx(1000.0));
+  auto r = aligner->align(stray);
+  REQUIRE(r.ok());
+  const Errors e = errors(r->transform, *scan);
+  CAPTURE(e.rotation_deg, e.translation_mm, e.scale_rel);
+  CHECK(e.rotation_deg < 0.5);
+  CHECK(e.translation_mm < 1.0);
+  CHECK(e.scale_rel < 0.005);
+}
+
 TEST_CASE("initial alignment of scans of random faces finds the best similarity onto the class mean", "[align]") {
   // A random face differs from the mean (head size among its modes), so the true placement is not the
   // answer; the similarity that best maps the face onto the mean through their true correspondence is.

@@ -11,23 +11,37 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <numbers>
 #include <numeric>
 #include <string>
+#include <vector>
 
 namespace rmorph::align {
 
 namespace {
 
-/// Observed finite vertices as float64 columns.
+/// Observed finite vertices as float64 columns. Of a mesh with triangles, only vertices that a triangle
+/// uses: stray vertices (unused ones a file carries, e.g. the missing vertices of a registered example
+/// written to a format without a mask, often all at the origin) say nothing about the surface and would
+/// pull the centroid, the axes and the size guess.
 Eigen::Matrix3Xd observed_points(const mesh::Mesh& m) {
+  std::vector<std::uint8_t> used(static_cast<std::size_t>(m.num_vertices()), m.num_triangles() == 0 ? 1 : 0);
+  for (Eigen::Index t = 0; t < m.num_triangles(); ++t)
+    for (int c = 0; c < 3; ++c) {
+      const auto v = m.triangles(c, t);
+      if (v >= 0 && v < m.num_vertices()) used[static_cast<std::size_t>(v)] = 1;
+    }
+  const auto take = [&](Eigen::Index i) {
+    return used[static_cast<std::size_t>(i)] != 0 && m.is_valid(i) && m.positions.col(i).allFinite();
+  };
   Eigen::Index count = 0;
-  for (Eigen::Index i = 0; i < m.num_vertices(); ++i) count += m.is_valid(i) && m.positions.col(i).allFinite();
+  for (Eigen::Index i = 0; i < m.num_vertices(); ++i) count += take(i) ? 1 : 0;
   Eigen::Matrix3Xd p(3, count);
   Eigen::Index k = 0;
   for (Eigen::Index i = 0; i < m.num_vertices(); ++i) {
-    if (m.is_valid(i) && m.positions.col(i).allFinite()) p.col(k++) = m.positions.col(i).cast<double>();
+    if (take(i)) p.col(k++) = m.positions.col(i).cast<double>();
   }
   return p;
 }
