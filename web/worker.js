@@ -272,8 +272,8 @@ function inModelTopology(mesh) {
 // without a round trip to this worker (the browser holds a worker's reply back until its next frame after
 // a key press: 10-13 ms of waiting against 0.5 ms of work at the default model's size; at 50,176 × 199 a
 // round trip measured 14 ms, 8.7 of them here). Up to SLIDER_STATES_BYTES, about 58,000 vertices at 82
-// positions (the default model: 19 MB; 50,176 vertices: 115 MB, computed in about a second); larger models
-// ask this worker at every move.
+// positions (the default model: 19 MB; 50,176 vertices: 115 MB); larger models ask this worker at every
+// move.
 const SLIDER_STATES_BYTES = 128 * 1024 * 1024;
 let sliderStatesWanted = true;
 

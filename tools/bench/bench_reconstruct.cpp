@@ -15,7 +15,7 @@ struct Fixture {
   model::MorphableModel model;
   mesh::Mesh partial;
   Fixture() {
-    synth::SimpleFaceModelOptions o;  // the default model's size: 5120 vertices, 23 components
+    synth::SimpleFaceModelOptions o;  // 24 simple faces in true correspondence, 23 components
     model = *synth::make_simple_face_model(o);
     partial = synth::random_simple_face(999, o.face);
     partial.valid = synth::demo_hole_mask(partial);
@@ -48,10 +48,10 @@ void BM_SliderStep_Refactorise(benchmark::State& state) {  // baseline
 }
 BENCHMARK(BM_SliderStep_Refactorise)->Unit(benchmark::kMicrosecond);
 
-void BM_BuildDefaultModel(benchmark::State& state) {
+void BM_BuildSimpleFaceModel(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(synth::make_simple_face_model());
 }
-BENCHMARK(BM_BuildDefaultModel)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_BuildSimpleFaceModel)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 }  // namespace
 

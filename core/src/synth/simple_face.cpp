@@ -194,8 +194,8 @@ MaskX demo_hole_mask(const mesh::Mesh& face) {
   return valid;
 }
 
-StatusOr<model::MorphableModel> make_simple_face_model(const SimpleFaceModelOptions& options, ProgressSink* progress,
-                                                   const CancelToken* cancel) {
+StatusOr<model::MorphableModel> make_simple_face_model(const SimpleFaceModelOptions& options,
+                                                       ProgressSink* progress, const CancelToken* cancel) {
   if (options.examples < 2) return invalid_argument("a simple-face model needs at least 2 examples");
   if (options.heldout < 0) return invalid_argument("the number of held-out faces must be >= 0");
   const double total = options.examples + options.heldout + 1.0;

@@ -76,7 +76,7 @@ struct SimpleFaceModelOptions {
 /// model is `rmorph default-model`'s, learnt from raw scans). Reports phase "simple-face-model" to
 /// `progress`; returns kCancelled when `cancel` is set between faces.
 StatusOr<model::MorphableModel> make_simple_face_model(const SimpleFaceModelOptions& options = {},
-                                                   ProgressSink* progress = nullptr,
-                                                   const CancelToken* cancel = nullptr);
+                                                       ProgressSink* progress = nullptr,
+                                                       const CancelToken* cancel = nullptr);
 
 }  // namespace rmorph::synth
