@@ -88,3 +88,10 @@ set_target_properties(rmorph_bench_slider PROPERTIES RUNTIME_OUTPUT_DIRECTORY "$
 add_executable(rmorph_bench_learn bench/bench_learn.cpp)
 target_link_libraries(rmorph_bench_learn PRIVATE rmorph::core rmorph_options)
 set_target_properties(rmorph_bench_learn PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# Correspondence measurement (issue 9): every method against the generator's truth, and the flow against
+# the true flow (not a timing program).
+add_executable(rmorph_bench_correspond bench/bench_correspond.cpp)
+target_link_libraries(rmorph_bench_correspond PRIVATE rmorph::io rmorph::core rmorph_options)
+target_compile_definitions(rmorph_bench_correspond PRIVATE
+  RMORPH_DEFAULT_ICT="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin")
+set_target_properties(rmorph_bench_correspond PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")

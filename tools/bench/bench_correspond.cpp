@@ -1,0 +1,150 @@
+// Measurement of issue 9: dense correspondence by every method of core/fit/correspond on synth scans
+// with ground truth, and for the image methods the flow itself against the true flow. A plain program:
+//   rmorph_bench_correspond [source=procedural|ict] [examples=60] [scans=3] [window=4] [regularization=1e-3]
+//                           [levels=0] [ict=path]
+// The model is built (plain PCA, eq. 1 without registration) from `examples` faces of the class in true
+// correspondence with 0.2 mm of isotropic noise per coordinate, σ² by eq. 9 on 6 more; the scans are
+// unseen faces, 5,000–7,000 vertices, 30 % missing, ±15°, 0.2 mm normal noise (the test's setting,
+// tests/fit/test_correspond.cpp, without its bumps). The procedural class has 12 true modes, so a model
+// of 60 faces spans it; the ICT class (../shared/data, optional) has 100, so such a model does not.
+//
+// Per method: the correspondence error over the claimed vertices (mean / 95 % / max, millimetres) and the
+// fraction found. For zero-flow and fit+flow also, in pixels of the 256² image and averaged over the
+// claimed vertices: |t|, the true image displacement from the approximation vertex p to its true scan
+// point; |e|, the displacement the method chose (ψ⁻¹(p + v) projected back, minus p); |e − t|.
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "rmorph/eval/correspondence.hpp"
+#include "rmorph/fit/correspond.hpp"
+#include "rmorph/io/file.hpp"
+#include "rmorph/model/linear_model.hpp"
+#include "rmorph/param/cylinder.hpp"
+#include "rmorph/synth/face_class.hpp"
+#include "rmorph/synth/scan.hpp"
+#include "rmorph/synth/simple_face.hpp"
+#include "bench_util.hpp"
+
+using namespace rmorph;
+
+namespace {
+
+int fail(const Status& s) {
+  std::fprintf(stderr, "rmorph_bench_correspond: %s\n", s.message().c_str());
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string source = argc > 1 ? argv[1] : "procedural";
+  const int examples = argc > 2 ? std::max(2, std::atoi(argv[2])) : 60;
+  const int scans = argc > 3 ? std::max(1, std::atoi(argv[3])) : 3;
+  const double window = argc > 4 ? std::atof(argv[4]) : 4.0;
+  const double regularization = argc > 5 ? std::atof(argv[5]) : 1e-3;
+  const int levels = argc > 6 ? std::max(0, std::atoi(argv[6])) : 0;
+  const std::string ict_path = argc > 7 ? argv[7] : RMORPH_DEFAULT_ICT;
+  if (source != "procedural" && source != "ict") return fail(invalid_argument("source must be procedural or ict"));
+
+  StatusOr<synth::FaceClass> fc = [&]() -> StatusOr<synth::FaceClass> {
+    if (source == "procedural") {
+      synth::ProceduralClassOptions o;
+      o.columns = 64;  // the test's class: 4,096 vertices
+      o.rows = 64;
+      return synth::procedural_face_class(o);
+    }
+    RMORPH_ASSIGN_OR_RETURN(const auto bytes, io::read_file(ict_path));
+    return synth::ict_face_class(bytes, ict_path);
+  }();
+  if (!fc.ok()) return fail(fc.status());
+
+  // The model: `examples` noisy faces in true correspondence, σ² on 6 more (eq. 9).
+  synth::Rng rng(77);
+  const auto draw = [&] {
+    VectorXd a(fc->shape_components()), b(fc->color_components());
+    for (auto& x : a) x = rng.gaussian();
+    for (auto& x : b) x = rng.gaussian();
+    mesh::Mesh f = fc->instance(a, b);
+    for (Eigen::Index i = 0; i < f.positions.size(); ++i) f.positions.data()[i] += static_cast<float>(0.0002 * rng.gaussian());
+    return f;
+  };
+  std::vector<mesh::Mesh> faces;
+  for (int i = 0; i < examples; ++i) faces.push_back(draw());
+  auto model = model::build_model(faces);
+  if (!model.ok()) return fail(model.status());
+  MatrixXf heldout(model->shape.dim(), 6);
+  for (int i = 0; i < 6; ++i) heldout.col(i) = model::flatten(draw().positions);
+  const auto sigma2 = model::estimate_sigma2_heldout(model->shape, heldout);
+  if (!sigma2.ok()) return fail(sigma2.status());
+  model->shape.sigma2 = *sigma2;
+  model->texture.sigma2 = 1e-4;
+  const auto frame = param::frame_from_mesh(model::mean_mesh(*model), {});
+  if (!frame.ok()) return fail(frame.status());
+  std::printf("class %s (%d shape modes, %lld vertices), model of %d faces, sigma2 %.3g mm^2; flow window %.3g px, "
+              "regularization %.3g, levels %d\n",
+              source.c_str(), fc->shape_components(), static_cast<long long>(fc->num_vertices()), examples,
+              *sigma2 * 1e6, window, regularization, levels);
+
+  const std::vector<fit::CorrespondMethod> methods = {
+      fit::CorrespondMethod::kClosestMean, fit::CorrespondMethod::kReferenceFlow, fit::CorrespondMethod::kZeroFlow,
+      fit::CorrespondMethod::kFitOnly, fit::CorrespondMethod::kFitFlow};
+  std::vector<std::vector<double>> mean(methods.size()), p95(methods.size()), found(methods.size());
+  std::vector<std::vector<double>> true_px(methods.size()), chosen_px(methods.size()), error_px(methods.size());
+  synth::ScanOptions so;
+  so.min_vertices = 5000;
+  so.max_vertices = 7000;
+  so.missing = 0.3;
+  so.rotate_deg = 15;
+  for (int s = 0; s < scans; ++s) {
+    const auto scan = synth::make_scan(*fc, so, 71 + static_cast<std::uint64_t>(s));
+    if (!scan.ok()) return fail(scan.status());
+    for (std::size_t m = 0; m < methods.size(); ++m) {
+      fit::CorrespondOptions o;
+      o.method = methods[m];
+      o.flow.window_sigma = window;
+      o.flow.regularization = regularization;
+      o.flow.levels = levels;
+      const auto c = fit::correspond(*model, scan->mesh, o);
+      if (!c.ok()) return fail(c.status());
+      const auto e = eval::correspondence_error(c->warped, scan->face.positions);
+      if (!e.ok()) return fail(e.status());
+      mean[m].push_back(e->mean * 1e3);
+      p95[m].push_back(e->p95 * 1e3);
+      found[m].push_back(e->claimed_fraction);
+      if (methods[m] != fit::CorrespondMethod::kZeroFlow && methods[m] != fit::CorrespondMethod::kFitFlow) continue;
+      mesh::Mesh truth = c->fit.approximation;
+      truth.positions = scan->face.positions;
+      const Eigen::Matrix2Xd pa = param::project_vertices(c->fit.approximation, *frame);
+      const Eigen::Matrix2Xd pt = param::project_vertices(truth, *frame);
+      const Eigen::Matrix2Xd pw = param::project_vertices(c->warped, *frame);
+      double st = 0, sc = 0, se = 0;
+      int count = 0;
+      for (Eigen::Index i = 0; i < pa.cols(); ++i) {
+        if (!c->warped.valid[i]) continue;
+        const Eigen::Vector2d t = pt.col(i) - pa.col(i), chosen = pw.col(i) - pa.col(i);
+        if (!t.allFinite() || !chosen.allFinite()) continue;
+        st += t.norm();
+        sc += chosen.norm();
+        se += (chosen - t).norm();
+        ++count;
+      }
+      true_px[m].push_back(st / std::max(count, 1));
+      chosen_px[m].push_back(sc / std::max(count, 1));
+      error_px[m].push_back(se / std::max(count, 1));
+    }
+  }
+  std::printf("%-15s %9s %9s %7s %8s %8s %8s   (medians over %d scans)\n", "method", "mean mm", "p95 mm", "found",
+              "|t| px", "|e| px", "|e-t| px", scans);
+  for (std::size_t m = 0; m < methods.size(); ++m) {
+    std::printf("%-15s %9.3f %9.3f %7.3f", fit::method_name(methods[m]), bench::median(mean[m]), bench::median(p95[m]),
+                bench::median(found[m]));
+    if (!true_px[m].empty()) {
+      std::printf(" %8.3f %8.3f %8.3f", bench::median(true_px[m]), bench::median(chosen_px[m]),
+                  bench::median(error_px[m]));
+    }
+    std::printf("\n");
+  }
+  return 0;
+}
