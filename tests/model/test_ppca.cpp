@@ -133,6 +133,19 @@ TEST_CASE("CV σ² ignores vertices that no training example of a fold observes"
   CHECK(*s2 == Approx(t.sigma2).epsilon(0.10));
 }
 
+TEST_CASE("unobserved_vertices lists the vertices no example observes", "[model][em]") {
+  ExampleData data;
+  data.values = MatrixXf::Zero(3 * 5, 3);
+  CHECK(data.unobserved_vertices().empty());  // no mask: complete
+  data.observed = VertexMask::Ones(5, 3);
+  data.observed.row(1).setZero();
+  data.observed.row(4).setZero();
+  data.observed(4, 2) = 1;  // vertex 4: one example is enough
+  data.observed.row(3).setZero();
+  CHECK(data.unobserved_vertices() == std::vector<Eigen::Index>{1, 3});
+  CHECK(data.subset({0, 1}).unobserved_vertices() == std::vector<Eigen::Index>{1, 3, 4});
+}
+
 TEST_CASE("EM is stepped, honours k = m − 1 by default, cancels, and refuses bad input", "[model][em]") {
   const Truth t = make_truth(10, 2, 0.01, 3);
   const ExampleData data = draw(t, 8, Missing::kRandom, 0.2, 4);

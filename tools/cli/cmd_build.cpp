@@ -128,6 +128,17 @@ StatusOr<Attribute> learn(const model::ExampleData& data, const BuildArgs& args,
     a->converged = r.converged;
     return ok_status();
   };
+  // A vertex that no example (no training example, under --sigma2 heldout) observes has nothing to learn
+  // from: PPCA would leave it at the origin, a spike in every face of the model. Refused, naming it.
+  const auto require_observed = [](const model::ExampleData& d, const std::string& which) -> Status {
+    const std::vector<Eigen::Index> none = d.unobserved_vertices();
+    if (none.empty()) return ok_status();
+    const std::string more = none.size() > 1 ? " and " + std::to_string(none.size() - 1) + " more vertices are" : " is";
+    return invalid_argument("vertex " + std::to_string(none.front()) + more + " missing in every " + which +
+                            ", so no model can be learnt there; add an example that covers " +
+                            (none.size() > 1 ? "them" : "it"));
+  };
+  RMORPH_RETURN_IF_ERROR(require_observed(data, "example"));
   Attribute a;
   a.method = sigma2;
   a.build = build;
@@ -138,7 +149,10 @@ StatusOr<Attribute> learn(const model::ExampleData& data, const BuildArgs& args,
     if (m - t < 2) return invalid_argument(std::string(name) + ": --sigma2 heldout needs at least 3 examples");
     std::vector<Eigen::Index> train, test;
     for (Eigen::Index j = 0; j < m; ++j) (j < m - t ? train : test).push_back(j);
-    RMORPH_RETURN_IF_ERROR(build(data.subset(train), &a));
+    const model::ExampleData training = data.subset(train);
+    RMORPH_RETURN_IF_ERROR(require_observed(training, "training example (--sigma2 heldout keeps the last " +
+                                                          std::to_string(t) + " out)"));
+    RMORPH_RETURN_IF_ERROR(build(training, &a));
     RMORPH_ASSIGN_OR_RETURN(a.model.sigma2, model::estimate_sigma2_heldout(a.model, data.subset(test)));
     return a;
   }

@@ -32,6 +32,14 @@ double ExampleData::missing_fraction() const {
   return 1.0 - static_cast<double>(seen) / static_cast<double>(observed.size());
 }
 
+std::vector<Eigen::Index> ExampleData::unobserved_vertices() const {
+  std::vector<Eigen::Index> out;
+  if (observed.size() == 0) return out;
+  for (Eigen::Index v = 0; v < num_vertices(); ++v)
+    if (!observed.row(v).any()) out.push_back(v);
+  return out;
+}
+
 MaskX ExampleData::coordinate_mask(Eigen::Index j) const {
   MaskX out(dim());
   for (Eigen::Index v = 0; v < num_vertices(); ++v) out.segment<3>(3 * v).setConstant(is_observed(v, j) ? 1 : 0);

@@ -88,6 +88,20 @@ expect 0 - "vertices" -- "$rmorph" info "$work/built.glb"
 expect 1 1 "scan_0001.ply has" -- "$rmorph" build "$work/ds/scan_0000.ply" "$work/ds/scan_0001.ply" --out "$work/bad.glb"
 [ ! -e "$work/bad.glb" ] || fail "a failed build left an output file"
 expect 2 - "Usage" -- "$rmorph" build "$work/ds/scan_0000.face.ply" --out "$work/one.glb" --sigma2 nonsense
+# A vertex that no example observes (vertex 3 of these quads; valid = 0 everywhere) is refused, by name,
+# and so is one only held-out examples observe; nothing is written.
+quad() {  # FILE Z VALID3: two triangles, vertex 3's valid flag VALID3
+  printf 'ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n%s\n%s\n%s\n%s\n0 0 %s 1\n1 0 0 1\n0 1 0 1\n1 1 %s %s\n3 0 1 2\n3 1 3 2\n' \
+    "property uchar valid" "element face 2" "property list uchar int vertex_indices" "end_header" "$2" "$2" "$3" >"$1"
+}
+for i in 0 1 2; do quad "$work/quad$i.ply" "0.$i" 0; done
+quad "$work/quad_full.ply" 0.5 1
+expect 1 1 "vertex 3 is missing in every example" -- "$rmorph" build "$work"/quad[0-2].ply --out "$work/quad.glb" \
+  --sigma2 0.001
+expect 1 1 "missing in every training example" -- "$rmorph" build "$work"/quad[0-2].ply "$work/quad_full.ply" \
+  --out "$work/quad.glb" --sigma2 heldout
+[ ! -e "$work/quad.glb" ] || fail "a refused build left an output file"
+expect 0 - "wrote" -- "$rmorph" build "$work/quad_full.ply" "$work"/quad[0-2].ply --out "$work/quad.glb" --sigma2 heldout
 
 # fit and correspond: the model of the scans' own faces fitted to a scan.
 expect 0 - "wrote" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_0001.ply" --out "$work/fit.glb" \

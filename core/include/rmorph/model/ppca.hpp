@@ -36,6 +36,9 @@ struct ExampleData {
   [[nodiscard]] double missing_fraction() const;
   /// The d-vector coordinate mask of example j.
   [[nodiscard]] MaskX coordinate_mask(Eigen::Index j) const;
+  /// The vertices no example observes, ascending (empty for complete data). A model learnt from such data
+  /// has nothing to go on there (PPCA leaves them at the origin), so user-facing builds refuse it.
+  [[nodiscard]] std::vector<Eigen::Index> unobserved_vertices() const;
   /// The examples with the given column indices (in that order).
   [[nodiscard]] ExampleData subset(const std::vector<Eigen::Index>& columns) const;
   /// Checks shapes (d = 3n, mask n×m or empty), finiteness of observed entries, and that every example
