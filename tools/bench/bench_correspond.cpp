@@ -90,7 +90,8 @@ int main(int argc, char** argv) {
   const std::vector<fit::CorrespondMethod> methods = {
       fit::CorrespondMethod::kClosestMean, fit::CorrespondMethod::kReferenceFlow, fit::CorrespondMethod::kZeroFlow,
       fit::CorrespondMethod::kFitOnly, fit::CorrespondMethod::kFitFlow};
-  std::vector<std::vector<double>> mean(methods.size()), p95(methods.size()), found(methods.size());
+  std::vector<std::vector<double>> mean(methods.size()), p95(methods.size()), worst(methods.size()),
+      found(methods.size());
   std::vector<std::vector<double>> true_px(methods.size()), chosen_px(methods.size()), error_px(methods.size());
   synth::ScanOptions so;
   so.min_vertices = 5000;
@@ -112,6 +113,7 @@ int main(int argc, char** argv) {
       if (!e.ok()) return fail(e.status());
       mean[m].push_back(e->mean * 1e3);
       p95[m].push_back(e->p95 * 1e3);
+      worst[m].push_back(e->max * 1e3);
       found[m].push_back(e->claimed_fraction);
       if (methods[m] != fit::CorrespondMethod::kZeroFlow && methods[m] != fit::CorrespondMethod::kFitFlow) continue;
       mesh::Mesh truth = c->fit.approximation;
@@ -135,11 +137,11 @@ int main(int argc, char** argv) {
       error_px[m].push_back(se / std::max(count, 1));
     }
   }
-  std::printf("%-15s %9s %9s %7s %8s %8s %8s   (medians over %d scans)\n", "method", "mean mm", "p95 mm", "found",
-              "|t| px", "|e| px", "|e-t| px", scans);
+  std::printf("%-15s %9s %9s %9s %7s %8s %8s %8s   (medians over %d scans)\n", "method", "mean mm", "p95 mm", "max mm",
+              "found", "|t| px", "|e| px", "|e-t| px", scans);
   for (std::size_t m = 0; m < methods.size(); ++m) {
-    std::printf("%-15s %9.3f %9.3f %7.3f", fit::method_name(methods[m]), bench::median(mean[m]), bench::median(p95[m]),
-                bench::median(found[m]));
+    std::printf("%-15s %9.3f %9.3f %9.3f %7.3f", fit::method_name(methods[m]), bench::median(mean[m]),
+                bench::median(p95[m]), bench::median(worst[m]), bench::median(found[m]));
     if (!true_px[m].empty()) {
       std::printf(" %8.3f %8.3f %8.3f", bench::median(true_px[m]), bench::median(chosen_px[m]),
                   bench::median(error_px[m]));
