@@ -11,7 +11,11 @@
 // Per method: the correspondence error over the claimed vertices (mean / 95 % / max, millimetres) and the
 // fraction found. For zero-flow and fit+flow also, in pixels of the 256² image and averaged over the
 // claimed vertices: |t|, the true image displacement from the approximation vertex p to its true scan
-// point; |e|, the displacement the method chose (ψ⁻¹(p + v) projected back, minus p); |e − t|.
+// point; |e|, the displacement the method chose (ψ⁻¹(p + v) projected back, minus p); |e − t|. Then
+// fit+flow's data term (eq. 3, correspond's default weights) at those vertices, for r and for the colours:
+// at zero flow, at the true displacement and at the flow's choice. A flow can only find the truth where
+// the truth has the lower data term.
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -34,6 +38,23 @@ namespace {
 int fail(const Status& s) {
   std::fprintf(stderr, "rmorph_bench_correspond: %s\n", s.message().c_str());
   return 1;
+}
+
+/// Bilinear sample of every channel of `im` at (x, y); false unless the four pixels around it are covered.
+bool sample(const param::Image& im, double x, double y, std::vector<double>* out) {
+  if (!std::isfinite(x) || !std::isfinite(y)) return false;
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= im.width || y0 + 1 >= im.height) return false;
+  for (int dy = 0; dy < 2; ++dy)
+    for (int dx = 0; dx < 2; ++dx)
+      if (!im.covered(y0 + dy, x0 + dx)) return false;
+  const double fx = x - x0, fy = y - y0;
+  out->resize(static_cast<std::size_t>(im.channels));
+  for (int c = 0; c < im.channels; ++c) {
+    (*out)[static_cast<std::size_t>(c)] = (1 - fy) * ((1 - fx) * im.at(c, y0, x0) + fx * im.at(c, y0, x0 + 1)) +
+                                          fy * ((1 - fx) * im.at(c, y0 + 1, x0) + fx * im.at(c, y0 + 1, x0 + 1));
+  }
+  return true;
 }
 
 }  // namespace
@@ -93,6 +114,8 @@ int main(int argc, char** argv) {
   std::vector<std::vector<double>> mean(methods.size()), p95(methods.size()), worst(methods.size()),
       found(methods.size());
   std::vector<std::vector<double>> true_px(methods.size()), chosen_px(methods.size()), error_px(methods.size());
+  // fit+flow's data term (eq. 3) per vertex: [r, colour] × [zero flow, true displacement, the flow's choice].
+  std::vector<std::vector<double>> data_term(6);
   synth::ScanOptions so;
   so.min_vertices = 5000;
   so.max_vertices = 7000;
@@ -133,6 +156,33 @@ int main(int argc, char** argv) {
         ++count;
       }
       true_px[m].push_back(st / std::max(count, 1));
+      if (methods[m] == fit::CorrespondMethod::kFitFlow) {
+        // Eq. 3 at the vertices, with correspond's default weights (r: 1 / mm², colour: 1 / 0.05²).
+        const auto ai = param::rasterize(c->fit.approximation, *frame);
+        if (!ai.ok()) return fail(ai.status());
+        const auto si = param::Parameterization::build(c->pose.inverse().apply(scan->mesh), *frame);
+        if (!si.ok()) return fail(si.status());
+        const double mm = 0.001 / fit::meters_per_unit(model->unit);
+        const double w_r = 1.0 / (mm * mm), w_c = 1.0 / (0.05 * 0.05);
+        std::vector<double> sum(6, 0.0), a, at_zero, at_truth, at_chosen;
+        int n = 0;
+        for (Eigen::Index i = 0; i < pa.cols(); ++i) {
+          if (!c->warped.valid[i] || !sample(ai->image, pa(0, i), pa(1, i), &a) ||
+              !sample(si->image(), pa(0, i), pa(1, i), &at_zero) || !sample(si->image(), pt(0, i), pt(1, i), &at_truth) ||
+              !sample(si->image(), pw(0, i), pw(1, i), &at_chosen)) {
+            continue;
+          }
+          const std::vector<double>* at[3] = {&at_zero, &at_truth, &at_chosen};
+          for (int k = 0; k < 3; ++k) {
+            for (std::size_t ch = 0; ch < a.size(); ++ch) {
+              const double d = (*at[k])[ch] - a[ch];
+              sum[static_cast<std::size_t>(ch == 0 ? k : 3 + k)] += (ch == 0 ? w_r : w_c) * d * d;
+            }
+          }
+          ++n;
+        }
+        for (std::size_t k = 0; k < 6; ++k) data_term[k].push_back(sum[k] / std::max(n, 1));
+      }
       chosen_px[m].push_back(sc / std::max(count, 1));
       error_px[m].push_back(se / std::max(count, 1));
     }
@@ -147,6 +197,12 @@ int main(int argc, char** argv) {
                   bench::median(error_px[m]));
     }
     std::printf("\n");
+  }
+  std::printf("fit+flow's data term (eq. 3) per vertex, r weighted 1 / mm^2 and colour 1 / 0.05^2 (medians):\n");
+  std::printf("%-8s %12s %12s %12s\n", "channel", "zero flow", "true flow", "its flow");
+  for (int ch = 0; ch < 2; ++ch) {
+    std::printf("%-8s %12.4g %12.4g %12.4g\n", ch == 0 ? "r" : "colour", bench::median(data_term[3 * ch]),
+                bench::median(data_term[3 * ch + 1]), bench::median(data_term[3 * ch + 2]));
   }
   return 0;
 }
