@@ -62,7 +62,7 @@ TEST_CASE("correspond: fit + flow against closest points, zero flow, fit only an
   CHECK(fit_only <= 0.5 * closest_mean);
   // Measured here: the flow does not yet improve on the fit (fit+flow 0.74 mm against fit-only 0.34 mm;
   // the fit-only error is at the scan noise, 0.2 mm): issue 9 keeps this open, the default method is
-  // fit-only (correspond.hpp).
+  // fit-only (correspond.hpp, which says why; tools/bench/bench_correspond.cpp measures it).
   if (fit_flow >= fit_only) WARN("fit+flow does not beat fit-only on these scans");
 }
 

@@ -39,7 +39,11 @@ const char* method_name(CorrespondMethod method);
 struct CorrespondOptions {
   /// Default fit-only: on `rmorph synth` scans (tests/fit/test_correspond.cpp) the flow has not yet been
   /// measured to improve on the fit (mean error 0.74 mm with the flow against 0.34 mm without, the latter at
-  /// the scans' noise), so the default is the better of the two until it is.
+  /// the scans' noise), so the default is the better of the two until it is. Why (rmorph_bench_correspond):
+  /// on the procedural class the fit leaves 0.1 px of true displacement; on the ICT class it leaves 0.9 px,
+  /// but there eq. 3's data term is higher at the true displacement than at zero flow (r 2.2×, colour
+  /// 1.4×: the fit's depth residual and its texture, fitted at the closest points), so no solver of it can
+  /// find the truth.
   CorrespondMethod method = CorrespondMethod::kFitOnly;
   FitOptions fit;             ///< the fit (step 4)
   param::FrameOptions frame;  ///< the image frame, fixed by the model's mean (default 256 × 256)
