@@ -108,7 +108,13 @@ void BM_EmToConvergence(benchmark::State& state) {
   // Peak RSS growth during fit_ppca (the returned model included) over the data matrix's bytes.
   state.counters["peak_growth_over_data"] = growth / data_bytes;
 }
-BENCHMARK(BM_EmToConvergence)->Args({50000, 200, 500})->Args({10000, 50, 500})->Unit(benchmark::kSecond)->Iterations(1);
+// 10,000 × 200: few vertices, many examples, where the per-example statistics weigh most.
+BENCHMARK(BM_EmToConvergence)
+    ->Args({50000, 200, 500})
+    ->Args({10000, 50, 500})
+    ->Args({10000, 200, 500})
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
 
 void BM_PcaBaseline(benchmark::State& state) {  // plain PCA of the same matrix (missing entries as stored)
   const model::ExampleData& x = data(state.range(0), state.range(1));

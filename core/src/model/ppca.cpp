@@ -87,6 +87,12 @@ namespace {
 // Vertices per blocked pass: 768 rows, so each thread's float64 work blocks are 768 × m (a few of them).
 constexpr Eigen::Index kVertexBlock = 256;
 
+/// A symmetric q×q matrix stored as its packed lower triangle, column-major: q(q+1)/2 values, column c
+/// (rows c..q−1) starting at packed_column(q, c) = c·q − c(c−1)/2.
+constexpr Eigen::Index packed_size(Eigen::Index q) { return q * (q + 1) / 2; }
+constexpr Eigen::Index packed_column(Eigen::Index q, Eigen::Index c) { return c * q - c * (c - 1) / 2; }
+static_assert(packed_column(4, 1) == 4 && packed_column(4, 3) == 9 && packed_column(4, 3) + 1 == packed_size(4));
+
 /// [begin, end) of part p of `parts` equal slices of [0, count).
 std::pair<Eigen::Index, Eigen::Index> slice(Eigen::Index count, int parts, int p) {
   return {count * p / parts, count * (p + 1) / parts};
@@ -196,9 +202,15 @@ EmStepReport PpcaEm::step() {
     return std::pair{event_start_[static_cast<std::size_t>(v)], event_start_[static_cast<std::size_t>(v + 1)]};
   };
   auto missing_at = [&](Eigen::Index v, Eigen::Index j) { return v < n && data.observed(v, j) == 0; };
-  // Per example a (k+1)² slot: first the Gram of its missing rows (k×k, lower), then E[α̃α̃ᵀ].
-  std::vector<double> slots(any_missing ? static_cast<std::size_t>(m * k1 * k1) : 0, 0.0);
-  auto slot = [&](Eigen::Index j) { return slots.data() + j * k1 * k1; };
+  // Per example a slot of (k+1)(k+2)/2 values, a packed lower triangle (packed_column): first the Gram of
+  // its missing rows (k×k), then E[α̃α̃ᵀ] ((k+1)×(k+1)). Symmetric both, so half of (k+1)² is enough.
+  const Eigen::Index slot_size = packed_size(k1);
+  std::vector<double> slots(any_missing ? static_cast<std::size_t>(m * slot_size) : 0, 0.0);
+  auto slot = [&](Eigen::Index j) { return slots.data() + j * slot_size; };
+  // Column c (rows c..q−1) of the packed q×q lower triangle in slot j.
+  auto slot_column = [&](Eigen::Index j, Eigen::Index q, Eigen::Index c) {
+    return Eigen::Map<VectorXd>(slot(j) + packed_column(q, c), q - c);
+  };
 
   // Phase 1, two independent jobs run side by side:
   //  (a) the sweep: a running prefix Gram P = Σ_{rows < r} c_r c_rᵀ; where example j turns missing its slot
@@ -218,9 +230,8 @@ EmStepReport PpcaEm::step() {
       }
       for (auto e = e0; e < e1; ++e) {
         const Eigen::Index j = event_example_[static_cast<std::size_t>(e)];
-        Eigen::Map<MatrixXd> g(slot(j), k, k);
         const double sign = missing_at(v, j) ? -1.0 : 1.0;
-        for (Eigen::Index c = 0; c < k; ++c) g.col(c).tail(k - c) += sign * full_gram.col(c).tail(k - c);
+        for (Eigen::Index c = 0; c < k; ++c) slot_column(j, k, c) += sign * full_gram.col(c).tail(k - c);
       }
     }
   };
@@ -270,7 +281,9 @@ EmStepReport PpcaEm::step() {
     MatrixXd mj(k, k), t(k1, k1);
     for (Eigen::Index j = ja; j < jb; ++j) {
       mj = full_gram;
-      if (any_missing) mj -= Eigen::Map<const MatrixXd>(slot(j), k, k);  // lower triangles
+      if (any_missing) {  // lower triangles (the LLT reads no other)
+        for (Eigen::Index c = 0; c < k; ++c) mj.col(c).tail(k - c) -= slot_column(j, k, c);
+      }
       mj.diagonal().array() += s2;
       const Eigen::LLT<MatrixXd> llt(mj);
       const VectorXd mean_alpha = llt.solve(proj.col(j));
@@ -288,7 +301,9 @@ EmStepReport PpcaEm::step() {
       t.bottomLeftCorner(1, k) = mean_alpha.transpose();
       t(k, k) = 1.0;
       a_part[static_cast<std::size_t>(p)] += t;
-      if (any_missing) Eigen::Map<MatrixXd>(slot(j), k1, k1) = t;
+      if (any_missing) {
+        for (Eigen::Index c = 0; c < k1; ++c) slot_column(j, k1, c) = t.col(c).tail(k1 - c);
+      }
       alpha1.col(j).head(k) = mean_alpha;
       alpha1(k, j) = 1.0;
     }
@@ -308,12 +323,15 @@ EmStepReport PpcaEm::step() {
   std::vector<double> esq_part(static_cast<std::size_t>(workers), 0.0), fit_part(static_cast<std::size_t>(workers), 0.0);
   parallel_for(workers, workers, [&](int p) {
     const auto [va, vb] = slice(n, workers, p);
-    MatrixXd s = MatrixXd::Zero(k1, k1);
+    MatrixXd s = MatrixXd::Zero(k1, k1);  // lower triangle only
     Eigen::Index missing_now = 0;
+    auto add_slot = [&](Eigen::Index j, double sign) {
+      for (Eigen::Index c = 0; c < k1; ++c) s.col(c).tail(k1 - c) += sign * slot_column(j, k1, c);
+    };
     if (any_missing && va < vb) {
       for (Eigen::Index j = 0; j < m; ++j) {
         if (!missing_at(va, j)) continue;
-        s += Eigen::Map<const MatrixXd>(slot(j), k1, k1);
+        add_slot(j, 1.0);
         ++missing_now;
       }
     }
@@ -321,12 +339,11 @@ EmStepReport PpcaEm::step() {
       const auto [e0, e1] = events(v);
       for (auto e = e0; e < e1; ++e) {
         const Eigen::Index j = event_example_[static_cast<std::size_t>(e)];
-        const Eigen::Map<const MatrixXd> t(slot(j), k1, k1);
         if (missing_at(v, j)) {
-          s += t;
+          add_slot(j, 1.0);
           ++missing_now;
         } else {
-          s -= t;
+          add_slot(j, -1.0);
           --missing_now;
         }
       }
@@ -347,7 +364,7 @@ EmStepReport PpcaEm::step() {
           if (v < v1 && !change) continue;
           if (missing_now > 0) {
             const Eigen::Index a0 = 3 * (u - v0), len = 3 * (v - u);
-            cs.noalias() = ct.middleRows(a0, len) * s;
+            cs.noalias() = ct.middleRows(a0, len) * s.selfadjointView<Eigen::Lower>();
             b.middleRows(a0, len) += cs;
             esq += cs.cwiseProduct(ct.middleRows(a0, len)).sum();
           }

@@ -88,10 +88,11 @@ struct EmStepReport {
 /// system for all rows, so the observed-data log-likelihood never decreases. Maximum-likelihood
 /// normalisation (1/m, not 1/(m − 1)). Stepped: create(), then step() until a report says converged (or
 /// call fit_ppca). Memory beyond the data: C once, in float32 (d×k, about the data's size when k = m − 1),
-/// updated in place row block by row block; m·(k+1)² float64 per-example statistics; a few row blocks of
-/// float64 work space per thread. All arithmetic is in float64; only C's storage is float32, so each
-/// M-step rounds C (relative 6e-8), which can cost a log-likelihood loss of that order squared over σ²
-/// per coordinate — visible only with σ² on the floor (see EmOptions::sigma2_floor).
+/// updated in place row block by row block; m·(k+1)(k+2)/2 float64 per-example statistics (symmetric,
+/// packed); a few row blocks of float64 work space per thread. All arithmetic is in float64; only C's
+/// storage is float32, so each M-step rounds C (relative 6e-8), which can cost a log-likelihood loss of
+/// that order squared over σ² per coordinate — visible only with σ² on the floor (see
+/// EmOptions::sigma2_floor).
 class PpcaEm {
  public:
   /// Holds a pointer to `data`, which must outlive the object. Initialises from PCA of the mean-imputed
