@@ -156,14 +156,15 @@ int main(int argc, char** argv) {
         ++count;
       }
       true_px[m].push_back(st / std::max(count, 1));
+      chosen_px[m].push_back(sc / std::max(count, 1));
+      error_px[m].push_back(se / std::max(count, 1));
       if (methods[m] == fit::CorrespondMethod::kFitFlow) {
-        // Eq. 3 at the vertices, with correspond's default weights (r: 1 / mm², colour: 1 / 0.05²).
+        // Eq. 3 at the vertices, with correspond's weights (defaults: r 1 / mm², colour 1 / 0.05²).
         const auto ai = param::rasterize(c->fit.approximation, *frame);
         if (!ai.ok()) return fail(ai.status());
         const auto si = param::Parameterization::build(c->pose.inverse().apply(scan->mesh), *frame);
         if (!si.ok()) return fail(si.status());
-        const double mm = 0.001 / fit::meters_per_unit(model->unit);
-        const double w_r = 1.0 / (mm * mm), w_c = 1.0 / (0.05 * 0.05);
+        const std::vector<double> w = fit::flow_channel_weights(o, fit::meters_per_unit(model->unit));
         std::vector<double> sum(6, 0.0), a, at_zero, at_truth, at_chosen;
         int n = 0;
         for (Eigen::Index i = 0; i < pa.cols(); ++i) {
@@ -176,15 +177,13 @@ int main(int argc, char** argv) {
           for (int k = 0; k < 3; ++k) {
             for (std::size_t ch = 0; ch < a.size(); ++ch) {
               const double d = (*at[k])[ch] - a[ch];
-              sum[static_cast<std::size_t>(ch == 0 ? k : 3 + k)] += (ch == 0 ? w_r : w_c) * d * d;
+              sum[static_cast<std::size_t>(ch == 0 ? k : 3 + k)] += w[ch] * d * d;
             }
           }
           ++n;
         }
         for (std::size_t k = 0; k < 6; ++k) data_term[k].push_back(sum[k] / std::max(n, 1));
       }
-      chosen_px[m].push_back(sc / std::max(count, 1));
-      error_px[m].push_back(se / std::max(count, 1));
     }
   }
   std::printf("%-15s %9s %9s %9s %7s %8s %8s %8s   (medians over %d scans)\n", "method", "mean mm", "p95 mm", "max mm",

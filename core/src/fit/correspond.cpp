@@ -38,6 +38,13 @@ const char* method_name(CorrespondMethod method) {
   return "?";
 }
 
+std::vector<double> flow_channel_weights(const CorrespondOptions& options, double meters_per_unit) {
+  if (!options.flow.channel_weights.empty()) return options.flow.channel_weights;
+  const double mm = 0.001 / meters_per_unit;  // 1 mm in model units
+  const double wc = options.color_weight * options.color_weight / (0.05 * 0.05);
+  return {1.0 / (mm * mm), wc, wc, wc};
+}
+
 StatusOr<Correspondence> correspond(const model::MorphableModel& model, const mesh::Mesh& scan,
                                     const CorrespondOptions& options, const std::string& scan_name,
                                     ProgressSink* progress, const CancelToken* cancel) {
@@ -82,11 +89,7 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
   flow::FlowField v = flow::FlowField::zeros(frame.width, frame.height);
   if (method != CorrespondMethod::kZeroFlow) {
     flow::FlowOptions flo = options.flow;
-    if (flo.channel_weights.empty()) {
-      const double mm = 0.001 / mpu;  // 1 mm in model units
-      const double wc = options.color_weight * options.color_weight / (0.05 * 0.05);
-      flo.channel_weights = {1.0 / (mm * mm), wc, wc, wc};
-    }
+    flo.channel_weights = flow_channel_weights(options, mpu);
     RMORPH_ASSIGN_OR_RETURN(v, flow::compute_flow(target_image.image, scan_param->image(), flo, nullptr, &out.flow,
                                                   progress, cancel));
   } else {

@@ -13,6 +13,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "rmorph/common/eigen.hpp"
 #include "rmorph/common/progress.hpp"
@@ -55,6 +56,11 @@ struct CorrespondOptions {
   /// this below the image's r there, millimetres; default 2) is marked missing.
   double occlusion_mm = 2.0;
 };
+
+/// The flow's channel weights w_c of eq. 3 for the (r, R, G, B) images of a model whose unit is
+/// `meters_per_unit` metres: options.flow.channel_weights when given, else r at 1 / (1 mm)² and each
+/// colour at color_weight² / 0.05².
+std::vector<double> flow_channel_weights(const CorrespondOptions& options, double meters_per_unit);
 
 struct Correspondence {
   /// The scan in reference topology, in the model's frame and unit: vertex i is the scan surface point
