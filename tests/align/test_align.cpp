@@ -11,6 +11,7 @@
 #include "rmorph/align/similarity.hpp"
 #include "rmorph/synth/face_class.hpp"
 #include "rmorph/synth/scan.hpp"
+#include "synth/shoulders.hpp"
 
 using namespace rmorph;
 using align::Similarity;
@@ -49,6 +50,16 @@ const synth::FaceClass& mean_only_class() {
     return c;
   }();
   return fc;
+}
+
+/// Scans of 3,000–4,000 vertices, `missing` of the surface removed, turned by up to `rotate_deg`.
+synth::ScanOptions small_scans(double missing, double rotate_deg) {
+  synth::ScanOptions o;
+  o.min_vertices = 3000;
+  o.max_vertices = 4000;
+  o.missing = missing;
+  o.rotate_deg = rotate_deg;
+  return o;
 }
 
 struct Errors {
@@ -411,11 +422,7 @@ TEST_CASE("alignment from any orientation: the starts find a scan turned upside 
   const synth::FaceClass& fc = mean_only_class();
   auto aligner = align::Aligner::create(fc.reference);
   REQUIRE(aligner.ok());
-  synth::ScanOptions o;
-  o.min_vertices = 3000;
-  o.max_vertices = 4000;
-  o.missing = 0.2;
-  o.rotate_deg = 0;
+  synth::ScanOptions o = small_scans(0.2, 0);
   o.scale_jitter = 0.1;
   auto scan = synth::make_scan(fc, o, 7);
   REQUIRE(scan.ok());
@@ -435,6 +442,43 @@ TEST_CASE("alignment from any orientation: the starts find a scan turned upside 
                   << e.translation_mm << " mm");
     CHECK(e.rotation_deg < 0.5);
     CHECK(e.translation_mm < 1.0);
+  }
+}
+
+TEST_CASE("alignment of a head-and-shoulders scan: the region search finds the face in any axes", "[align]") {
+  // A body larger than the face pulls the whole scan's centroid and axes, and scan → reference ICP keeps
+  // 80 % of the scan's points: without the region search this alignment is off by 180° (seen).
+  const synth::FaceClass& fc = mean_only_class();
+  auto aligner = align::Aligner::create(fc.reference);
+  REQUIRE(aligner.ok());
+  for (const std::uint64_t seed : {21, 22}) {
+    const auto scan = synth::make_scan(fc, small_scans(0.3, 10), seed);
+    REQUIRE(scan.ok());
+    auto plain = aligner->align(scan->mesh);
+    REQUIRE(plain.ok());
+    CHECK(plain->start_names.size() == 8);  // a face-sized scan: no region search, the alignment as it was
+    for (const Eigen::Matrix3d& turn : {Eigen::Matrix3d(Eigen::Matrix3d::Identity()),
+                                        Eigen::Matrix3d(Eigen::AngleAxisd(std::numbers::pi / 2, Vector3d::UnitX())),
+                                        Eigen::Matrix3d(Eigen::AngleAxisd(2.0, Vector3d(1, 2, 3).normalized()))}) {
+      synth::Scan s = *scan;
+      s.mesh = test::with_shoulders(*scan);
+      Similarity t;  // the scanner's frame: turned, and 1 m away
+      t.rotation = turn;
+      t.translation = s.unit_factor * Vector3d(0.5, -0.3, 1.0);
+      s.mesh = t.apply(s.mesh);
+      s.rotation = turn * s.rotation;
+      s.translation = turn * s.translation + Vector3d(0.5, -0.3, 1.0);
+      auto r = aligner->align(s.mesh);
+      REQUIRE(r.ok());
+      const Errors e = errors(r->transform, s);
+      const std::string& start = r->start_names[static_cast<std::size_t>(r->start)];
+      INFO("seed " << seed << ", start " << start << " of " << r->start_names.size() << ": rotation " << e.rotation_deg
+                   << "°, translation " << e.translation_mm << " mm, scale " << e.scale_rel);
+      CHECK(start.rfind("region ", 0) == 0);
+      CHECK(e.rotation_deg < 0.5);
+      CHECK(e.translation_mm < 1.0);
+      CHECK(e.scale_rel < 0.005);
+    }
   }
 }
 
@@ -492,6 +536,14 @@ TEST_CASE("alignment with landmarks, progress, cancel and bad options", "[align]
   bad = {};
   bad.icp.max_scale_change = 0.5;
   CHECK(align::Aligner::create(fc.reference, bad).status().code() == StatusCode::kInvalidArgument);
+  for (int k = 0; k < 4; ++k) {
+    bad = {};
+    if (k == 0) bad.region_size_ratio = -1.0;
+    if (k == 1) bad.max_regions = 0;
+    if (k == 2) bad.region_spacing = 0.0;
+    if (k == 3) bad.region_coarse_points = 5;
+    CHECK(align::Aligner::create(fc.reference, bad).status().code() == StatusCode::kInvalidArgument);
+  }
   mesh::Mesh tiny;
   tiny.positions = Matrix3Xf::Random(3, 5);
   tiny.triangles = Matrix3Xi(3, 0);

@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 
 #include "fit/fit_fixture.hpp"
+#include "synth/shoulders.hpp"
 #include "rmorph/fit/completion.hpp"
 #include "rmorph/fit/fit.hpp"
 #include "rmorph/model/morphable_model.hpp"
@@ -96,6 +97,36 @@ TEST_CASE("fit: converges from 20 degrees, 20 % scale, and scans in m, cm or mm 
       CHECK(err < mean / 3);
     }
   }
+}
+
+TEST_CASE("fit: a head-and-shoulders scan, Z-up and far from the origin, fits like the face alone", "[fit]") {
+  // Real scanners capture neck and shoulders too, in their own axes (often z up) and far from the origin;
+  // only the face part may match the model. The fit must find the same pose and shape as on the face alone.
+  const auto& model = noisy_model();
+  const auto scan = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.3, 10, 1000), 41);
+  const auto alone = fit::fit(model, scan.mesh);
+  REQUIRE(alone.ok());
+  // Z up: the scanner frame is the scan's turned +90° about x, then moved by (0.5, −0.3, 1.0) m.
+  const Eigen::Matrix3d z_up = Eigen::AngleAxisd(kPi / 2, Vector3d::UnitX()).toRotationMatrix();
+  mesh::Mesh body = test::with_shoulders(scan);
+  const Vector3d offset = 1000.0 * Vector3d(0.5, -0.3, 1.0);
+  for (Eigen::Index i = 0; i < body.num_vertices(); ++i)
+    body.positions.col(i) = (z_up * body.positions.col(i).cast<double>() + offset).cast<float>();
+  const auto r = fit::fit(model, body);
+  REQUIRE(r.ok());
+  const double mean = rms_over(model::mean_mesh(model).positions, scan.face.positions);
+  const double err_alone = rms_over(alone->approximation.positions, scan.face.positions);
+  const double err = rms_over(r->approximation.positions, scan.face.positions);
+  const double rot = rotation_error_deg(r->pose.rotation, z_up * scan.rotation);
+  std::printf("fit head and shoulders (%lld scan vertices, %lld of them the face): matched %.2f (face alone %.2f), "
+              "rotation error %.3f deg (face alone %.3f), shape RMS %.3f mm (face alone %.3f, mean face %.3f)\n",
+              static_cast<long long>(body.num_vertices()), static_cast<long long>(scan.mesh.num_vertices()),
+              r->matched_fraction, alone->matched_fraction, rot, rotation_error_deg(alone->pose.rotation, scan.rotation),
+              err * 1e3, err_alone * 1e3, mean * 1e3);
+  CHECK(rot < 1.0);
+  CHECK(err < mean / 3);
+  CHECK(err <= 1.2 * err_alone);
+  CHECK(r->matched_fraction >= 0.9 * alone->matched_fraction);
 }
 
 TEST_CASE("fit: the sigma2 trade-off on the missing part: over-fitting at 0, the mean at large sigma2", "[fit]") {

@@ -16,6 +16,8 @@
 #include <numbers>
 #include <numeric>
 #include <string>
+#include <unordered_map>
+#include <utility>
 #include <vector>
 
 namespace rmorph::align {
@@ -62,6 +64,66 @@ double quantile(std::vector<double> v, double q) {
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
   return v[k];
 }
+
+/// The columns of p at which keep(column) holds, in order.
+template <typename Keep>
+Eigen::Matrix3Xd columns_where(const Eigen::Matrix3Xd& p, const Keep& keep) {
+  std::vector<Eigen::Index> in;
+  for (Eigen::Index i = 0; i < p.cols(); ++i)
+    if (keep(Vector3d(p.col(i)))) in.push_back(i);
+  Eigen::Matrix3Xd out(3, static_cast<Eigen::Index>(in.size()));
+  for (std::size_t i = 0; i < in.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = p.col(in[i]);
+  return out;
+}
+
+/// Points hashed into a uniform grid of cubic cells: "is any point within d of q" for d ≤ the cell size,
+/// by the at most 8 cells the ball meets (cell keys packed 21 bits per axis; collisions only cost time).
+class PointGrid {
+ public:
+  PointGrid(const Eigen::Matrix3Xd& points, double cell) : points_(points), cell_(cell) {
+    origin_ = points.cols() > 0 ? Vector3d(points.rowwise().minCoeff()) : Vector3d::Zero();
+    std::vector<std::pair<std::uint64_t, Eigen::Index>> keyed;
+    keyed.reserve(static_cast<std::size_t>(points.cols()));
+    for (Eigen::Index i = 0; i < points.cols(); ++i) keyed.emplace_back(key(cell_of(points.col(i))), i);
+    std::sort(keyed.begin(), keyed.end());
+    order_.reserve(keyed.size());
+    for (std::size_t i = 0; i < keyed.size(); ++i) {
+      if (i == 0 || keyed[i].first != keyed[i - 1].first) cells_[keyed[i].first] = {order_.size(), order_.size()};
+      order_.push_back(keyed[i].second);
+      cells_[keyed[i].first].second = order_.size();
+    }
+  }
+  [[nodiscard]] bool any_within(const Vector3d& q, double d) const {
+    if (!q.allFinite()) return false;
+    // The ball of radius d ≤ cell meets at most two cells per axis.
+    const Eigen::Array3d lo = cell_of(q - Vector3d::Constant(d)), hi = cell_of(q + Vector3d::Constant(d));
+    for (double z = lo[2]; z <= hi[2]; ++z)
+      for (double y = lo[1]; y <= hi[1]; ++y)
+        for (double x = lo[0]; x <= hi[0]; ++x) {
+          const auto it = cells_.find(key(Eigen::Array3d(x, y, z)));
+          if (it == cells_.end()) continue;
+          for (std::size_t j = it->second.first; j < it->second.second; ++j)
+            if ((points_.col(order_[j]) - q).squaredNorm() <= d * d) return true;
+        }
+    return false;
+  }
+
+ private:
+  [[nodiscard]] Eigen::Array3d cell_of(const Vector3d& p) const { return ((p - origin_) / cell_).array().floor(); }
+  static std::uint64_t key(const Eigen::Array3d& c) {
+    std::uint64_t k = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double v = std::clamp(c[a] + 1.0, 0.0, double((1 << 21) - 1));  // +1: the cell below 0 is valid
+      k = (k << 21) | static_cast<std::uint64_t>(v);
+    }
+    return k;
+  }
+  const Eigen::Matrix3Xd& points_;
+  double cell_;
+  Vector3d origin_;
+  std::vector<Eigen::Index> order_;  // point indices grouped by cell
+  std::unordered_map<std::uint64_t, std::pair<std::size_t, std::size_t>> cells_;  // cell → range in order_
+};
 
 Eigen::Matrix3d yaw(double degrees) {
   return Eigen::AngleAxisd(degrees * std::numbers::pi / 180.0, Vector3d::UnitY()).toRotationMatrix();
@@ -140,6 +202,12 @@ Status check_align_options(const AlignOptions& options) {
       !(o.point_weight >= 0.0) || !std::isfinite(o.point_weight)) {
     return invalid_argument("align: max distance, tolerance and overlap distance must be > 0, point weight >= 0");
   }
+  if (!(options.region_size_ratio >= 0.0) || !std::isfinite(options.region_size_ratio) || options.max_regions < 1 ||
+      !(options.region_spacing > 0.0) || !std::isfinite(options.region_spacing) || options.region_coarse_points < 10 ||
+      !std::isfinite(options.region_margin)) {
+    return invalid_argument("align: region size ratio must be >= 0, max regions >= 1, region spacing > 0, region "
+                            "coarse points >= 10 and region margin finite");
+  }
   RMORPH_RETURN_IF_ERROR(check_unit_options(options.scan_unit, "align: scan unit:"));
   RMORPH_RETURN_IF_ERROR(check_unit_options(options.reference_unit, "align: reference unit:"));
   return ok_status();
@@ -158,6 +226,7 @@ StatusOr<Aligner> Aligner::create(const mesh::Mesh& reference, const AlignOption
   a.face_normals_ = mesh::face_normals(reference);
   const Eigen::Matrix3Xd p = observed_points(reference);
   principal_axes(p, a.centroid_, a.axes_);
+  a.reference_points_ = p;
   a.diagonal_ = (p.rowwise().maxCoeff() - p.rowwise().minCoeff()).norm();
   RMORPH_ASSIGN_OR_RETURN(a.unit_, guess_unit(reference, options.reference_unit));
   return a;
@@ -312,79 +381,207 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   Eigen::Matrix3d axes_scan;
   principal_axes(all, c_scan, axes_scan);
 
-  std::vector<Similarity> starts;
-  auto centred = [&](const Eigen::Matrix3d& r) {  // x ↦ s₀ R (x − c_scan) + c_ref
+  auto centred = [&](const Eigen::Matrix3d& r, const Vector3d& c) {  // x ↦ s₀ R (x − c) + c_ref
     Similarity s;
     s.scale = s0;
     s.rotation = r;
-    s.translation = centroid_ - s0 * (r * c_scan);
+    s.translation = centroid_ - s0 * (r * c);
     return s;
   };
+  // The starts of one point set (its centroid c and principal axes): the four yaws about +Y, then the
+  // point set's principal axes onto the reference's with the four sign patterns of det +1.
+  auto starts_of = [&](const Vector3d& c, const Eigen::Matrix3d& axes, const std::string& prefix,
+                       std::vector<Similarity>* starts, std::vector<std::string>* names) {
+    for (double deg : {0.0, 90.0, 180.0, 270.0}) {
+      starts->push_back(centred(yaw(deg), c));
+      names->push_back(prefix + (deg == 0.0 ? "identity" : "yaw " + std::to_string(static_cast<int>(deg))));
+    }
+    const std::array<Vector3d, 4> flips{Vector3d(1, 1, 1), Vector3d(-1, -1, 1), Vector3d(-1, 1, -1), Vector3d(1, -1, -1)};
+    const std::array<const char*, 4> flip_names{"pca", "pca flip xy", "pca flip xz", "pca flip yz"};
+    for (int k = 0; k < 4; ++k) {
+      starts->push_back(centred(axes_ * flips[static_cast<std::size_t>(k)].asDiagonal() * axes.transpose(), c));
+      names->push_back(prefix + flip_names[static_cast<std::size_t>(k)]);
+    }
+  };
+
+  std::vector<Similarity> starts;
   if (options.landmarks) {
     const Landmarks& l = *options.landmarks;
     RMORPH_ASSIGN_OR_RETURN(Similarity s, umeyama(l.scan, l.reference, l.weights, {icp.estimate_scale}));
     starts.push_back(s);
     rep.start_names.emplace_back("landmarks");
   } else {
-    for (double deg : {0.0, 90.0, 180.0, 270.0}) {
-      starts.push_back(centred(yaw(deg)));
-      rep.start_names.push_back(deg == 0.0 ? "identity" : "yaw " + std::to_string(static_cast<int>(deg)));
-    }
-    const std::array<Vector3d, 4> flips{Vector3d(1, 1, 1), Vector3d(-1, -1, 1), Vector3d(-1, 1, -1), Vector3d(1, -1, -1)};
-    const std::array<const char*, 4> names{"pca", "pca flip xy", "pca flip xz", "pca flip yz"};
-    for (int k = 0; k < 4; ++k) {
-      starts.push_back(centred(axes_ * flips[static_cast<std::size_t>(k)].asDiagonal() * axes_scan.transpose()));
-      rep.start_names.emplace_back(names[static_cast<std::size_t>(k)]);
-    }
+    starts_of(c_scan, axes_scan, "", &starts, &rep.start_names);
   }
   const double slo = options.landmarks ? starts[0].scale / icp.max_scale_change : lo;
   const double shi = options.landmarks ? starts[0].scale * icp.max_scale_change : hi;
   const bool refine_all = !options.landmarks || options.refine_landmarks;
   const int coarse = refine_all ? options.coarse_iterations : 0;
 
-  // Successive halving: every start is screened with a few iterations, the best few continue.
-  const int screen = std::min(coarse, options.screen_iterations);
-  const std::size_t keep = std::min(starts.size(), static_cast<std::size_t>(options.survivors));
-  const double total = static_cast<double>(starts.size() + keep) + 1.0;
-  std::vector<IcpResult> results;
-  for (std::size_t k = 0; k < starts.size(); ++k) {
-    report_progress(progress, "align", static_cast<double>(k) / total, rep.start_names[k]);
-    RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, coarse_pts, starts[k], screen, slo, shi, cancel, 0.0));
-    rep.start_rms.push_back(r.rms);
-    results.push_back(r);
-  }
-  std::vector<std::size_t> order(starts.size());
-  std::iota(order.begin(), order.end(), std::size_t{0});
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return results[a].rms < results[b].rms; });
-  for (std::size_t i = 0; i < keep; ++i) {
-    const std::size_t k = order[i];
-    rep.survivors.push_back(static_cast<int>(k));
-    report_progress(progress, "align", static_cast<double>(starts.size() + i) / total, rep.start_names[k]);
-    if (coarse > screen) {
-      RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, coarse_pts, results[k].transform, coarse - screen, slo, shi, cancel,
-                                                  results[k].gate));
-      r.iterations += results[k].iterations;
-      results[k] = r;
+  // A scan much larger than the reference (a head-and-shoulders capture, a scanner's table or backdrop
+  // with the face) is searched region by region too: the whole scan's centroid and axes are then the
+  // body's, and its trimmed ICP (scan → reference, keeping trim_fraction of the scan's points) would
+  // squeeze the body into the face.
+  const bool regions = !options.landmarks && options.region_size_ratio > 0.0 &&
+                       rep.scan_unit.size * s0 > options.region_size_ratio * unit_.size;
+  const double total = regions ? 4.0 : 1.0;  // progress: the whole scan, then the regions
+
+  // Successive halving over `cand`: every start is screened with a few iterations on `coarse_set`, the
+  // `survivors` best (by `rank`, smaller first) continue to coarse_iterations, the best of those by rank
+  // is refined on `fine_set`. Fills the starts' screening RMS and the survivors' indices.
+  struct Search {
+    std::size_t best = 0;
+    IcpResult fin;
+    std::vector<double> start_rms;
+    std::vector<int> survivors;
+  };
+  auto search = [&](const std::vector<Similarity>& cand, const std::vector<const Eigen::Matrix3Xd*>& coarse_set,
+                    const std::vector<const Eigen::Matrix3Xd*>& fine_set, const std::vector<std::string>& names,
+                    const auto& rank, double p0, double p1) -> StatusOr<Search> {
+    Search out;
+    const int screen = std::min(coarse, options.screen_iterations);
+    const std::size_t keep = std::min(cand.size(), static_cast<std::size_t>(options.survivors));
+    const double steps = static_cast<double>(cand.size() + keep) + 1.0;
+    const auto at = [&](double k) { return p0 + (p1 - p0) * k / steps; };
+    std::vector<IcpResult> results;
+    std::vector<double> score;
+    for (std::size_t k = 0; k < cand.size(); ++k) {
+      report_progress(progress, "align", at(static_cast<double>(k)) / total, names[k]);
+      RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, *coarse_set[k], cand[k], screen, slo, shi, cancel, 0.0));
+      out.start_rms.push_back(r.rms);
+      score.push_back(rank(r));
+      results.push_back(r);
     }
-  }
-  std::size_t best = order[0];
-  for (std::size_t i = 1; i < keep; ++i) {
-    if (results[order[i]].rms < results[best].rms) best = order[i];
-  }
-  report_progress(progress, "align", (total - 1.0) / total, "refining " + rep.start_names[best]);
-  IcpResult fin = results[best];
-  fin.rms = trimmed_rms(icp, pts, fin.transform);
-  if (refine_all) {
-    RMORPH_ASSIGN_OR_RETURN(fin, refine(icp, pts, results[best].transform, icp.max_iterations, slo, shi, cancel,
-                                        results[best].gate));
-    fin.iterations += results[best].iterations;
+    std::vector<std::size_t> order(cand.size());
+    std::iota(order.begin(), order.end(), std::size_t{0});
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });
+    for (std::size_t i = 0; i < keep; ++i) {
+      const std::size_t k = order[i];
+      out.survivors.push_back(static_cast<int>(k));
+      report_progress(progress, "align", at(static_cast<double>(cand.size() + i)) / total, names[k]);
+      if (coarse > screen) {
+        RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, *coarse_set[k], results[k].transform, coarse - screen, slo,
+                                                    shi, cancel, results[k].gate));
+        r.iterations += results[k].iterations;
+        results[k] = r;
+        score[k] = rank(r);
+      }
+    }
+    out.best = order[0];
+    for (std::size_t i = 1; i < keep; ++i) {
+      if (score[order[i]] < score[out.best]) out.best = order[i];
+    }
+    report_progress(progress, "align", at(steps - 1.0) / total, "refining " + names[out.best]);
+    const Eigen::Matrix3Xd& fine = *fine_set[out.best];
+    out.fin = results[out.best];
+    out.fin.rms = trimmed_rms(icp, fine, out.fin.transform);
+    if (refine_all) {
+      RMORPH_ASSIGN_OR_RETURN(out.fin, refine(icp, fine, results[out.best].transform, icp.max_iterations, slo, shi,
+                                              cancel, results[out.best].gate));
+      out.fin.iterations += results[out.best].iterations;
+    }
+    return out;
+  };
+
+  const std::vector<const Eigen::Matrix3Xd*> whole_coarse(starts.size(), &coarse_pts), whole_fine(starts.size(), &pts);
+  const auto by_rms = [](const IcpResult& r) { return r.rms; };
+  RMORPH_ASSIGN_OR_RETURN(Search whole, search(starts, whole_coarse, whole_fine, rep.start_names, by_rms, 0.0, 1.0));
+  rep.start_rms = whole.start_rms;
+  rep.survivors = whole.survivors;
+  rep.start = static_cast<int>(whole.best);
+  IcpResult fin = whole.fin;
+  const double od = options.overlap_distance * diagonal_;
+
+  if (regions) {
+    // How much of the reference the scan covers under t: the fraction of reference samples with a scan
+    // point within overlap_distance (the reference → scan direction, blind to scan parts the reference
+    // lacks). Scan points go into a uniform grid of cells as large as that distance can be in scan units.
+    const double cell = od * icp.max_scale_change / s0;
+    PointGrid grid(all, cell);
+    const auto coverage = [&](const Similarity& t, Eigen::Index samples) {
+      const Eigen::Index nr = std::min<Eigen::Index>(reference_points_.cols(), samples);
+      const Similarity inv = t.inverse();
+      const double d = od / t.scale;
+      Eigen::Index hit = 0;
+      for (Eigen::Index k = 0; k < nr; ++k) {
+        hit += grid.any_within(inv.apply(Vector3d(reference_points_.col(k * reference_points_.cols() / nr))), d) ? 1 : 0;
+      }
+      return static_cast<double>(hit) / static_cast<double>(nr);
+    };
+    // Regions: balls of the reference's half diagonal (in scan units) around centres spread over the
+    // samples by farthest-point sampling, at most options.max_regions of them.
+    const double radius = 0.5 * diagonal_ / s0, spacing = options.region_spacing * radius;
+    std::vector<Eigen::Index> centres{0};
+    std::vector<double> nearest(static_cast<std::size_t>(m), std::numeric_limits<double>::infinity());
+    while (static_cast<int>(centres.size()) < options.max_regions) {
+      const Vector3d c = pts.col(centres.back());
+      Eigen::Index far = 0;
+      for (Eigen::Index i = 0; i < m; ++i) {
+        double& d = nearest[static_cast<std::size_t>(i)];
+        d = std::min(d, (pts.col(i) - c).norm());
+        if (d > nearest[static_cast<std::size_t>(far)]) far = i;
+      }
+      if (nearest[static_cast<std::size_t>(far)] < spacing) break;
+      centres.push_back(far);
+    }
+    std::vector<Eigen::Matrix3Xd> region_fine, region_coarse;
+    std::vector<Similarity> region_starts;
+    std::vector<std::string> region_names;
+    std::vector<const Eigen::Matrix3Xd*> rc, rf;
+    region_fine.reserve(centres.size());
+    region_coarse.reserve(centres.size());
+    for (std::size_t r = 0; r < centres.size(); ++r) {
+      const Vector3d centre = pts.col(centres[r]);
+      Eigen::Matrix3Xd f = columns_where(pts, [&](const Vector3d& x) { return (x - centre).norm() <= radius; });
+      if (f.cols() < 30) continue;
+      const Eigen::Index nc = std::min<Eigen::Index>(f.cols(), options.region_coarse_points);
+      Eigen::Matrix3Xd cs(3, nc);
+      for (Eigen::Index k = 0; k < nc; ++k) cs.col(k) = f.col(k * f.cols() / nc);
+      Vector3d c;
+      Eigen::Matrix3d axes;
+      principal_axes(f, c, axes);
+      region_fine.push_back(std::move(f));
+      region_coarse.push_back(std::move(cs));
+      const std::size_t before = region_starts.size();
+      starts_of(c, axes, "region " + std::to_string(r) + " ", &region_starts, &region_names);
+      for (std::size_t k = before; k < region_starts.size(); ++k) {
+        rc.push_back(&region_coarse.back());
+        rf.push_back(&region_fine.back());
+      }
+    }
+    if (!region_starts.empty()) {
+      const auto by_coverage = [&](const IcpResult& r) { return -coverage(r.transform, 500); };
+      RMORPH_ASSIGN_OR_RETURN(Search reg, search(region_starts, rc, rf, region_names, by_coverage, 1.0, 4.0));
+      // The region's ball was placed blindly and may hold some of the body: refine twice more on the
+      // samples that the found transform brings within the reference's ball (half its diagonal around its
+      // centroid), i.e. on the face as now placed.
+      if (refine_all) {
+        for (int round = 0; round < 2; ++round) {
+          const Similarity& t = reg.fin.transform;
+          const Eigen::Matrix3Xd face = columns_where(
+              pts, [&](const Vector3d& x) { return (t.apply(x) - centroid_).norm() <= 0.5 * diagonal_; });
+          if (face.cols() < 30) break;
+          RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, face, reg.fin.transform, icp.max_iterations, slo, shi, cancel,
+                                                      reg.fin.gate));
+          r.iterations += reg.fin.iterations;
+          reg.fin = r;
+        }
+      }
+      const double whole_cov = coverage(fin.transform, 1500), region_cov = coverage(reg.fin.transform, 1500);
+      const std::size_t offset = rep.start_names.size();
+      rep.start_names.insert(rep.start_names.end(), region_names.begin(), region_names.end());
+      rep.start_rms.insert(rep.start_rms.end(), reg.start_rms.begin(), reg.start_rms.end());
+      for (const int k : reg.survivors) rep.survivors.push_back(static_cast<int>(offset) + k);
+      if (region_cov > whole_cov + options.region_margin) {
+        fin = reg.fin;
+        rep.start = static_cast<int>(offset + reg.best);
+      }
+    }
   }
   rep.transform = fin.transform;
   rep.rms = fin.rms;
   rep.iterations = fin.iterations;
   rep.converged = fin.converged;
-  rep.start = static_cast<int>(best);
-  const double od = options.overlap_distance * diagonal_;
   Eigen::Index near = 0;
   for (Eigen::Index i = 0; i < m; ++i) {
     near += index_->closest(fin.transform.apply(Vector3d(pts.col(i))), od).triangle >= 0;

@@ -104,6 +104,20 @@ struct AlignOptions {
   /// refine_landmarks is false).
   std::optional<Landmarks> landmarks;
   bool refine_landmarks = true;
+  /// Region search, for scans much larger than the reference (head and shoulders, a backdrop): when the
+  /// scan's size (UnitGuess::size, in reference units at the unit scale) exceeds region_size_ratio × the
+  /// reference's (default 1.4; 0 = never), the starts are also tried on regions of the scan — balls of
+  /// half the reference's bounding-box diagonal around up to max_regions centres (default 24) spread by
+  /// farthest-point sampling at region_spacing × that radius (default 0.5) — each with the eight starts
+  /// of its own centroid and axes, screened on region_coarse_points of its samples (default 100) and
+  /// ranked by coverage: the fraction of reference vertices (up to 1,500) with a scan point within
+  /// overlap_distance. The best region wins over the whole-scan alignment when its coverage is higher
+  /// by more than region_margin (default 0.05).
+  double region_size_ratio = 1.4;
+  int max_regions = 24;
+  double region_spacing = 0.5;
+  int region_coarse_points = 100;
+  double region_margin = 0.05;
 };
 
 /// Result of `Aligner::align`.
@@ -146,8 +160,11 @@ class Aligner {
   /// (rotations about +Y), and "pca", "pca flip xy", "pca flip xz", "pca flip yz" (the scan's principal
   /// axes onto the reference's, with the four sign patterns of det +1). Every start gets
   /// screen_iterations of ICP on coarse_points of the samples, the `survivors` best continue to
-  /// coarse_iterations, and the one with the smallest trimmed RMS is refined on all samples. With
-  /// landmarks, the one
+  /// coarse_iterations, and the one with the smallest trimmed RMS is refined on all samples. A scan much
+  /// larger than the reference (AlignOptions::region_size_ratio) also gets the region search, whose starts
+  /// are named "region k identity" … "region k pca flip yz"; its winner is refined twice more on the
+  /// samples it places within the reference's ball, and replaces the whole-scan result when it covers more
+  /// of the reference (rms and iterations are then that refinement's). With landmarks, the one
   /// start "landmarks". Progress phase "align"; cancel between iterations. Errors: kInvalidArgument for a
   /// scan with fewer than 10 observed finite vertices or bad landmarks (see `umeyama`), kCancelled.
   StatusOr<AlignReport> align(const mesh::Mesh& scan, ProgressSink* progress = nullptr,
@@ -187,6 +204,7 @@ class Aligner {
   Vector3d centroid_ = Vector3d::Zero();
   Eigen::Matrix3d axes_ = Eigen::Matrix3d::Identity();  // principal axes as columns, decreasing variance
   double diagonal_ = 1.0;
+  Eigen::Matrix3Xd reference_points_;  // observed reference vertices (the region search's coverage)
   UnitGuess unit_;
 };
 
