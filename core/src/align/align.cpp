@@ -76,8 +76,8 @@ Eigen::Matrix3Xd columns_where(const Eigen::Matrix3Xd& p, const Keep& keep) {
   return out;
 }
 
-/// Points hashed into a uniform grid of cubic cells: "is any point within d of q" for d ≤ the cell size,
-/// by the at most 8 cells the ball meets (cell keys packed 21 bits per axis; collisions only cost time).
+/// Points hashed into a uniform grid of cubic cells: "the nearest point within d of q" for d ≤ the cell
+/// size, by the at most 8 cells the ball meets (cell keys packed 21 bits per axis; collisions only cost time).
 class PointGrid {
  public:
   PointGrid(const Eigen::Matrix3Xd& points, double cell) : points_(points), cell_(cell) {
@@ -93,8 +93,10 @@ class PointGrid {
       cells_[keyed[i].first].second = order_.size();
     }
   }
-  [[nodiscard]] bool any_within(const Vector3d& q, double d) const {
-    if (!q.allFinite()) return false;
+  /// The distance from q to its nearest point if that is below d (≤ the cell size), else d.
+  [[nodiscard]] double nearest_within(const Vector3d& q, double d) const {
+    if (!q.allFinite()) return d;
+    double best = d * d;
     // The ball of radius d ≤ cell meets at most two cells per axis.
     const Eigen::Array3d lo = cell_of(q - Vector3d::Constant(d)), hi = cell_of(q + Vector3d::Constant(d));
     for (double z = lo[2]; z <= hi[2]; ++z)
@@ -103,9 +105,9 @@ class PointGrid {
           const auto it = cells_.find(key(Eigen::Array3d(x, y, z)));
           if (it == cells_.end()) continue;
           for (std::size_t j = it->second.first; j < it->second.second; ++j)
-            if ((points_.col(order_[j]) - q).squaredNorm() <= d * d) return true;
+            best = std::min(best, (points_.col(order_[j]) - q).squaredNorm());
         }
-    return false;
+    return std::sqrt(best);
   }
 
  private:
@@ -493,20 +495,23 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   const double od = options.overlap_distance * diagonal_;
 
   if (regions) {
-    // How much of the reference the scan covers under t: the fraction of reference samples with a scan
-    // point within overlap_distance (the reference → scan direction, blind to scan parts the reference
-    // lacks). Scan points go into a uniform grid of cells as large as that distance can be in scan units.
+    // How well the scan covers the reference under t, in the reference → scan direction (blind to scan
+    // parts the reference lacks): the truncated chamfer distance, the mean over reference samples of
+    // min(d, od)² / od², d the distance to the nearest scan point and od the overlap distance; 0 for a
+    // perfect cover, 1 for none. Scan points go into a uniform grid of cells as large as od can be in
+    // scan units.
     const double cell = od * icp.max_scale_change / s0;
     PointGrid grid(all, cell);
-    const auto coverage = [&](const Similarity& t, Eigen::Index samples) {
+    const auto uncovered = [&](const Similarity& t, Eigen::Index samples) {
       const Eigen::Index nr = std::min<Eigen::Index>(reference_points_.cols(), samples);
       const Similarity inv = t.inverse();
       const double d = od / t.scale;
-      Eigen::Index hit = 0;
+      double sum = 0.0;
       for (Eigen::Index k = 0; k < nr; ++k) {
-        hit += grid.any_within(inv.apply(Vector3d(reference_points_.col(k * reference_points_.cols() / nr))), d) ? 1 : 0;
+        const double e = grid.nearest_within(inv.apply(Vector3d(reference_points_.col(k * reference_points_.cols() / nr))), d) / d;
+        sum += e * e;
       }
-      return static_cast<double>(hit) / static_cast<double>(nr);
+      return sum / static_cast<double>(nr);
     };
     // Regions: balls of the reference's half diagonal (in scan units) around centres spread over the
     // samples by farthest-point sampling, at most options.max_regions of them.
@@ -550,8 +555,8 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       }
     }
     if (!region_starts.empty()) {
-      const auto by_coverage = [&](const IcpResult& r) { return -coverage(r.transform, 500); };
-      RMORPH_ASSIGN_OR_RETURN(Search reg, search(region_starts, rc, rf, region_names, by_coverage, 1.0, 4.0));
+      const auto by_cover = [&](const IcpResult& r) { return uncovered(r.transform, 500); };
+      RMORPH_ASSIGN_OR_RETURN(Search reg, search(region_starts, rc, rf, region_names, by_cover, 1.0, 4.0));
       // The region's ball was placed blindly and may hold some of the body: refine twice more on the
       // samples that the found transform brings within the reference's ball (half its diagonal around its
       // centroid), i.e. on the face as now placed.
@@ -567,12 +572,12 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
           reg.fin = r;
         }
       }
-      const double whole_cov = coverage(fin.transform, 1500), region_cov = coverage(reg.fin.transform, 1500);
+      const double whole_un = uncovered(fin.transform, 1500), region_un = uncovered(reg.fin.transform, 1500);
       const std::size_t offset = rep.start_names.size();
       rep.start_names.insert(rep.start_names.end(), region_names.begin(), region_names.end());
       rep.start_rms.insert(rep.start_rms.end(), reg.start_rms.begin(), reg.start_rms.end());
       for (const int k : reg.survivors) rep.survivors.push_back(static_cast<int>(offset) + k);
-      if (region_cov > whole_cov + options.region_margin) {
+      if (region_un < whole_un - options.region_margin) {
         fin = reg.fin;
         rep.start = static_cast<int>(offset + reg.best);
       }

@@ -110,9 +110,11 @@ struct AlignOptions {
   /// half the reference's bounding-box diagonal around up to max_regions centres (default 24) spread by
   /// farthest-point sampling at region_spacing × that radius (default 0.5) — each with the eight starts
   /// of its own centroid and axes, screened on region_coarse_points of its samples (default 100) and
-  /// ranked by coverage: the fraction of reference vertices (up to 1,500) with a scan point within
-  /// overlap_distance. The best region wins over the whole-scan alignment when its coverage is higher
-  /// by more than region_margin (default 0.05).
+  /// ranked by how well the scan covers the reference, reference → scan, so that scan parts the face lacks
+  /// do not count: the truncated chamfer distance, mean over reference vertices (500 to rank, 1,500 to
+  /// decide) of min(d, od)² / od², d the distance to the nearest scan point, od = overlap_distance (0 for
+  /// a perfect cover, 1 for none). The best region wins over the whole-scan alignment when its value is
+  /// lower by more than region_margin (default 0.05).
   double region_size_ratio = 1.4;
   int max_regions = 24;
   double region_spacing = 0.5;
@@ -163,8 +165,8 @@ class Aligner {
   /// coarse_iterations, and the one with the smallest trimmed RMS is refined on all samples. A scan much
   /// larger than the reference (AlignOptions::region_size_ratio) also gets the region search, whose starts
   /// are named "region k identity" … "region k pca flip yz"; its winner is refined twice more on the
-  /// samples it places within the reference's ball, and replaces the whole-scan result when it covers more
-  /// of the reference (rms and iterations are then that refinement's). With landmarks, the one
+  /// samples it places within the reference's ball, and replaces the whole-scan result when it covers the
+  /// reference better (rms and iterations are then that refinement's). With landmarks, the one
   /// start "landmarks". Progress phase "align"; cancel between iterations. Errors: kInvalidArgument for a
   /// scan with fewer than 10 observed finite vertices or bad landmarks (see `umeyama`), kCancelled.
   StatusOr<AlignReport> align(const mesh::Mesh& scan, ProgressSink* progress = nullptr,
