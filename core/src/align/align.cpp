@@ -500,8 +500,13 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
     // min(d, od)² / od², d the distance to the nearest scan point and od the overlap distance; 0 for a
     // perfect cover, 1 for none. Scan points go into a uniform grid of cells as large as od can be in
     // scan units.
+    // At most 200,000 of them, evenly over the vertex list: about 1.6 mm apart on a 0.5 m² body, far
+    // below od (6 mm on a 0.3 m face), so a 5-million-vertex scan costs no more than a 200,000 one.
     const double cell = od * icp.max_scale_change / s0;
-    PointGrid grid(all, cell);
+    const Eigen::Index ng = std::min<Eigen::Index>(all.cols(), 200000);
+    Eigen::Matrix3Xd dense(3, ng);
+    for (Eigen::Index k = 0; k < ng; ++k) dense.col(k) = all.col(k * all.cols() / ng);
+    PointGrid grid(dense, cell);
     const auto uncovered = [&](const Similarity& t, Eigen::Index samples) {
       const Eigen::Index nr = std::min<Eigen::Index>(reference_points_.cols(), samples);
       const Similarity inv = t.inverse();
