@@ -447,7 +447,8 @@ TEST_CASE("alignment from any orientation: the starts find a scan turned upside 
 
 TEST_CASE("alignment of a head-and-shoulders scan: the region search finds the face in any axes", "[align]") {
   // A body larger than the face pulls the whole scan's centroid and axes, and scan → reference ICP keeps
-  // 80 % of the scan's points: without the region search this alignment is off by 180° (seen).
+  // 80 % of the scan's points: without the region search (region_size_ratio = 0) these scans came out
+  // 177–178° off, 250 mm away and 37 % too small (seen).
   const synth::FaceClass& fc = mean_only_class();
   auto aligner = align::Aligner::create(fc.reference);
   REQUIRE(aligner.ok());

@@ -206,7 +206,7 @@ class Aligner {
   Vector3d centroid_ = Vector3d::Zero();
   Eigen::Matrix3d axes_ = Eigen::Matrix3d::Identity();  // principal axes as columns, decreasing variance
   double diagonal_ = 1.0;
-  Eigen::Matrix3Xd reference_points_;  // observed reference vertices (the region search's coverage)
+  Eigen::Matrix3Xd reference_points_;  // observed reference vertices (the region search's chamfer measure)
   UnitGuess unit_;
 };
 
