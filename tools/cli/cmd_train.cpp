@@ -114,11 +114,28 @@ StatusOr<eval::CorrespondenceError> truth_error(const learn::ExampleState& e, co
   return err;
 }
 
-/// Indices of the scans named in a comma-separated LIST: a path as given, a file name, a stem, or an index.
+/// The index of the scan that `item` names: the same file (a path in any spelling: relative, absolute,
+/// through a link), the path as given, its file name or its stem; -1 when none.
+int scan_named(const std::string& item, const std::vector<std::string>& scans) {
+  std::error_code ec;
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    if (std::filesystem::equivalent(item, scans[i], ec) && !ec) return static_cast<int>(i);
+  }
+  int found = -1;
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    const std::filesystem::path p(scans[i]);
+    if (item == scans[i] || item == p.filename().string() || item == p.stem().string()) found = static_cast<int>(i);
+  }
+  return found;
+}
+
+/// Indices of the scans named in a comma-separated LIST: a path (any spelling of one of the scans' files),
+/// a file name, a stem, or an index. LIST may also be the path of a text file holding such names, one per
+/// line (as the page's review saves it) — unless it is one of the scans itself.
 StatusOr<std::vector<int>> parse_list(const std::string& list, const std::vector<std::string>& scans,
                                       const std::string& option) {
   std::vector<int> out;
-  // A list, or the name of a file holding one (one name per line, as the page's review saves it).
+  if (const int whole = scan_named(list, scans); whole >= 0) return std::vector<int>{whole};
   std::string text = list;
   std::error_code ec;
   if (!list.empty() && std::filesystem::is_regular_file(list, ec)) {
@@ -135,11 +152,7 @@ StatusOr<std::vector<int>> parse_list(const std::string& list, const std::vector
     while (!item.empty() && (item.back() == ' ' || item.back() == '\t')) item.pop_back();
     while (!item.empty() && (item.front() == ' ' || item.front() == '\t')) item.erase(item.begin());
     if (item.empty()) continue;
-    int found = -1;
-    for (std::size_t i = 0; i < scans.size(); ++i) {
-      const std::filesystem::path p(scans[i]);
-      if (item == scans[i] || item == p.filename().string() || item == p.stem().string()) found = static_cast<int>(i);
-    }
+    int found = scan_named(item, scans);
     if (found < 0 && !item.empty() && item.find_first_not_of("0123456789") == std::string::npos) {
       found = std::stoi(item);
       if (found >= static_cast<int>(scans.size())) found = -1;

@@ -30,6 +30,18 @@ printf 'scan_0001.ply\nscan_0002.ply\n' >"$work/accepted.txt"
 "$rmorph" train "${scans[@]}" --out "$work/acc.glb" --iterations 1 --reference scan_0000 --accept "$work/accepted.txt" \
   --report "$work/acc.json" 2>"$work/acc.err" || fail "train --accept FILE exited $?: $(tail -3 "$work/acc.err")"
 
+# --reference as a path to one of the scans (issue 17 item 7: it was read as a list file and refused),
+# absolute and in another spelling (relative, through "./" and ".."); the report names the scan chosen.
+"$rmorph" train "${scans[@]}" --out "$work/refpath.glb" --iterations 1 --reference "${scans[2]}" \
+  --report "$work/refpath.json" 2>"$work/refpath.err" || fail "--reference PATH exited $?: $(tail -3 "$work/refpath.err")"
+grep -q '"reference": "[^"]*scan_0002.ply"' "$work/refpath.json" || fail "--reference PATH chose another scan"
+(cd "$work/data" && "$rmorph" train "${scans[@]}" --out "$work/refrel.glb" --iterations 1 \
+  --reference "./../data/scan_0003.ply" --report "$work/refrel.json" 2>"$work/refrel.err") \
+  || fail "--reference ./../data/scan_0003.ply exited $?: $(tail -3 "$work/refrel.err")"
+grep -q '"reference": "[^"]*scan_0003.ply"' "$work/refrel.json" || fail "--reference RELATIVE chose another scan"
+"$rmorph" train "${scans[@]}" --out "$work/x.glb" --reference "$work/data/reference.ply" 2>/dev/null
+[ $? = 2 ] || fail "--reference naming a file that is not one of the scans should exit 2"
+
 # Killed during iteration 2 (the checkpoint of iteration 1 exists), then resumed.
 "$rmorph" train "${scans[@]}" --out "$work/killed.glb" "${common[@]}" 2>"$work/killed.err" &
 pid=$!
