@@ -133,6 +133,37 @@ TEST_CASE("CV σ² ignores vertices that no training example of a fold observes"
   CHECK(*s2 == Approx(t.sigma2).epsilon(0.10));
 }
 
+TEST_CASE("EM and CV σ² on data without variation (a scanner's constant vertex colour) with holes", "[model][em][eq9]") {
+  // Issue 17 item 3: real registered faces whose vertex colours were one grey everywhere made
+  // `build --sigma2 cv` fail with "fold 0: partial inference: observed coordinate 156 is not finite": with
+  // no variance, σ²'s floor was 0 and EM's k×k systems singular. Colours constant, 40 % of vertices
+  // missing at random, a few vertices varying slightly and a few exactly constant per channel.
+  const Truth t = make_truth(50, 3, 0.01, 31);
+  for (const double spread : {0.0, 1e-4}) {
+    ExampleData data = draw(t, 24, Missing::kRandom, 0.4, 32);
+    synth::Rng rng(33);
+    for (Eigen::Index j = 0; j < data.count(); ++j)
+      for (Eigen::Index i = 0; i < data.dim(); ++i) data.values(i, j) = static_cast<float>(0.6 + spread * rng.gaussian());
+    CAPTURE(spread);
+    EmOptions em;
+    em.components = 4;
+    em.max_iterations = 40;
+    auto r = fit_ppca(data, em);
+    REQUIRE(r.ok());
+    CHECK(r->model.mean.allFinite());
+    CHECK(r->model.basis.allFinite());
+    CHECK((r->model.mean.array() - 0.6f).abs().maxCoeff() < 1e-3f);  // the mean is the constant
+    CrossValidationOptions cv;
+    cv.folds = 4;
+    cv.em = em;
+    auto s2 = estimate_sigma2_cv(data, cv);
+    REQUIRE(s2.ok());
+    CHECK(std::isfinite(*s2));
+    CHECK(*s2 >= 0.0);
+    CHECK(*s2 <= 4.0 * spread * spread + 1e-12);  // no more than the data's own variance (none, or spread²)
+  }
+}
+
 TEST_CASE("unobserved_vertices lists the vertices no example observes", "[model][em]") {
   ExampleData data;
   data.values = MatrixXf::Zero(3 * 5, 3);

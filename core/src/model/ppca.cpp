@@ -176,7 +176,12 @@ StatusOr<PpcaEm> PpcaEm::create(const ExampleData& data, const EmOptions& option
   const VectorXd lambda = (eig.eigenvalues().reverse() / static_cast<double>(m)).cwiseMax(0.0);
   const MatrixXd v = eig.eigenvectors().rowwise().reverse().leftCols(k);
   const double mean_variance = total / em.observed_coordinates_;
-  em.floor_ = options.sigma2_floor * std::max(mean_variance, std::numeric_limits<double>::min());
+  // Data without variation (a scanner's one grey as every vertex colour) has no variance to scale the
+  // floor by; then the floor is relative to the data's magnitude (1e-12 of its mean square), so that EM's
+  // k×k systems WᵀW + σ²I stay positive definite (a floor of 0 made them singular and the model NaN).
+  const double magnitude = em.offset_.squaredNorm() / static_cast<double>(std::max<Eigen::Index>(1, d));
+  em.floor_ = options.sigma2_floor *
+              std::max({mean_variance, 1e-12 * magnitude, 1e-300});
   const double discarded = lambda.tail(lambda.size() - k).sum() / static_cast<double>(d - k > 0 ? d - k : 1);
   em.sigma2_ = std::max({discarded, 1e-2 * mean_variance, em.floor_});
   // C = Y V / √m = U Λ^{1/2}, the PCA of the imputed data (EM then corrects the scale to (Λ − σ²)^{1/2}).

@@ -57,7 +57,8 @@ struct EmOptions {
   /// g·ρ/(1 − ρ), ρ = g_t/g_{t−1}) are both below this (default 1e-7). Per coordinate, not relative to |L|:
   /// L shifts with the length unit and can be near 0, so |ΔL|/|L| is not a sound test.
   double tolerance = 1e-7;
-  /// σ² never falls below `sigma2_floor · (mean observed variance per coordinate)` (default 1e-8). With
+  /// σ² never falls below `sigma2_floor · (mean observed variance per coordinate)` (default 1e-8; for data
+  /// without variation, 1e-12 of the mean square of the per-coordinate means takes the variance's place). With
   /// k = m − 1 the likelihood grows without bound as σ² → 0 (the paper: "the estimate of σ² given by the
   /// EM-algorithm would be zero"); the floor stops that, and EM converges once σ² sits on it.
   double sigma2_floor = 1e-8;
