@@ -308,7 +308,7 @@ TEST_CASE("initial alignment recovers the true similarity of scans of the mean f
     CHECK(r->rms < 1e-3);
     CHECK(r->converged);
     CHECK(r->scan_unit.units_per_metre == Approx(unit));
-    CHECK(r->start_rms.size() == 8);
+    CHECK(r->start_rms.size() == 28);  // 24 axis rotations + 4 PCA
   }
 }
 
@@ -445,6 +445,49 @@ TEST_CASE("alignment from any orientation: the starts find a scan turned upside 
   }
 }
 
+TEST_CASE("alignment of face-sized scans in other scanners' axes and in no unit", "[align]") {
+  // Issue 17 items 4 and 5: a face facing +X (a Cyberware scan, as ../shared/data/scans/fran), facing −Z,
+  // lying Z-up, and one in no unit at all (photogrammetry: 13.7 units per metre, read as inches by the
+  // size rule, 2.9 times too small, beyond the ICP's scale bound of 1.6). 40 % of each face missing.
+  const synth::FaceClass& fc = mean_only_class();
+  auto aligner = align::Aligner::create(fc.reference);
+  REQUIRE(aligner.ok());
+  auto scan = synth::make_scan(fc, small_scans(0.4, 5), 17);
+  REQUIRE(scan.ok());
+  struct Case {
+    const char* name;
+    Eigen::Matrix3d turn;
+    double units_per_metre;  // applied on top of the scan's mm
+  };
+  const std::vector<Case> cases{
+      {"faces +X", Eigen::Matrix3d(Eigen::AngleAxisd(std::numbers::pi / 2, Vector3d::UnitY())), 1.0},
+      {"faces -Z", Eigen::Matrix3d(Eigen::AngleAxisd(std::numbers::pi, Vector3d::UnitY())), 1.0},
+      {"Z-up", Eigen::Matrix3d(Eigen::AngleAxisd(std::numbers::pi / 2, Vector3d::UnitX())), 1.0},
+      {"Z-up facing -X", Eigen::Matrix3d(Eigen::AngleAxisd(-std::numbers::pi / 2, Vector3d::UnitZ()) *
+                                         Eigen::AngleAxisd(std::numbers::pi / 2, Vector3d::UnitX())), 1.0},
+      {"no unit", Eigen::Matrix3d(Eigen::Matrix3d::Identity()), 13.7 / 1000.0}};
+  for (const Case& c : cases) {
+    synth::Scan s = *scan;
+    Similarity t;
+    t.rotation = c.turn;
+    t.scale = c.units_per_metre;
+    s.mesh = t.apply(s.mesh);
+    s.rotation = c.turn * s.rotation;
+    s.translation = c.units_per_metre * (c.turn * s.translation);
+    s.scale *= c.units_per_metre;
+    auto r = aligner->align(s.mesh);
+    REQUIRE(r.ok());
+    const Errors e = errors(r->transform, s);
+    INFO(c.name << ": start " << r->start_names[static_cast<std::size_t>(r->start)] << " (" << r->scale_source
+                << "), rotation " << e.rotation_deg << "°, translation " << e.translation_mm << " mm, scale "
+                << e.scale_rel);
+    CHECK(e.rotation_deg < 0.5);
+    CHECK(e.translation_mm < 1.0);
+    CHECK(e.scale_rel < 0.005);
+    CHECK(r->scale_source == (c.units_per_metre == 1.0 ? "unit guess" : "size x1"));
+  }
+}
+
 TEST_CASE("alignment of a head-and-shoulders scan: the region search finds the face in any axes", "[align]") {
   // A body larger than the face pulls the whole scan's centroid and axes, and scan → reference ICP keeps
   // 80 % of the scan's points: without the region search (region_size_ratio = 0) these scans came out
@@ -457,7 +500,7 @@ TEST_CASE("alignment of a head-and-shoulders scan: the region search finds the f
     REQUIRE(scan.ok());
     auto plain = aligner->align(scan->mesh);
     REQUIRE(plain.ok());
-    CHECK(plain->start_names.size() == 8);  // a face-sized scan: no region search, the alignment as it was
+    CHECK(plain->start_names.size() == 28);  // a face-sized scan: no region search; 24 axis rotations + 4 PCA
     for (const Eigen::Matrix3d& turn : {Eigen::Matrix3d(Eigen::Matrix3d::Identity()),
                                         Eigen::Matrix3d(Eigen::AngleAxisd(std::numbers::pi / 2, Vector3d::UnitX())),
                                         Eigen::Matrix3d(Eigen::AngleAxisd(2.0, Vector3d(1, 2, 3).normalized()))}) {

@@ -8,10 +8,12 @@
 #include "rmorph/align/align.hpp"
 
 #include <Eigen/Dense>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <limits>
 #include <numbers>
 #include <numeric>
@@ -206,9 +208,10 @@ Status check_align_options(const AlignOptions& options) {
   }
   if (!(options.region_size_ratio >= 0.0) || !std::isfinite(options.region_size_ratio) || options.max_regions < 1 ||
       !(options.region_spacing > 0.0) || !std::isfinite(options.region_spacing) || options.region_coarse_points < 10 ||
-      !std::isfinite(options.region_margin)) {
+      !std::isfinite(options.region_margin) || !(options.scale_search_cover >= 0.0) ||
+      !(options.scale_search_ratio > 0.0) || !std::isfinite(options.scale_search_ratio)) {
     return invalid_argument("align: region size ratio must be >= 0, max regions >= 1, region spacing > 0, region "
-                            "coarse points >= 10 and region margin finite");
+                            "coarse points >= 10, region margin finite, scale search cover >= 0 and ratio > 0");
   }
   RMORPH_RETURN_IF_ERROR(check_unit_options(options.scan_unit, "align: scan unit:"));
   RMORPH_RETURN_IF_ERROR(check_unit_options(options.reference_unit, "align: reference unit:"));
@@ -360,6 +363,31 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, ProgressSink* progr
   return align(scan, options_, progress, cancel);
 }
 
+namespace {
+
+/// The 24 rotations that map the coordinate axes onto themselves (the cube's rotation group): a scan's
+/// "up" along ±X, ±Y or ±Z, each with four turns about it. Names: "identity", "yaw 90" … for +Y up (most
+/// scanners), "up +Z yaw 0" … for the others. Each maps the scan's up axis onto +Y.
+std::vector<std::pair<Eigen::Matrix3d, std::string>> axis_rotations() {
+  std::vector<std::pair<Eigen::Matrix3d, std::string>> out;
+  const std::array<std::pair<Vector3d, const char*>, 6> ups{{{Vector3d::UnitY(), "+Y"}, {Vector3d::UnitZ(), "+Z"},
+                                                             {-Vector3d::UnitZ(), "-Z"}, {Vector3d::UnitX(), "+X"},
+                                                             {-Vector3d::UnitX(), "-X"}, {-Vector3d::UnitY(), "-Y"}}};
+  for (const auto& [up, name] : ups) {
+    // A rotation taking `up` to +Y (a half turn about Z for −Y).
+    Eigen::Matrix3d to_y = Eigen::Quaterniond::FromTwoVectors(up, Vector3d::UnitY()).toRotationMatrix();
+    if (up.y() < -0.5) to_y = Eigen::AngleAxisd(std::numbers::pi, Vector3d::UnitZ()).toRotationMatrix();
+    for (const double deg : {0.0, 90.0, 180.0, 270.0}) {
+      const bool plain = up.y() > 0.5;
+      const std::string yaw_name = deg == 0.0 && plain ? "identity" : "yaw " + std::to_string(static_cast<int>(deg));
+      out.emplace_back(yaw(deg) * to_y, plain ? yaw_name : std::string("up ") + name + " " + yaw_name);
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions& options, ProgressSink* progress,
                                      const CancelToken* cancel) const {
   RMORPH_RETURN_IF_ERROR(check_align_options(options));
@@ -376,137 +404,145 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   const Eigen::Index mc = std::min<Eigen::Index>(m, options.coarse_points);
   Eigen::Matrix3Xd coarse_pts(3, mc);
   for (Eigen::Index k = 0; k < mc; ++k) coarse_pts.col(k) = pts.col(k * m / mc);
-
-  const double s0 = unit_.units_per_metre / rep.scan_unit.units_per_metre;
-  const double lo = s0 / icp.max_scale_change, hi = s0 * icp.max_scale_change;
   Vector3d c_scan;
   Eigen::Matrix3d axes_scan;
   principal_axes(all, c_scan, axes_scan);
-
-  auto centred = [&](const Eigen::Matrix3d& r, const Vector3d& c) {  // x ↦ s₀ R (x − c) + c_ref
-    Similarity s;
-    s.scale = s0;
-    s.rotation = r;
-    s.translation = centroid_ - s0 * (r * c);
-    return s;
-  };
-  // The starts of one point set (its centroid c and principal axes): the four yaws about +Y, then the
-  // point set's principal axes onto the reference's with the four sign patterns of det +1.
-  auto starts_of = [&](const Vector3d& c, const Eigen::Matrix3d& axes, const std::string& prefix,
-                       std::vector<Similarity>* starts, std::vector<std::string>* names) {
-    for (double deg : {0.0, 90.0, 180.0, 270.0}) {
-      starts->push_back(centred(yaw(deg), c));
-      names->push_back(prefix + (deg == 0.0 ? "identity" : "yaw " + std::to_string(static_cast<int>(deg))));
-    }
-    const std::array<Vector3d, 4> flips{Vector3d(1, 1, 1), Vector3d(-1, -1, 1), Vector3d(-1, 1, -1), Vector3d(1, -1, -1)};
-    const std::array<const char*, 4> flip_names{"pca", "pca flip xy", "pca flip xz", "pca flip yz"};
-    for (int k = 0; k < 4; ++k) {
-      starts->push_back(centred(axes_ * flips[static_cast<std::size_t>(k)].asDiagonal() * axes.transpose(), c));
-      names->push_back(prefix + flip_names[static_cast<std::size_t>(k)]);
-    }
-  };
-
-  std::vector<Similarity> starts;
-  if (options.landmarks) {
-    const Landmarks& l = *options.landmarks;
-    RMORPH_ASSIGN_OR_RETURN(Similarity s, umeyama(l.scan, l.reference, l.weights, {icp.estimate_scale}));
-    starts.push_back(s);
-    rep.start_names.emplace_back("landmarks");
-  } else {
-    starts_of(c_scan, axes_scan, "", &starts, &rep.start_names);
-  }
-  const double slo = options.landmarks ? starts[0].scale / icp.max_scale_change : lo;
-  const double shi = options.landmarks ? starts[0].scale * icp.max_scale_change : hi;
   const bool refine_all = !options.landmarks || options.refine_landmarks;
   const int coarse = refine_all ? options.coarse_iterations : 0;
-
-  // A scan much larger than the reference (a head-and-shoulders capture, a scanner's table or backdrop
-  // with the face) is searched region by region too: the whole scan's centroid and axes are then the
-  // body's, and its trimmed ICP (scan → reference, keeping trim_fraction of the scan's points) would
-  // squeeze the body into the face.
-  const bool regions = !options.landmarks && options.region_size_ratio > 0.0 &&
-                       rep.scan_unit.size * s0 > options.region_size_ratio * unit_.size;
-  const double total = regions ? 4.0 : 1.0;  // progress: the whole scan, then the regions
-
-  // Successive halving over `cand`: every start is screened with a few iterations on `coarse_set`, the
-  // `survivors` best (by `rank`, smaller first) continue to coarse_iterations, the best of those by rank
-  // is refined on `fine_set`. Fills the starts' screening RMS and the survivors' indices.
-  struct Search {
-    std::size_t best = 0;
-    IcpResult fin;
-    std::vector<double> start_rms;
-    std::vector<int> survivors;
-  };
-  auto search = [&](const std::vector<Similarity>& cand, const std::vector<const Eigen::Matrix3Xd*>& coarse_set,
-                    const std::vector<const Eigen::Matrix3Xd*>& fine_set, const std::vector<std::string>& names,
-                    const auto& rank, double p0, double p1) -> StatusOr<Search> {
-    Search out;
-    const int screen = std::min(coarse, options.screen_iterations);
-    const std::size_t keep = std::min(cand.size(), static_cast<std::size_t>(options.survivors));
-    const double steps = static_cast<double>(cand.size() + keep) + 1.0;
-    const auto at = [&](double k) { return p0 + (p1 - p0) * k / steps; };
-    std::vector<IcpResult> results;
-    std::vector<double> score;
-    for (std::size_t k = 0; k < cand.size(); ++k) {
-      report_progress(progress, "align", at(static_cast<double>(k)) / total, names[k]);
-      RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, *coarse_set[k], cand[k], screen, slo, shi, cancel, 0.0));
-      out.start_rms.push_back(r.rms);
-      score.push_back(rank(r));
-      results.push_back(r);
-    }
-    std::vector<std::size_t> order(cand.size());
-    std::iota(order.begin(), order.end(), std::size_t{0});
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });
-    for (std::size_t i = 0; i < keep; ++i) {
-      const std::size_t k = order[i];
-      out.survivors.push_back(static_cast<int>(k));
-      report_progress(progress, "align", at(static_cast<double>(cand.size() + i)) / total, names[k]);
-      if (coarse > screen) {
-        RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, *coarse_set[k], results[k].transform, coarse - screen, slo,
-                                                    shi, cancel, results[k].gate));
-        r.iterations += results[k].iterations;
-        results[k] = r;
-        score[k] = rank(r);
-      }
-    }
-    out.best = order[0];
-    for (std::size_t i = 1; i < keep; ++i) {
-      if (score[order[i]] < score[out.best]) out.best = order[i];
-    }
-    report_progress(progress, "align", at(steps - 1.0) / total, "refining " + names[out.best]);
-    const Eigen::Matrix3Xd& fine = *fine_set[out.best];
-    out.fin = results[out.best];
-    out.fin.rms = trimmed_rms(icp, fine, out.fin.transform);
-    if (refine_all) {
-      RMORPH_ASSIGN_OR_RETURN(out.fin, refine(icp, fine, results[out.best].transform, icp.max_iterations, slo, shi,
-                                              cancel, results[out.best].gate));
-      out.fin.iterations += results[out.best].iterations;
-    }
-    return out;
-  };
-
-  const std::vector<const Eigen::Matrix3Xd*> whole_coarse(starts.size(), &coarse_pts), whole_fine(starts.size(), &pts);
-  const auto by_rms = [](const IcpResult& r) { return r.rms; };
-  RMORPH_ASSIGN_OR_RETURN(Search whole, search(starts, whole_coarse, whole_fine, rep.start_names, by_rms, 0.0, 1.0));
-  rep.start_rms = whole.start_rms;
-  rep.survivors = whole.survivors;
-  rep.start = static_cast<int>(whole.best);
-  IcpResult fin = whole.fin;
   const double od = options.overlap_distance * diagonal_;
+  // At most 200,000 of the scan's points, evenly over the vertex list, for the chamfer measure below:
+  // about 1.6 mm apart on a 0.5 m² body, far below od (6 mm on a 0.3 m face), so a 5-million-vertex scan
+  // costs no more than a 200,000 one.
+  const Eigen::Index ng = std::min<Eigen::Index>(all.cols(), 200000);
+  Eigen::Matrix3Xd dense(3, ng);
+  for (Eigen::Index k = 0; k < ng; ++k) dense.col(k) = all.col(k * all.cols() / ng);
 
-  if (regions) {
+  // One search at the starting scale s0 (reference units per scan unit), scale bounded to
+  // [s0 / max_scale_change, s0 · max_scale_change]; progress from p0 to p1.
+  struct Attempt {
+    IcpResult fin;
+    int start = 0;
+    std::vector<std::string> names;
+    std::vector<double> rms;
+    std::vector<int> survivors;
+    double uncovered = 1.0;  ///< the truncated chamfer distance reference → scan of `fin` (see below)
+  };
+  const auto attempt = [&](double s0, double p0, double p1) -> StatusOr<Attempt> {
+    const double lo = s0 / icp.max_scale_change, hi = s0 * icp.max_scale_change;
+    auto centred = [&](const Eigen::Matrix3d& r, const Vector3d& c) {  // x ↦ s₀ R (x − c) + c_ref
+      Similarity s;
+      s.scale = s0;
+      s.rotation = r;
+      s.translation = centroid_ - s0 * (r * c);
+      return s;
+    };
+    // The starts of one point set (its centroid c and principal axes): the rotations in `rotations`, then
+    // the point set's principal axes onto the reference's with the four sign patterns of det +1.
+    auto starts_of = [&](const Vector3d& c, const Eigen::Matrix3d& axes, const std::string& prefix,
+                         const std::vector<std::pair<Eigen::Matrix3d, std::string>>& rotations,
+                         std::vector<Similarity>* starts, std::vector<std::string>* names) {
+      for (const auto& [r, name] : rotations) {
+        starts->push_back(centred(r, c));
+        names->push_back(prefix + name);
+      }
+      const std::array<Vector3d, 4> flips{Vector3d(1, 1, 1), Vector3d(-1, -1, 1), Vector3d(-1, 1, -1), Vector3d(1, -1, -1)};
+      const std::array<const char*, 4> flip_names{"pca", "pca flip xy", "pca flip xz", "pca flip yz"};
+      for (int k = 0; k < 4; ++k) {
+        starts->push_back(centred(axes_ * flips[static_cast<std::size_t>(k)].asDiagonal() * axes.transpose(), c));
+        names->push_back(prefix + flip_names[static_cast<std::size_t>(k)]);
+      }
+    };
+    std::vector<std::pair<Eigen::Matrix3d, std::string>> yaws;
+    for (const double deg : {0.0, 90.0, 180.0, 270.0}) {
+      yaws.emplace_back(yaw(deg), deg == 0.0 ? "identity" : "yaw " + std::to_string(static_cast<int>(deg)));
+    }
+
+    Attempt out;
+    std::vector<Similarity> starts;
+    if (options.landmarks) {
+      const Landmarks& l = *options.landmarks;
+      RMORPH_ASSIGN_OR_RETURN(Similarity s, umeyama(l.scan, l.reference, l.weights, {icp.estimate_scale}));
+      starts.push_back(s);
+      out.names.emplace_back("landmarks");
+    } else {
+      // The whole scan in any axes: the 24 axis rotations (a scan facing +X, lying Z-up, …), then PCA.
+      starts_of(c_scan, axes_scan, "", axis_rotations(), &starts, &out.names);
+    }
+    const double slo = options.landmarks ? starts[0].scale / icp.max_scale_change : lo;
+    const double shi = options.landmarks ? starts[0].scale * icp.max_scale_change : hi;
+
+    // A scan much larger than the reference (a head-and-shoulders capture, a scanner's table or backdrop
+    // with the face) is searched region by region too: the whole scan's centroid and axes are then the
+    // body's, and its trimmed ICP (scan → reference, keeping trim_fraction of the scan's points) would
+    // squeeze the body into the face.
+    const bool regions = !options.landmarks && options.region_size_ratio > 0.0 &&
+                         rep.scan_unit.size * s0 > options.region_size_ratio * unit_.size;
+    const double total = regions ? 4.0 : 1.0;  // progress: the whole scan, then the regions
+    const auto at_fraction = [&](double f) { return p0 + (p1 - p0) * f / total; };
+
+    // Successive halving over `cand`: every start is screened with a few iterations on `coarse_set`, the
+    // `survivors` best (by `rank`, smaller first) continue to coarse_iterations, the best of those by rank
+    // is refined on `fine_set`. Fills the starts' screening RMS and the survivors' indices.
+    struct Search {
+      std::size_t best = 0;
+      IcpResult fin;
+      std::vector<double> start_rms;
+      std::vector<int> survivors;
+    };
+    auto search = [&](const std::vector<Similarity>& cand, const std::vector<const Eigen::Matrix3Xd*>& coarse_set,
+                      const std::vector<const Eigen::Matrix3Xd*>& fine_set, const std::vector<std::string>& names,
+                      const auto& rank, double q0, double q1) -> StatusOr<Search> {
+      Search res;
+      const int screen = std::min(coarse, options.screen_iterations);
+      const std::size_t keep = std::min(cand.size(), static_cast<std::size_t>(options.survivors));
+      const double steps = static_cast<double>(cand.size() + keep) + 1.0;
+      const auto at = [&](double k) { return at_fraction(q0 + (q1 - q0) * k / steps); };
+      std::vector<IcpResult> results;
+      std::vector<double> score;
+      for (std::size_t k = 0; k < cand.size(); ++k) {
+        report_progress(progress, "align", at(static_cast<double>(k)), names[k]);
+        RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, *coarse_set[k], cand[k], screen, slo, shi, cancel, 0.0));
+        res.start_rms.push_back(r.rms);
+        score.push_back(rank(r));
+        results.push_back(r);
+      }
+      std::vector<std::size_t> order(cand.size());
+      std::iota(order.begin(), order.end(), std::size_t{0});
+      std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });
+      for (std::size_t i = 0; i < keep; ++i) {
+        const std::size_t k = order[i];
+        res.survivors.push_back(static_cast<int>(k));
+        report_progress(progress, "align", at(static_cast<double>(cand.size() + i)), names[k]);
+        if (coarse > screen) {
+          RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, *coarse_set[k], results[k].transform, coarse - screen, slo,
+                                                      shi, cancel, results[k].gate));
+          r.iterations += results[k].iterations;
+          results[k] = r;
+          score[k] = rank(r);
+        }
+      }
+      res.best = order[0];
+      for (std::size_t i = 1; i < keep; ++i) {
+        if (score[order[i]] < score[res.best]) res.best = order[i];
+      }
+      report_progress(progress, "align", at(steps - 1.0), "refining " + names[res.best]);
+      const Eigen::Matrix3Xd& fine = *fine_set[res.best];
+      res.fin = results[res.best];
+      res.fin.rms = trimmed_rms(icp, fine, res.fin.transform);
+      if (refine_all) {
+        RMORPH_ASSIGN_OR_RETURN(res.fin, refine(icp, fine, results[res.best].transform, icp.max_iterations, slo, shi,
+                                                cancel, results[res.best].gate));
+        res.fin.iterations += results[res.best].iterations;
+      }
+      return res;
+    };
+
     // How well the scan covers the reference under t, in the reference → scan direction (blind to scan
     // parts the reference lacks): the truncated chamfer distance, the mean over reference samples of
     // min(d, od)² / od², d the distance to the nearest scan point and od the overlap distance; 0 for a
     // perfect cover, 1 for none. Scan points go into a uniform grid of cells as large as od can be in
     // scan units.
-    // At most 200,000 of them, evenly over the vertex list: about 1.6 mm apart on a 0.5 m² body, far
-    // below od (6 mm on a 0.3 m face), so a 5-million-vertex scan costs no more than a 200,000 one.
-    const double cell = od * icp.max_scale_change / s0;
-    const Eigen::Index ng = std::min<Eigen::Index>(all.cols(), 200000);
-    Eigen::Matrix3Xd dense(3, ng);
-    for (Eigen::Index k = 0; k < ng; ++k) dense.col(k) = all.col(k * all.cols() / ng);
-    PointGrid grid(dense, cell);
+    PointGrid grid(dense, od * icp.max_scale_change / s0);
     const auto uncovered = [&](const Similarity& t, Eigen::Index samples) {
       const Eigen::Index nr = std::min<Eigen::Index>(reference_points_.cols(), samples);
       const Similarity inv = t.inverse();
@@ -518,6 +554,20 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       }
       return sum / static_cast<double>(nr);
     };
+
+    const std::vector<const Eigen::Matrix3Xd*> whole_coarse(starts.size(), &coarse_pts), whole_fine(starts.size(), &pts);
+    // Ranked by the trimmed RMS scan → reference (in overlap distances) plus the truncated chamfer
+    // distance reference → scan: with 24 axis rotations to choose from, a half-missing scan turned upside
+    // down can sit on the reference with a small RMS (seen: 178.7° off), but it covers less of it.
+    const auto by_fit = [&](const IcpResult& r) { return r.rms / od + uncovered(r.transform, 500); };
+    RMORPH_ASSIGN_OR_RETURN(Search whole, search(starts, whole_coarse, whole_fine, out.names, by_fit, 0.0, 1.0));
+    out.rms = whole.start_rms;
+    out.survivors = whole.survivors;
+    out.start = static_cast<int>(whole.best);
+    out.fin = whole.fin;
+    out.uncovered = uncovered(out.fin.transform, 1500);
+    if (!regions) return out;
+
     // Regions: balls of the reference's half diagonal (in scan units) around centres spread over the
     // samples by farthest-point sampling, at most options.max_regions of them.
     const double radius = 0.5 * diagonal_ / s0, spacing = options.region_spacing * radius;
@@ -553,41 +603,106 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       region_fine.push_back(std::move(f));
       region_coarse.push_back(std::move(cs));
       const std::size_t before = region_starts.size();
-      starts_of(c, axes, "region " + std::to_string(r) + " ", &region_starts, &region_names);
+      starts_of(c, axes, "region " + std::to_string(r) + " ", yaws, &region_starts, &region_names);
       for (std::size_t k = before; k < region_starts.size(); ++k) {
         rc.push_back(&region_coarse.back());
         rf.push_back(&region_fine.back());
       }
     }
-    if (!region_starts.empty()) {
-      const auto by_cover = [&](const IcpResult& r) { return uncovered(r.transform, 500); };
-      RMORPH_ASSIGN_OR_RETURN(Search reg, search(region_starts, rc, rf, region_names, by_cover, 1.0, 4.0));
-      // The region's ball was placed blindly and may hold some of the body: refine twice more on the
-      // samples that the found transform brings within the reference's ball (half its diagonal around its
-      // centroid), i.e. on the face as now placed.
-      if (refine_all) {
-        for (int round = 0; round < 2; ++round) {
-          const Similarity& t = reg.fin.transform;
-          const Eigen::Matrix3Xd face = columns_where(
-              pts, [&](const Vector3d& x) { return (t.apply(x) - centroid_).norm() <= 0.5 * diagonal_; });
-          if (face.cols() < 30) break;
-          RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, face, reg.fin.transform, icp.max_iterations, slo, shi, cancel,
-                                                      reg.fin.gate));
-          r.iterations += reg.fin.iterations;
-          reg.fin = r;
-        }
+    if (region_starts.empty()) return out;
+    const auto by_cover = [&](const IcpResult& r) { return uncovered(r.transform, 500); };
+    RMORPH_ASSIGN_OR_RETURN(Search reg, search(region_starts, rc, rf, region_names, by_cover, 1.0, 4.0));
+    // The region's ball was placed blindly and may hold some of the body: refine twice more on the
+    // samples that the found transform brings within the reference's ball (half its diagonal around its
+    // centroid), i.e. on the face as now placed.
+    if (refine_all) {
+      for (int round = 0; round < 2; ++round) {
+        const Similarity& t = reg.fin.transform;
+        const Eigen::Matrix3Xd face = columns_where(
+            pts, [&](const Vector3d& x) { return (t.apply(x) - centroid_).norm() <= 0.5 * diagonal_; });
+        if (face.cols() < 30) break;
+        RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, face, reg.fin.transform, icp.max_iterations, slo, shi, cancel,
+                                                    reg.fin.gate));
+        r.iterations += reg.fin.iterations;
+        reg.fin = r;
       }
-      const double whole_un = uncovered(fin.transform, 1500), region_un = uncovered(reg.fin.transform, 1500);
-      const std::size_t offset = rep.start_names.size();
-      rep.start_names.insert(rep.start_names.end(), region_names.begin(), region_names.end());
-      rep.start_rms.insert(rep.start_rms.end(), reg.start_rms.begin(), reg.start_rms.end());
-      for (const int k : reg.survivors) rep.survivors.push_back(static_cast<int>(offset) + k);
-      if (region_un < whole_un - options.region_margin) {
-        fin = reg.fin;
-        rep.start = static_cast<int>(offset + reg.best);
+    }
+    const double region_un = uncovered(reg.fin.transform, 1500);
+    const std::size_t offset = out.names.size();
+    out.names.insert(out.names.end(), region_names.begin(), region_names.end());
+    out.rms.insert(out.rms.end(), reg.start_rms.begin(), reg.start_rms.end());
+    for (const int k : reg.survivors) out.survivors.push_back(static_cast<int>(offset) + k);
+    if (region_un < out.uncovered - options.region_margin) {
+      out.fin = reg.fin;
+      out.start = static_cast<int>(offset + reg.best);
+      out.uncovered = region_un;
+    }
+    return out;
+  };
+
+  // Scale hypotheses. First the unit guess's (s0 = u_ref / u_scan). A scan in no standard unit
+  // (photogrammetry, a unitless bust) or in one the size rule misreads gets the scale from its size too,
+  // unless its unit was given or the unit scale already covers the reference well (uncovered below
+  // scale_search_cover): the scan as large as the reference (a face) and scale_search_ratio times as large
+  // (a head and shoulders, searched by region). Each hypothesis is searched within [s / f, s · f] (f =
+  // max_scale_change); hypotheses within a factor sqrt(f) of one already tried are skipped. The one that
+  // covers the reference best (smallest truncated chamfer distance) wins; another beats the unit guess
+  // only by more than region_margin.
+  const double s_unit = unit_.units_per_metre / rep.scan_unit.units_per_metre;
+  std::vector<std::pair<double, std::string>> hypotheses{{s_unit, options.scan_unit.units_per_metre ? "given unit" : "unit guess"}};
+  const bool scale_search = !options.landmarks && !options.scan_unit.units_per_metre && options.scale_search_cover > 0.0;
+  if (scale_search) {
+    for (const double ratio : {1.0, options.scale_search_ratio}) {
+      const double s = ratio * unit_.size / rep.scan_unit.size;
+      bool near = false;
+      for (const auto& [h, name] : hypotheses) near = near || std::abs(std::log(s / h)) < 0.5 * std::log(icp.max_scale_change);
+      if (!near) {
+        char name[48];
+        std::snprintf(name, sizeof name, "size x%.3g", ratio);
+        hypotheses.emplace_back(s, name);
       }
     }
   }
+  const double parts = static_cast<double>(hypotheses.size());
+  RMORPH_ASSIGN_OR_RETURN(Attempt best, attempt(s_unit, 0.0, 1.0 / parts));
+  std::size_t chosen = 0;
+  const auto at_bound = [&](const Attempt& a, double s) {
+    return std::abs(std::log(a.fin.transform.scale / s)) > 0.98 * std::log(icp.max_scale_change);
+  };
+  if (scale_search && (best.uncovered >= options.scale_search_cover || at_bound(best, s_unit))) {
+    for (std::size_t h = 1; h < hypotheses.size(); ++h) {
+      RMORPH_ASSIGN_OR_RETURN(Attempt a, attempt(hypotheses[h].first, static_cast<double>(h) / parts,
+                                                 static_cast<double>(h + 1) / parts));
+      const double margin = chosen == 0 ? options.region_margin : 0.0;
+      if (a.uncovered < best.uncovered - margin) {
+        best = std::move(a);
+        chosen = h;
+      }
+    }
+  }
+  rep.start_scale = hypotheses[chosen].first;
+  // A scale at the bound of its search is continued once from there with the bound recentred (on the
+  // samples the result places within the reference's ball, as the region search's refinement).
+  if (!options.landmarks && refine_all && at_bound(best, rep.start_scale)) {
+    const Similarity t = best.fin.transform;
+    const Eigen::Matrix3Xd face =
+        columns_where(pts, [&](const Vector3d& x) { return (t.apply(x) - centroid_).norm() <= 0.5 * diagonal_; });
+    if (face.cols() >= 30) {
+      RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, face, t, icp.max_iterations, t.scale / icp.max_scale_change,
+                                                  t.scale * icp.max_scale_change, cancel, best.fin.gate));
+      r.iterations += best.fin.iterations;
+      best.fin = r;
+      rep.start_scale = t.scale;
+    }
+  }
+  rep.scale_source = hypotheses[chosen].second;
+  rep.max_scale_change = icp.max_scale_change;
+  rep.uncovered = best.uncovered;
+  rep.start_names = std::move(best.names);
+  rep.start_rms = std::move(best.rms);
+  rep.survivors = std::move(best.survivors);
+  rep.start = best.start;
+  const IcpResult& fin = best.fin;
   rep.transform = fin.transform;
   rep.rms = fin.rms;
   rep.iterations = fin.iterations;

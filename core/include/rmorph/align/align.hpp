@@ -120,6 +120,16 @@ struct AlignOptions {
   double region_spacing = 0.5;
   int region_coarse_points = 100;
   double region_margin = 0.05;
+  /// Scale search, for scans in no standard unit or one the size rule misreads (photogrammetry, a
+  /// unitless bust, a head and shoulders): when the scan's unit is not given and the unit guess's
+  /// alignment leaves more than scale_search_cover of the reference uncovered (the truncated chamfer
+  /// distance above; default 0.6, so that a partial face, which covers half the reference, does not
+  /// trigger it; 0 = never) or ends with its scale at the search's bound, the search is run again with the scan scaled to the
+  /// reference's size and to scale_search_ratio times it (default 2.5: a head and shoulders, which the
+  /// region search then takes apart), skipping scales within a factor sqrt(icp.max_scale_change) of one
+  /// tried. The best cover wins; it beats the unit guess only by more than region_margin.
+  double scale_search_cover = 0.6;
+  double scale_search_ratio = 2.5;
 };
 
 /// Result of `Aligner::align`.
@@ -135,6 +145,16 @@ struct AlignReport {
   std::vector<int> survivors;            ///< indices of the starts that went on to coarse_iterations
   UnitGuess scan_unit;
   UnitGuess reference_unit;
+  /// Where the starting scale came from: "unit guess", "given unit", "size x1" (the scan as large as the
+  /// reference) or "size x2.5" (see AlignOptions::scale_search_cover). transform.scale is the scale found.
+  std::string scale_source;
+  /// The starting scale of that hypothesis (reference units per scan unit); the search kept the scale
+  /// within [start_scale / f, start_scale · f], f = icp.max_scale_change.
+  double start_scale = 1.0;
+  double max_scale_change = 1.6;  ///< that f
+  /// The truncated chamfer distance reference → scan of the result (0: the scan covers every reference
+  /// vertex closely, 1: none within overlap_distance); 1 − uncovered is the reference's weighted cover.
+  double uncovered = 1.0;
 };
 
 /// One ICP run's outcome.
@@ -158,9 +178,12 @@ class Aligner {
   static StatusOr<Aligner> create(const mesh::Mesh& reference, const AlignOptions& options = {});
 
   /// Aligns `scan` to the reference. Starts, in this order (S = unit scale s₀ = u_ref / u_scan, centroids
-  /// matched): "identity" (the scan's own axes, most scanners give +Y up), "yaw 90", "yaw 180", "yaw 270"
-  /// (rotations about +Y), and "pca", "pca flip xy", "pca flip xz", "pca flip yz" (the scan's principal
-  /// axes onto the reference's, with the four sign patterns of det +1). Every start gets
+  /// matched): the 24 rotations that map the axes onto themselves — "identity" (the scan's own axes, most
+  /// scanners give +Y up), "yaw 90", "yaw 180", "yaw 270" (rotations about +Y), then "up +Z yaw 0" … "up -Y
+  /// yaw 270" (a scan lying Z-up, facing ±X, …) — and "pca", "pca flip xy", "pca flip xz", "pca flip yz"
+  /// (the scan's principal axes onto the reference's, with the four sign patterns of det +1). When the
+  /// unit scale leaves the reference poorly covered, other scales are tried (AlignOptions::
+  /// scale_search_cover; AlignReport::scale_source says which won). Every start gets
   /// screen_iterations of ICP on coarse_points of the samples, the `survivors` best continue to
   /// coarse_iterations, and the one with the smallest trimmed RMS is refined on all samples. A scan much
   /// larger than the reference (AlignOptions::region_size_ratio) also gets the region search, whose starts
