@@ -12,8 +12,11 @@ add_executable(rmorph
   cli/cmd_train.cpp
 )
 target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
+# The default model's source, in the repository (tools/default-model/README.md: ICT-FaceKit's face, packed).
+set(RMORPH_DEFAULT_ASSET "${PROJECT_SOURCE_DIR}/tools/default-model/ict_face.bin")
 target_compile_definitions(rmorph PRIVATE
-  RMORPH_DEFAULT_ICT="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin")
+  RMORPH_DEFAULT_ICT="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin"
+  RMORPH_DEFAULT_ASSET="${RMORPH_DEFAULT_ASSET}")
 
 # The default model and the held-out partial example the page opens with, made by the project's own code
 # at build time (DESIGN.md: the page needs no input). `web/` takes them from here.
@@ -23,7 +26,7 @@ add_custom_command(
   OUTPUT "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}"
   COMMAND "${CMAKE_COMMAND}" -E make_directory "${CMAKE_BINARY_DIR}/assets"
   COMMAND rmorph default-model --out "${RMORPH_DEFAULT_MODEL}" --example "${RMORPH_DEFAULT_EXAMPLE}"
-  DEPENDS rmorph
+  DEPENDS rmorph "${RMORPH_DEFAULT_ASSET}"
   COMMENT "Making the default model"
   VERBATIM)
 add_custom_target(rmorph_default_model ALL DEPENDS "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}")
@@ -88,6 +91,10 @@ set_target_properties(rmorph_bench_slider PROPERTIES RUNTIME_OUTPUT_DIRECTORY "$
 add_executable(rmorph_bench_learn bench/bench_learn.cpp)
 target_link_libraries(rmorph_bench_learn PRIVATE rmorph::core rmorph_options)
 set_target_properties(rmorph_bench_learn PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# How a model fits real scans (issue 17): unit and scale found, matched fraction, scan → fit RMS, landmarks.
+add_executable(rmorph_measure_real bench/measure_real.cpp)
+target_link_libraries(rmorph_measure_real PRIVATE rmorph::io rmorph::core rmorph::json rmorph_options)
+set_target_properties(rmorph_measure_real PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 # Correspondence measurement (issue 9): every method against the generator's truth, and the flow against
 # the true flow (not a timing program).
 add_executable(rmorph_bench_correspond bench/bench_correspond.cpp)

@@ -235,6 +235,12 @@ val ModelHandle::fit_finish() {
   out.set("poseScale", s);
   out.set("alpha", doubles_to_js(fr.alpha));
   out.set("beta", doubles_to_js(fr.beta));
+  // Why the fit may be poor (fit::FitResult::warnings), one sentence each; the page shows them.
+  val warnings = val::array();
+  for (const std::string& w : fr.warnings) warnings.call<void>("push", val(w));
+  out.set("warnings", warnings);
+  out.set("scanInsideOut", fr.scan_inside_out);
+  if (fr.alignment) out.set("scaleSource", val(fr.alignment->scale_source));
   return out;
 }
 

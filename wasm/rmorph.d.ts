@@ -122,6 +122,12 @@ export interface FitOutcome {
   observedRms: number;
   /** Scale of the model → scan similarity (scan units per model unit). */
   poseScale: number;
+  /** Why the fit may be poor (little overlap, a large residual, a scale at its bound); empty when none. */
+  warnings: string[];
+  /** The scan's triangles wind clockwise seen from outside; the fit took its normals reversed. */
+  scanInsideOut: boolean;
+  /** Where the alignment's scale came from: "unit guess", "size x1", "size x2.5". */
+  scaleSource?: string;
   alpha: Float64Array;
   beta: Float64Array;
 }

@@ -200,6 +200,7 @@ TEST_CASE("fit: the stepped form equals the one-off form, and bad input is refus
   for (const auto* s : {&scan, &scan2, &scan}) {
     const auto with = fit::fit(*prepared, s->mesh, o);
     const auto without = fit::fit(model, s->mesh, o);
+    INFO((with.ok() ? std::string("ok") : with.status().message()));
     REQUIRE(with.ok());
     REQUIRE(without.ok());
     CHECK(with->alpha == without->alpha);

@@ -1,12 +1,14 @@
 // rmorph build EXAMPLE.ply... --out MODEL.glb [--sigma2 cv|heldout|X] [--sigma2-texture cv|heldout|X]
-//              [--components K] [--folds N] [--report R.json]
+//              [--components K] [--folds N] [--unit auto|m|cm|mm|in] [--report R.json]
 // A morphable model (paper sec. 3, eq. 10) from examples already in one topology, with missing vertices
 // marked by the PLY `valid` property (DESIGN.md §6): PPCA by EM per attribute (plain PCA when nothing is
 // missing and all m − 1 components are kept), σ² by 10-fold cross-validation, a held-out set (eq. 9) or a
 // given value.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <nlohmann/json.hpp>
@@ -14,6 +16,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "rmorph/align/align.hpp"
 #include "rmorph/io/file.hpp"
 #include "rmorph/io/model_file.hpp"
 #include "rmorph/io/ply.hpp"
@@ -33,7 +36,40 @@ struct BuildArgs {
   int components = -1;
   int folds = 10;
   std::string report;
+  std::string unit = "auto";  ///< the examples' length unit: auto (from their size), m, cm, mm or in
 };
+
+/// The examples' unit (issue 17: examples in millimetres were labelled metres, so every fit failed).
+/// Given: m, cm, mm as they are; inches are converted to millimetres (a model records m, cm or mm).
+/// auto: align::guess_unit on every example (its observed extent against a 0.2 m face, inch not
+/// considered) and the unit most of them agree on. Returns {unit label, factor to multiply positions by}.
+struct ExampleUnit {
+  std::string unit = "m";
+  double factor = 1.0;
+  std::string how;  ///< "given" or "guessed from the examples' size (median N units)"
+};
+
+StatusOr<ExampleUnit> examples_unit(const std::vector<mesh::Mesh>& meshes, const std::string& given) {
+  if (given == "m" || given == "cm" || given == "mm") return ExampleUnit{given, 1.0, "given"};
+  if (given == "in") return ExampleUnit{"mm", 25.4, "given (inches, converted to mm)"};
+  align::UnitOptions options;
+  options.allow_inch = false;
+  std::map<std::string, int> votes;
+  std::vector<double> sizes;
+  for (const mesh::Mesh& mesh : meshes) {
+    auto g = align::guess_unit(mesh, options);
+    if (!g.ok()) continue;  // too few observed vertices to measure: it does not vote
+    ++votes[g->unit];
+    sizes.push_back(g->size);
+  }
+  if (votes.empty()) return invalid_data("no example has enough observed vertices to tell its unit; give --unit");
+  const auto best = std::max_element(votes.begin(), votes.end(),
+                                     [](const auto& a, const auto& b) { return a.second < b.second; });
+  std::nth_element(sizes.begin(), sizes.begin() + static_cast<std::ptrdiff_t>(sizes.size() / 2), sizes.end());
+  char how[96];
+  std::snprintf(how, sizeof how, "guessed from the examples' size (median %.4g units)", sizes[sizes.size() / 2]);
+  return ExampleUnit{best->first, 1.0, how};
+}
 
 /// "cv", "heldout" or a finite number >= 0.
 std::string check_sigma2(const std::string& s) {
@@ -225,8 +261,14 @@ int run_build(const BuildArgs& args, const CLI::App& command) {
       meshes.push_back(std::move(*mesh));
     }
   }
+  auto unit = examples_unit(meshes, args.unit);
+  if (!unit.ok()) return fail(unit.status());
+  if (unit->factor != 1.0) {
+    for (mesh::Mesh& mesh : meshes) mesh.positions *= static_cast<float>(unit->factor);
+  }
   TerminalProgress bar;
   model::MorphableModel mm;
+  mm.unit = unit->unit;
   auto shape_data = model::example_data(meshes, false);
   if (!shape_data.ok()) return fail(shape_data.status());
   auto shape = learn(*shape_data, args, args.sigma2, "shape", &bar, &cancel);
@@ -261,15 +303,19 @@ int run_build(const BuildArgs& args, const CLI::App& command) {
   if (!args.report.empty()) {
     nlohmann::json j;
     j["examples"] = m;
+    j["unit"] = mm.unit;
+    j["unit_source"] = unit->how;
     j["vertices"] = mm.num_vertices();
     j["missing_fraction"] = shape_data->missing_fraction();
     j["shape"] = describe(*shape, shape_completion);
     if (texture) j["texture"] = describe(*texture, texture_completion);
     if (const Status st = io::write_file_atomic(args.report, j.dump(2) + "\n"); !st.ok()) return fail(st);
   }
-  std::fprintf(stderr, "rmorph: wrote %s (%d of %d examples in the model, %lld shape components, sigma2 %.4g, "
-               "df %.2f of %.2f)\n", args.out.c_str(), mm.num_examples, m, static_cast<long long>(mm.shape.components()), mm.shape.sigma2,
-               model::degrees_of_freedom(mm.shape, mm.shape.sigma2), model::degrees_of_freedom(mm.shape, 0.0));
+  std::fprintf(stderr, "rmorph: wrote %s (%d of %d examples in the model, %lld shape components, sigma2 %.4g %s^2, "
+               "df %.2f of %.2f; the examples' unit is %s, %s)\n", args.out.c_str(), mm.num_examples, m,
+               static_cast<long long>(mm.shape.components()), mm.shape.sigma2, mm.unit.c_str(),
+               model::degrees_of_freedom(mm.shape, mm.shape.sigma2), model::degrees_of_freedom(mm.shape, 0.0),
+               mm.unit.c_str(), unit->how.c_str());
   return 0;
 }
 
@@ -286,6 +332,8 @@ void add_build(CLI::App& app, Commands& commands) {
       ->check(check_sigma2)->capture_default_str();
   sub->add_option("--components", args->components, "components k (default m - 1)")->check(CLI::Range(1, 100000));
   sub->add_option("--folds", args->folds, "cross-validation folds")->check(CLI::Range(2, 1000))->capture_default_str();
+  sub->add_option("--unit", args->unit, "the examples' length unit: auto (from their size), m, cm, mm or in")
+      ->check(CLI::IsMember({"auto", "m", "cm", "mm", "in"}))->capture_default_str();
   sub->add_option("--report", args->report, "write a JSON report (sigma2, df, variances, log-likelihood, held-out completion error regularized vs plain; one more model build)");
   commands.push_back({sub, [args, sub] { return run_build(*args, *sub); }});
 }

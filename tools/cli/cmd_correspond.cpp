@@ -91,13 +91,10 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
     j["found_fraction"] = c->found_fraction;
     j["pose"] = similarity_json(c->pose);  // model → scan: x_scan = scale·R·x_model + t
     if (c->fit.alignment) {
-      const auto& a = *c->fit.alignment;
-      j["alignment"] = {{"scan_to_model", similarity_json(a.transform)}, {"rms", a.rms}, {"overlap", a.overlap},
-                        {"start", a.start >= 0 ? a.start_names[static_cast<std::size_t>(a.start)] : ""},
-                        {"scan_unit", a.scan_unit.unit}};
+      j["alignment"] = alignment_json(*c->fit.alignment);
     }
     j["fit"] = {{"matched_fraction", c->fit.matched_fraction}, {"observed_rms", c->fit.observed_rms},
-                {"iterations", c->fit.steps.size()}};
+                {"iterations", c->fit.steps.size()}, {"warnings", c->fit.warnings}};
     nlohmann::json levels = nlohmann::json::array();
     for (const auto& l : c->flow.levels) {
       levels.push_back({{"level", l.level}, {"width", l.width}, {"height", l.height}, {"energy_before", l.energy_before},

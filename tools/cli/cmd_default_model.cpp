@@ -1,12 +1,22 @@
-// rmorph default-model --out MODEL.glb [--example EX.ply] [--examples N] [--iterations N] [--seed S]
-//                      [--threads T]:
-// the embedded default model of the page, made by the learning pipeline (core/learn, what `rmorph train`
-// runs) from generated raw scans (core/synth, what `rmorph synth` writes): scans of the procedural face
-// class, each with its own tessellation, pose, holes with artificial boundaries, noise and outlier spikes.
-// Scan 0 is the reference: complete, unrotated and noise-free, as a lab's cleaned reference template is;
-// its triangles become the model's topology. The other scans lose 20–40 % of their surface. `--example` also writes a
-// further scan, not trained on, put into the model's topology by core/fit (fit, closest points: `rmorph
-// correspond`'s default), as a PLY with a `uchar valid` vertex property; the page opens both.
+// rmorph default-model --out MODEL.glb [--example EX.ply] [--ict PATH] [--components K] [--heldout N]
+//                      [--seed S]
+// rmorph default-model --pack-ict ICT.bin --out PACKED.bin [--modes N]
+//
+// The embedded default model of the page: the ICT-FaceKit identity model (a PCA of light-stage scans of
+// real people, Li et al. 2020, MIT licence), face part, its first K principal components as the shape
+// model (the modes are already C = UW: orthogonal, norm wᵢ, so α ~ N(0, I) as in eq. 5), with σ²
+// estimated on held-out examples by eq. 9 (missing data: the eq. 8 reconstructions). The held-out examples
+// are drawn from every mode the packed file has (the components beyond K are what this model cannot
+// represent), put through what a correspondence step gives: noise along the normal and 20–50 % of the face
+// missing in holes and cuts. So σ² is the variance per coordinate of what real faces have outside the
+// model's span, plus scanner noise. ICT has no colour: the texture model is the generator's procedural
+// colour (synth::ict_face_class), its σ² estimated the same way.
+//
+// The source is `tools/default-model/ict_face.bin` (see the README there: what was taken, the licence),
+// made from ../shared/data/ict-face by `--pack-ict`. `--example` also writes a generated raw scan of the
+// same class, not one of the held-out examples, put into the model's topology by core/fit (fit, closest
+// points: `rmorph correspond`'s default), as a PLY with a `uchar valid` vertex property; the page opens both.
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -14,12 +24,18 @@
 
 #include "commands.hpp"
 #include "rmorph/fit/correspond.hpp"
+#include "rmorph/io/file.hpp"
 #include "rmorph/io/model_file.hpp"
 #include "rmorph/io/ply.hpp"
-#include "rmorph/learn/learn.hpp"
+#include "rmorph/model/morphable_model.hpp"
+#include "rmorph/model/ppca.hpp"
 #include "rmorph/synth/face_class.hpp"
 #include "rmorph/synth/scan.hpp"
 #include "terminal_progress.hpp"
+
+#ifndef RMORPH_DEFAULT_ASSET
+#define RMORPH_DEFAULT_ASSET "tools/default-model/ict_face.bin"
+#endif
 
 namespace rmorph::cli {
 
@@ -28,68 +44,105 @@ namespace {
 struct DefaultModelArgs {
   std::string out;
   std::string example;
-  int examples = 24;
-  int iterations = 3;
+  std::string ict = RMORPH_DEFAULT_ASSET;
+  std::string pack;        ///< --pack-ict: an ICTFACE1 file to pack into `out`
+  int modes = 100;         ///< --pack-ict: modes kept
+  int components = 80;     ///< K, shape components of the model (of the 100 the packed file has)
+  int heldout = 60;        ///< held-out examples σ² is estimated on
   std::uint64_t seed = 1;
-  int threads = 0;
 };
 
-/// Options of scan `index` (0: the reference) of the default model's data set; metres, 8,000–10,000
-/// vertices.
-synth::ScanOptions scan_options(int index) {
-  synth::ScanOptions o;
-  o.unit_factor = 1.0;
-  o.min_vertices = 8000;
-  o.max_vertices = 10000;
-  if (index == 0) {
-    o.missing = 0.0;
-    o.rotate_deg = 0.0;
-    o.translate_m = 0.0;
-    o.scale_jitter = 0.0;
-    o.outlier_fraction = 0.0;
-    o.noise_mm = 0.0;  // a cleaned template: its noise would stay in the mean wherever it alone has data
-  } else {
-    o.missing = 0.2 + 0.2 * static_cast<double>((index - 1) % 3) / 2.0;  // 20, 30, 40 %
+/// The linear model of `modes` (3n × k, orthogonal columns) about `mean`, first k columns, in `unit_scale`
+/// × the class's unit (metres).
+model::LinearModel linear_model(const MatrixXf& modes, const Matrix3Xf& mean, int k, double unit_scale) {
+  model::LinearModel m;
+  m.mean = model::flatten(mean) * static_cast<float>(unit_scale);
+  m.basis = modes.leftCols(k) * static_cast<float>(unit_scale);
+  m.w = m.basis.cast<double>().colwise().norm().transpose();
+  // Descending wᵢ (LinearModel's invariant); ICT's modes come sorted, the procedural colour's too.
+  std::vector<Eigen::Index> order(static_cast<std::size_t>(k));
+  for (int i = 0; i < k; ++i) order[static_cast<std::size_t>(i)] = i;
+  std::stable_sort(order.begin(), order.end(), [&](Eigen::Index a, Eigen::Index b) { return m.w[a] > m.w[b]; });
+  model::LinearModel sorted = m;
+  for (int i = 0; i < k; ++i) {
+    sorted.basis.col(i) = m.basis.col(order[static_cast<std::size_t>(i)]);
+    sorted.w[i] = m.w[order[static_cast<std::size_t>(i)]];
   }
+  return sorted;
+}
+
+/// Held-out example `index` of the σ² estimate: 20, 30, 40 or 50 % missing, 0.2 mm noise, 0.01 colour noise.
+synth::ExampleOptions heldout_options(int index) {
+  synth::ExampleOptions o;
+  o.missing = 0.2 + 0.1 * static_cast<double>(index % 4);
   return o;
 }
 
+int run_pack(const DefaultModelArgs& a) {
+  auto bytes = io::read_file(a.pack);
+  if (!bytes.ok()) return fail(bytes.status());
+  auto packed = synth::pack_ict_face(*bytes, a.pack, a.modes);
+  if (!packed.ok()) return fail(packed.status());
+  if (const Status s = io::write_file_atomic(a.out, std::string(packed->begin(), packed->end())); !s.ok()) return fail(s);
+  std::fprintf(stderr, "rmorph: wrote %s (%zu bytes, %d modes of the face part of %s)\n", a.out.c_str(),
+               packed->size(), a.modes, a.pack.c_str());
+  return 0;
+}
+
 int run_default_model(const DefaultModelArgs& a) {
+  if (!a.pack.empty()) return run_pack(a);
   CancelToken cancel;
   cancel_on_interrupt(&cancel);
-  auto fc = synth::procedural_face_class();
+  auto bytes = io::read_file(a.ict);
+  if (!bytes.ok()) return fail(bytes.status());
+  auto fc = synth::ict_face_class(*bytes, a.ict);
   if (!fc.ok()) return fail(fc.status());
+  if (a.components > fc->shape_components()) {
+    return fail(invalid_argument("--components " + std::to_string(a.components) + ": " + a.ict + " has " +
+                                 std::to_string(fc->shape_components()) + " modes"));
+  }
   TerminalProgress bar;
-  std::vector<mesh::Mesh> scans;
-  std::vector<std::string> names;
-  for (int i = 0; i < a.examples; ++i) {
+  constexpr double kMm = 1000.0;  // the model is in millimetres, so σ² reads in mm²
+  model::MorphableModel model;
+  model.unit = "mm";
+  model.triangles = fc->reference.triangles;
+  model.shape = linear_model(fc->shape_modes, fc->reference.positions, a.components, kMm);
+  model.texture = linear_model(fc->color_modes, fc->reference.colors, fc->color_components(), 1.0);
+
+  // σ² by eq. 9 on held-out registered examples (eq. 8 reconstructions of their observed part).
+  std::vector<mesh::Mesh> heldout;
+  for (int i = 0; i < a.heldout; ++i) {
     if (is_cancelled(&cancel)) return fail(cancelled("default-model cancelled"));
-    bar.report("scans", static_cast<double>(i) / a.examples, "generating scans");
-    auto scan = synth::make_scan(*fc, scan_options(i), synth::scan_seed(a.seed, static_cast<std::uint64_t>(i)));
-    if (!scan.ok()) return fail(scan.status());
-    scans.push_back(std::move(scan->mesh));
-    names.push_back("scan " + std::to_string(i));
+    bar.report("examples", static_cast<double>(i) / a.heldout, "generating held-out examples");
+    auto ex = synth::make_registered_example(*fc, heldout_options(i), synth::scan_seed(a.seed, static_cast<std::uint64_t>(i)));
+    if (!ex.ok()) return fail(ex.status());
+    ex->positions *= static_cast<float>(kMm);
+    heldout.push_back(std::move(*ex));
   }
-  learn::LearnOptions lo;
-  lo.reference = 0;
-  lo.iterations = a.iterations;
-  lo.threads = a.threads;
-  lo.seed = a.seed;
-  auto learnt = learn::learn(std::move(scans), std::move(names), lo, &bar, &cancel);
-  if (!learnt.ok()) {
-    bar.finish();
-    return fail(learnt.status());
+  bar.report("sigma2", 0.0, "estimating sigma2 on the held-out examples (eq. 9)");
+  for (const bool texture : {false, true}) {
+    auto data = model::example_data(heldout, texture);
+    if (!data.ok()) return fail(data.status());
+    model::LinearModel& lm = texture ? model.texture : model.shape;
+    auto s2 = model::estimate_sigma2_heldout(lm, *data);
+    if (!s2.ok()) return fail(s2.status().with_context(texture ? "texture sigma2" : "shape sigma2"));
+    lm.sigma2 = *s2;
   }
-  model::MorphableModel& model = learnt->model;
-  model.generator = "rmorph default-model (rmorph train on " + std::to_string(a.examples) +
-                    " generated scans, seed " + std::to_string(a.seed) + ")";
+  model.num_examples = a.heldout;
+  model.generator = "rmorph default-model (ICT-FaceKit identity model, face, " + std::to_string(a.components) +
+                    " of " + std::to_string(fc->shape_components()) + " components; sigma2 by eq. 9 on " +
+                    std::to_string(a.heldout) + " held-out examples, seed " + std::to_string(a.seed) + ")";
+  if (const Status s = model.check(); !s.ok()) return fail(s);
+
   mesh::Mesh example;
   if (!a.example.empty()) {
-    // A scan none of the model's examples is, in the model's topology; vertices not found carry valid = 0
-    // and zero coordinates and colours, never the truth.
-    synth::ScanOptions eo = scan_options(1);
+    // A raw scan of the class (its own tessellation, pose, holes, noise), none of the held-out examples,
+    // in the model's topology; vertices not found carry valid = 0 and zero coordinates and colours.
+    synth::ScanOptions eo;
     eo.missing = 0.3;
-    auto scan = synth::make_scan(*fc, eo, synth::scan_seed(a.seed, static_cast<std::uint64_t>(a.examples)));
+    eo.min_vertices = 20000;
+    eo.max_vertices = 25000;
+    auto scan = synth::make_scan(*fc, eo, synth::scan_seed(a.seed, static_cast<std::uint64_t>(a.heldout)));
     if (!scan.ok()) return fail(scan.status());
     auto c = fit::correspond(model, scan->mesh, {}, "the example scan", &bar, &cancel);
     if (!c.ok()) {
@@ -108,13 +161,12 @@ int run_default_model(const DefaultModelArgs& a) {
   if (!a.example.empty()) {
     if (const Status s = io::write_ply(a.example, example); !s.ok()) return fail(s);
   }
-  const auto& last = learnt->reports.back();
   std::fprintf(stderr,
-               "rmorph: wrote %s (%lld vertices, %d of %d scans in the model, %lld shape components, sigma2 %.4g %s^2 "
-               "(%s), df %.2f)\n",
-               a.out.c_str(), static_cast<long long>(model.num_vertices()), static_cast<int>(last.accepted.size()),
-               a.examples, static_cast<long long>(model.shape.components()), model.shape.sigma2, model.unit.c_str(),
-               last.sigma2_source.c_str(), last.df_shape);
+               "rmorph: wrote %s (%lld vertices, %lld shape components, sigma2 %.4g mm^2 (eq. 9 on %d held-out "
+               "examples), df %.2f; texture sigma2 %.4g)\n",
+               a.out.c_str(), static_cast<long long>(model.num_vertices()),
+               static_cast<long long>(model.shape.components()), model.shape.sigma2, a.heldout,
+               model::degrees_of_freedom(model.shape, model.shape.sigma2), model.texture.sigma2);
   return 0;
 }
 
@@ -123,16 +175,16 @@ int run_default_model(const DefaultModelArgs& a) {
 void add_default_model(CLI::App& app, Commands& commands) {
   auto a = std::make_shared<DefaultModelArgs>();
   CLI::App* sub = app.add_subcommand("default-model",
-                                     "Make the embedded default model: rmorph train on generated scans");
-  sub->add_option("--out", a->out, "output model (.glb)")->required();
-  sub->add_option("--example", a->example, "also write a further scan in the model's topology (.ply, valid property)");
-  sub->add_option("--examples", a->examples, "generated scans to train on")
-      ->check(CLI::Range(3, 10000))
-      ->capture_default_str();
-  sub->add_option("--iterations", a->iterations, "iterations of the learning loop at most")
-      ->check(CLI::Range(1, 100))->capture_default_str();
-  sub->add_option("--seed", a->seed, "seed of the data set and the fits")->capture_default_str();
-  sub->add_option("--threads", a->threads, "worker threads (default: all cores)")->check(CLI::Range(0, 1024));
+                                     "Make the embedded default model from the ICT-FaceKit identity model");
+  sub->add_option("--out", a->out, "output model (.glb), or the packed file with --pack-ict")->required();
+  sub->add_option("--example", a->example, "also write a generated scan in the model's topology (.ply, valid property)");
+  sub->add_option("--ict", a->ict, "the packed ICT face (ICTFACEQ) or the full ICTFACE1 file")->capture_default_str();
+  sub->add_option("--components", a->components, "shape components K")->check(CLI::Range(1, 10000))->capture_default_str();
+  sub->add_option("--heldout", a->heldout, "held-out examples sigma2 is estimated on")
+      ->check(CLI::Range(1, 10000))->capture_default_str();
+  sub->add_option("--seed", a->seed, "seed of the held-out examples and the example scan")->capture_default_str();
+  sub->add_option("--pack-ict", a->pack, "pack the face part of this ICTFACE1 file into --out (the embedded source)");
+  sub->add_option("--modes", a->modes, "modes --pack-ict keeps")->check(CLI::Range(1, 10000))->capture_default_str();
   commands.push_back({sub, [a] { return run_default_model(*a); }});
 }
 

@@ -119,7 +119,8 @@ int run_fit(const FitArgs& args) {
     j["output"] = args.complete ? "completion" : "reconstruction";
     j["scan_vertices"] = scan->num_vertices();
     j["model_vertices"] = model->num_vertices();
-    j["scan_meters_per_unit"] = mpu;
+    j["scan_meters_per_unit"] = mpu;  // the unit label written (given, or the known unit nearest the scale found)
+    j["scale_found_meters_per_unit"] = io::meters_per_unit(model->unit) / result.pose.scale;
     j["sigma2_shape"] = sigma2;
     j["df_shape"] = model::degrees_of_freedom(model->shape, sigma2);
     j["alpha"] = to_vector(result.alpha);
@@ -127,6 +128,9 @@ int run_fit(const FitArgs& args) {
     j["alpha_reconstruction"] = to_vector(rec->shape_coefficients(sigma2));
     j["pose"] = similarity_json(result.pose);  // model → scan: x_scan = scale·R·x_model + t (scan units)
     j["initial_pose"] = similarity_json(result.initial_pose);
+    if (result.alignment) j["alignment"] = alignment_json(*result.alignment);
+    j["warnings"] = result.warnings;
+    j["scan_inside_out"] = result.scan_inside_out;  // its triangles wind clockwise from outside; normals taken reversed
     j["matched_fraction"] = result.matched_fraction;
     j["observed_rms"] = result.observed_rms;  // approximation → scan over matched vertices, scan units
     j["reconstruction_observed_rms"] = rec->observed_rms(sigma2);  // model unit
@@ -150,9 +154,14 @@ int run_fit(const FitArgs& args) {
     j["seconds"] = {{"read", seconds(t0, t1)}, {"fit", seconds(t1, t2)}, {"reconstruct", seconds(t2, t3)}};
     if (const Status st = io::write_file_atomic(args.report, j.dump(2) + "\n"); !st.ok()) return fail(st);
   }
-  std::fprintf(stderr, "rmorph: wrote %s (%s; %.0f %% of the model matched, RMS %.3g scan units, fit %.2f s)\n",
+  for (const std::string& w : result.warnings) std::fprintf(stderr, "rmorph: warning: %s: %s\n", args.scan.c_str(), w.c_str());
+  // The scale found: model metres per scan unit from the fitted pose, whatever the unit label.
+  const double found_mm = 1000.0 * io::meters_per_unit(model->unit) / result.pose.scale;
+  std::fprintf(stderr, "rmorph: wrote %s (%s; %.0f %% of the model matched, RMS %.3g scan units, scale %.4g mm per "
+               "scan unit (%s), fit %.2f s)\n",
                args.out.c_str(), args.complete ? "completion" : "reconstruction", 100 * result.matched_fraction,
-               result.observed_rms, seconds(t1, t2));
+               result.observed_rms, found_mm, result.alignment ? result.alignment->scale_source.c_str() : "given pose",
+               seconds(t1, t2));
   return 0;
 }
 

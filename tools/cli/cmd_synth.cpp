@@ -102,6 +102,11 @@ int run_synth(SynthArgs& a, const CLI::App& command) {
   a.options.scan.min_vertices = lo;
   a.options.scan.max_vertices = hi;
   a.options.ict_path = a.ict_path;
+  // Without ../shared (a user's clone), --source ict takes the project's own packed copy of ICT's face
+  // (tools/default-model: 100 modes, face part only).
+  if (std::error_code none; a.ict_path == RMORPH_DEFAULT_ICT && !std::filesystem::exists(a.ict_path, none)) {
+    a.options.ict_path = RMORPH_DEFAULT_ASSET;
+  }
   {
     synth::ScanOptions check = a.options.scan;
     const auto f = synth::unit_factor(a.options.unit);
@@ -152,7 +157,7 @@ void add_synth(CLI::App& app, Commands& commands) {
   sub->add_option("--count", o.count, "scans")->check(CLI::Range(1, 100000))->capture_default_str();
   sub->add_option("--seed", o.seed, "seed of the data set")->capture_default_str();
   sub->add_option("--source", o.source, "face shapes: procedural or ict")->check(CLI::IsMember({"procedural", "ict"}))->capture_default_str();
-  sub->add_option("--ict", a->ict_path, "ict_face_identity.bin for --source ict")->capture_default_str();
+  sub->add_option("--ict", a->ict_path, "ict_face_identity.bin (or the packed tools/default-model/ict_face.bin, used when this is absent) for --source ict")->capture_default_str();
   sub->add_option("--missing", o.scan.missing, "fraction of each scan removed by holes and cuts, 0..0.6")
       ->check(CLI::Range(0.0, 0.6))->capture_default_str();
   sub->add_option("--rotate", o.scan.rotate_deg, "largest random rotation, degrees")->check(CLI::Range(0.0, 180.0))->capture_default_str();
@@ -161,6 +166,8 @@ void add_synth(CLI::App& app, Commands& commands) {
   sub->add_option("--color-noise", o.scan.color_noise, "colour noise (linear RGB sd)")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   sub->add_option("--unit", o.unit, "scan unit: mm, cm or m")->check(CLI::IsMember({"mm", "cm", "m"}))->capture_default_str();
   sub->add_option("--vertices", a->vertices, "scan vertex count range MIN:MAX")->capture_default_str();
+  sub->add_flag("--registered", o.registered,
+                "also write scan_NNNN.example.ply: registered examples with holes (valid property), for rmorph build");
   sub->add_option("--preview", a->preview, "also render the first scans (up to 4) to this PNG");
   commands.push_back({sub, [a, sub] { return run_synth(*a, *sub); }});
 }

@@ -10,7 +10,10 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <numeric>
+#include <string>
+#include <vector>
 #include <unordered_map>
 
 #include <Eigen/Cholesky>
@@ -180,12 +183,36 @@ StatusOr<Fitter> Fitter::create(std::shared_ptr<const PreparedModel> prepared, c
     f.alignment_ = std::move(*aligned);
   }
   f.pose_ = f.initial_pose_;
+  f.normal_sign_ = f.winding_sign();
   const int k_all = static_cast<int>(model.shape.components());
   const int k_max = options.max_components < 0 ? k_all : std::min(k_all, options.max_components);
   f.alpha_ = VectorXd::Zero(k_max);
   f.components_ = std::min(k_max, options.components_first);
   f.rng_state_ = options.seed;
   return f;
+}
+
+double Fitter::winding_sign() const {
+  // Scans whose triangles wind clockwise seen from outside (an exporter's convention, a mirrored
+  // conversion) have normals pointing into the head: every match would fail the normal test. The vote:
+  // at up to 2,000 mean-shape vertices under the initial pose, the sign of scan normal · model normal at
+  // the closest scan point within the first gate, counted where they are clearly (anti-)parallel.
+  const Eigen::Index n = model_->num_vertices();
+  const Eigen::Index step = std::max<Eigen::Index>(1, n / 2000);
+  const double gate = options_.max_distance_first * prepared_->model_diagonal_ * pose_.scale;
+  Eigen::Index agree = 0, oppose = 0;
+  for (Eigen::Index v = 0; v < n; v += step) {
+    const Vector3d y = pose_.apply(Vector3d(model_->shape.mean.segment<3>(3 * v).cast<double>()));
+    const mesh::ClosestPoint cp = index_->closest(y, gate);
+    if (cp.triangle < 0) continue;
+    Vector3d sn = Vector3d::Zero();
+    for (int j = 0; j < 3; ++j) sn += cp.barycentric[j] * scan_normals_.col(scan_->triangles(j, cp.triangle)).cast<double>();
+    if (sn.squaredNorm() < 1e-24) continue;
+    const double c = sn.normalized().dot(pose_.rotation * prepared_->mean_normals_.col(v).cast<double>());
+    agree += c > 0.5 ? 1 : 0;
+    oppose += c < -0.5 ? 1 : 0;
+  }
+  return oppose > agree ? -1.0 : 1.0;
 }
 
 Vector3d Fitter::model_point(Eigen::Index vertex, int components) const {
@@ -221,6 +248,7 @@ Fitter::Match Fitter::match(const Vector3d& y, const Vector3d& model_normal, dou
     n = (scan_->positions.col(corners[1]).cast<double>() - a).cross(scan_->positions.col(corners[2]).cast<double>() - a);
     if (n.squaredNorm() < 1e-300) return m;
   }
+  n *= normal_sign_;
   n.normalize();
   if (n.dot(model_normal) < std::cos(options_.max_normal_angle_deg * kPi / 180.0)) return m;
   m.ok = true;
@@ -364,6 +392,37 @@ StatusOr<FitStepReport> Fitter::step() {
   return rep;
 }
 
+namespace {
+
+/// FitResult::warnings (see FitOptions::warn_matched, warn_rms): never a silent bad result.
+std::vector<std::string> quality_warnings(const FitResult& r, double model_diagonal, const FitOptions& o) {
+  std::vector<std::string> w;
+  char line[256];
+  if (r.matched_fraction < o.warn_matched) {
+    std::snprintf(line, sizeof line, "little overlap: only %.0f %% of the model matched the scan",
+                  100.0 * r.matched_fraction);
+    w.emplace_back(line);
+  }
+  const double rms_model = r.observed_rms / r.pose.scale;  // model units
+  if (rms_model > o.warn_rms * model_diagonal) {
+    std::snprintf(line, sizeof line, "large residual: RMS %.3g %% of the face's size over the matched part",
+                  100.0 * rms_model / model_diagonal);
+    w.emplace_back(line);
+  }
+  if (r.alignment) {
+    const align::AlignReport& a = *r.alignment;
+    const double used = std::abs(std::log(a.transform.scale / a.start_scale));
+    if (a.max_scale_change > 1.0 && used > 0.98 * std::log(a.max_scale_change)) {
+      std::snprintf(line, sizeof line, "the alignment's scale is at the bound of its search (%s x %.3g): the scan's size "
+                    "may be misread; give its unit", a.scale_source.c_str(), a.transform.scale / a.start_scale);
+      w.emplace_back(line);
+    }
+  }
+  return w;
+}
+
+}  // namespace
+
 StatusOr<FitResult> Fitter::finish() const {
   const Eigen::Index n = model_->num_vertices();
   const double s = pose_.scale;
@@ -418,6 +477,21 @@ StatusOr<FitResult> Fitter::finish() const {
   }
   r.beta = beta;
   r.approximation = model::instance(*model_, r.alpha, r.beta);
+  // Not a face: a box is fitted only by coefficients far out in the tails of N(0, I) on the first, best
+  // determined components (the mean α² of the first 10, measured with the default model: 27 for a box,
+  // 2.4–6.1 for the real scans of ../shared/data/scans); refuse it rather than return a monster.
+  const Eigen::Index top = std::min<Eigen::Index>(r.alpha.size(), 10);  // the best-determined components
+  const double mean_alpha2 = top > 0 ? r.alpha.head(top).squaredNorm() / static_cast<double>(top) : 0.0;
+  if (options_.refuse_mean_alpha2 > 0 && mean_alpha2 > options_.refuse_mean_alpha2) {
+    char line[320];
+    std::snprintf(line, sizeof line,
+                  "fit: the scan does not look like a face: the fitted face is %.1f standard deviations from the "
+                  "mean face on its first components (real faces: 1.5 to 2.5); is it an object, or a part of the body the "
+                  "model does not cover?", std::sqrt(mean_alpha2));
+    return invalid_data(line);
+  }
+  r.warnings = quality_warnings(r, prepared_->model_diagonal_, options_);
+  r.scan_inside_out = normal_sign_ < 0;
   return r;
 }
 

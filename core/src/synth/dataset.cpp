@@ -118,6 +118,17 @@ Status write_dataset(const std::string& dir, const DatasetOptions& options, Prog
     RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".truth.bin", f.truth_bin));
     RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".face.ply", f.face_ply));
     RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".truth.json", f.truth_json));
+    if (options.registered) {
+      ExampleOptions eo;
+      eo.missing = so.missing;
+      eo.noise_mm = so.noise_mm;
+      eo.color_noise = so.color_noise;
+      RMORPH_ASSIGN_OR_RETURN(mesh::Mesh ex, make_registered_example(fc, eo, scan_seed(options.seed ^ 0x5eedULL,
+                                                                                        static_cast<std::uint64_t>(i))));
+      ex.positions *= static_cast<float>(factor);
+      RMORPH_ASSIGN_OR_RETURN(const std::vector<std::uint8_t> bytes, io::write_ply_bytes(ex));
+      RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".example.ply", bytes));
+    }
     scans.push_back({{"scan", f.stem + ".ply"}, {"truth", f.stem + ".truth.json"},
                      {"vertices", scan.mesh.num_vertices()}, {"missing_fraction", scan.missing_fraction}});
   }

@@ -10,6 +10,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <functional>
+#include <vector>
 #include <numbers>
 
 #include "rmorph/synth/simple_face.hpp"
@@ -144,13 +146,27 @@ constexpr std::uint32_t kAlaL = 1140, kAlaR = 3360, kSubnasale = 1147, kMouthL =
 
 }  // namespace
 
-StatusOr<FaceClass> ict_face_class(std::span<const std::uint8_t> bytes, const std::string& name,
-                                   const IctClassOptions& options) {
-  auto bad = [&](const std::string& what) { return invalid_data(name + ": " + what); };
-  if (bytes.size() < 20 || std::memcmp(bytes.data(), "ICTFACE1", 8) != 0) return bad("not an ICTFACE1 file");
-  std::uint32_t counts[3];
-  std::memcpy(counts, bytes.data() + 8, 12);  // little-endian, as every platform rmorph targets
-  const std::uint64_t nv = counts[0], nt = counts[1], nm = counts[2];
+namespace {
+
+/// The ICT arrays in the file's centimetres: neutral 3×n, triangles 3×t, modes 3n×k.
+struct IctArrays {
+  Eigen::Matrix3Xf neutral;
+  Matrix3Xi triangles;
+  MatrixXf modes;
+};
+
+template <typename T>
+T read_le(const std::uint8_t* p) {
+  T v;
+  std::memcpy(&v, p, sizeof v);  // little-endian, as every platform rmorph targets
+  return v;
+}
+
+/// "ICTFACE1": the full head, float32 modes (../shared/data/ict-face/README.md).
+StatusOr<IctArrays> parse_ict_full(std::span<const std::uint8_t> bytes, int modes,
+                                   const std::function<Status(const std::string&)>& bad) {
+  const std::uint64_t nv = read_le<std::uint32_t>(bytes.data() + 8), nt = read_le<std::uint32_t>(bytes.data() + 12),
+                      nm = read_le<std::uint32_t>(bytes.data() + 16);
   if (nv != kIctVertices) return bad("expected " + std::to_string(kIctVertices) + " vertices, got " + std::to_string(nv));
   if (nt == 0 || nt > 10'000'000 || nm > 10'000) return bad("implausible triangle or mode count");
   const std::uint64_t need = 20 + nv * 12 + nt * 12 + nm * nv * 12;
@@ -158,23 +174,117 @@ StatusOr<FaceClass> ict_face_class(std::span<const std::uint8_t> bytes, const st
     return bad("expected " + std::to_string(need) + " bytes for the counts in its header, got " +
                std::to_string(bytes.size()));
   }
-  const int keep = options.modes <= 0 ? static_cast<int>(nm) : std::min<int>(options.modes, static_cast<int>(nm));
+  const int keep = modes <= 0 ? static_cast<int>(nm) : std::min<int>(modes, static_cast<int>(nm));
+  IctArrays a;
+  const std::uint8_t* p = bytes.data() + 20;
+  a.neutral.resize(3, static_cast<Eigen::Index>(nv));
+  std::memcpy(a.neutral.data(), p, nv * 12);
+  p += nv * 12;
+  a.triangles.resize(3, static_cast<Eigen::Index>(nt));
+  for (std::uint64_t i = 0; i < nt * 3; ++i) {
+    const std::uint32_t v = read_le<std::uint32_t>(p + 4 * i);
+    if (v >= nv) return bad("triangle " + std::to_string(i / 3) + " refers to vertex " + std::to_string(v));
+    a.triangles.data()[i] = static_cast<std::int32_t>(v);
+  }
+  p += nt * 12;
+  a.modes.resize(3 * static_cast<Eigen::Index>(nv), keep);
+  std::memcpy(a.modes.data(), p, static_cast<std::size_t>(keep) * nv * 12);
+  return a;
+}
+
+/// "ICTFACEQ": the face part, modes quantized (see pack_ict_face).
+StatusOr<IctArrays> parse_ict_packed(std::span<const std::uint8_t> bytes, int modes,
+                                     const std::function<Status(const std::string&)>& bad) {
+  const std::uint64_t nv = read_le<std::uint32_t>(bytes.data() + 8), nt = read_le<std::uint32_t>(bytes.data() + 12),
+                      nm = read_le<std::uint32_t>(bytes.data() + 16);
+  if (nv != kIctFaceVertices) {
+    return bad("expected " + std::to_string(kIctFaceVertices) + " vertices, got " + std::to_string(nv));
+  }
+  if (nt == 0 || nt > 10'000'000 || nm > 10'000) return bad("implausible triangle or mode count");
+  const std::uint64_t need = 20 + nv * 12 + nt * 6 + nm * (4 + nv * 6);
+  if (bytes.size() != need) {
+    return bad("expected " + std::to_string(need) + " bytes for the counts in its header, got " +
+               std::to_string(bytes.size()));
+  }
+  const int keep = modes <= 0 ? static_cast<int>(nm) : std::min<int>(modes, static_cast<int>(nm));
+  IctArrays a;
+  const std::uint8_t* p = bytes.data() + 20;
+  a.neutral.resize(3, static_cast<Eigen::Index>(nv));
+  std::memcpy(a.neutral.data(), p, nv * 12);
+  p += nv * 12;
+  a.triangles.resize(3, static_cast<Eigen::Index>(nt));
+  for (std::uint64_t i = 0; i < nt * 3; ++i) {
+    const std::uint16_t v = read_le<std::uint16_t>(p + 2 * i);
+    if (v >= nv) return bad("triangle " + std::to_string(i / 3) + " refers to vertex " + std::to_string(v));
+    a.triangles.data()[i] = static_cast<std::int32_t>(v);
+  }
+  p += nt * 6;
+  const Eigen::Index d = 3 * static_cast<Eigen::Index>(nv);
+  a.modes.resize(d, keep);
+  for (int j = 0; j < keep; ++j) {
+    const float scale = read_le<float>(p);
+    if (!std::isfinite(scale) || !(scale >= 0.0f)) return bad("mode " + std::to_string(j) + " has a bad scale");
+    p += 4;
+    for (Eigen::Index r = 0; r < d; ++r) a.modes(r, j) = scale * static_cast<float>(read_le<std::int16_t>(p + 2 * r));
+    p += 2 * d;
+  }
+  return a;
+}
+
+}  // namespace
+
+StatusOr<std::vector<std::uint8_t>> pack_ict_face(std::span<const std::uint8_t> bytes, const std::string& name,
+                                                  int modes) {
+  auto bad = [&](const std::string& what) { return invalid_data(name + ": " + what); };
+  if (bytes.size() < 20 || std::memcmp(bytes.data(), "ICTFACE1", 8) != 0) return bad("not an ICTFACE1 file");
+  RMORPH_ASSIGN_OR_RETURN(IctArrays a, parse_ict_full(bytes, modes, bad));
+  if (!a.neutral.allFinite() || !a.modes.allFinite()) return bad("non-finite coordinates");
+  const auto nv = static_cast<std::uint32_t>(kIctFaceVertices);
+  std::vector<std::uint16_t> tri;
+  for (Eigen::Index t = 0; t < a.triangles.cols(); ++t) {
+    if (a.triangles.col(t).maxCoeff() >= static_cast<std::int32_t>(nv)) continue;
+    for (int k = 0; k < 3; ++k) tri.push_back(static_cast<std::uint16_t>(a.triangles(k, t)));
+  }
+  std::vector<std::uint8_t> out;
+  auto put = [&](const void* p, std::size_t size) {
+    const auto* b = static_cast<const std::uint8_t*>(p);
+    out.insert(out.end(), b, b + size);
+  };
+  const std::uint32_t header[3] = {nv, static_cast<std::uint32_t>(tri.size() / 3), static_cast<std::uint32_t>(a.modes.cols())};
+  put("ICTFACEQ", 8);
+  put(header, sizeof header);
+  put(a.neutral.data(), static_cast<std::size_t>(nv) * 12);
+  put(tri.data(), tri.size() * 2);
+  const Eigen::Index d = 3 * static_cast<Eigen::Index>(nv);
+  std::vector<std::int16_t> q(static_cast<std::size_t>(d));
+  for (Eigen::Index j = 0; j < a.modes.cols(); ++j) {
+    const float peak = a.modes.col(j).head(d).cwiseAbs().maxCoeff();
+    const float scale = peak / 32767.0f;
+    put(&scale, 4);
+    for (Eigen::Index r = 0; r < d; ++r) {
+      q[static_cast<std::size_t>(r)] =
+          scale > 0.0f ? static_cast<std::int16_t>(std::lround(a.modes(r, j) / scale)) : std::int16_t{0};
+    }
+    put(q.data(), q.size() * 2);
+  }
+  return out;
+}
+
+StatusOr<FaceClass> ict_face_class(std::span<const std::uint8_t> bytes, const std::string& name,
+                                   const IctClassOptions& options) {
+  auto bad = [&](const std::string& what) { return invalid_data(name + ": " + what); };
+  const bool full = bytes.size() >= 20 && std::memcmp(bytes.data(), "ICTFACE1", 8) == 0;
+  const bool packed = bytes.size() >= 20 && std::memcmp(bytes.data(), "ICTFACEQ", 8) == 0;
+  if (!full && !packed) return bad("not an ICTFACE1 or ICTFACEQ file");
+  RMORPH_ASSIGN_OR_RETURN(IctArrays a, full ? parse_ict_full(bytes, options.modes, bad)
+                                            : parse_ict_packed(bytes, options.modes, bad));
   FaceClass fc;
   fc.source = "ict";
-  const std::uint8_t* p = bytes.data() + 20;
-  Eigen::Matrix3Xf neutral(3, static_cast<Eigen::Index>(nv));
-  std::memcpy(neutral.data(), p, nv * 12);
-  p += nv * 12;
-  fc.reference.triangles.resize(3, static_cast<Eigen::Index>(nt));
-  std::vector<std::uint32_t> tri(nt * 3);
-  std::memcpy(tri.data(), p, nt * 12);
-  p += nt * 12;
-  for (std::uint64_t i = 0; i < nt * 3; ++i) {
-    if (tri[i] >= nv) return bad("triangle " + std::to_string(i / 3) + " refers to vertex " + std::to_string(tri[i]));
-    fc.reference.triangles.data()[i] = static_cast<std::int32_t>(tri[i]);
-  }
-  fc.shape_modes.resize(3 * static_cast<Eigen::Index>(nv), keep);
-  std::memcpy(fc.shape_modes.data(), p, static_cast<std::size_t>(keep) * nv * 12);
+  const Eigen::Matrix3Xf& neutral = a.neutral;
+  const auto nv = static_cast<std::uint64_t>(neutral.cols());
+  const auto nt = static_cast<std::uint64_t>(a.triangles.cols());
+  fc.reference.triangles = std::move(a.triangles);
+  fc.shape_modes = std::move(a.modes);
   if (!neutral.allFinite() || !fc.shape_modes.allFinite()) return bad("non-finite coordinates");
   fc.reference.positions = neutral * 0.01f;  // cm → m
   fc.shape_modes *= 0.01f;

@@ -330,6 +330,57 @@ std::uint64_t scan_seed(std::uint64_t seed, std::uint64_t index) {
   return r.next_u64();
 }
 
+StatusOr<mesh::Mesh> make_registered_example(const FaceClass& fc, const ExampleOptions& o, std::uint64_t seed,
+                                            mesh::Mesh* truth) {
+  if (!(o.missing >= 0.0 && o.missing <= 0.6) || !(o.noise_mm >= 0.0) || !std::isfinite(o.noise_mm) ||
+      !(o.color_noise >= 0.0 && o.color_noise <= 1.0)) {
+    return invalid_argument("example: missing must be in [0, 0.6], noise >= 0 and colour noise in [0, 1]");
+  }
+  const Eigen::Index n = fc.num_vertices();
+  if (n < 3 || fc.uv.cols() != n || fc.scannable.size() != fc.reference.num_triangles()) {
+    return invalid_argument("face class: reference, uv and scannable sizes do not match");
+  }
+  Rng rng(seed);
+  VectorXd alpha(fc.shape_components()), beta(fc.color_components());
+  for (auto& a : alpha) a = rng.gaussian();
+  for (auto& b : beta) b = rng.gaussian();
+  mesh::Mesh face = fc.instance(alpha, beta);
+  mesh::Mesh ex = face;
+  const Matrix3Xf normals = mesh::vertex_normals(face);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    ex.positions.col(i) += normals.col(i) * static_cast<float>(1e-3 * o.noise_mm * rng.gaussian());
+  }
+  if (ex.has_colors()) {
+    for (Eigen::Index i = 0; i < ex.colors.size(); ++i) {
+      ex.colors.data()[i] = std::clamp(ex.colors.data()[i] + static_cast<float>(o.color_noise * rng.gaussian()), 0.0f, 1.0f);
+    }
+  }
+  // Candidates: every vertex a triangle uses (a registered example may cover more than one scanner view
+  // does); holes remove the fraction `missing` of them with the smallest hole key, as make_scan does to
+  // its samples.
+  std::vector<Eigen::Index> scannable;
+  std::vector<std::uint8_t> in(static_cast<std::size_t>(n), 0);
+  for (Eigen::Index t = 0; t < fc.reference.num_triangles(); ++t) {
+    for (int k = 0; k < 3; ++k) in[static_cast<std::size_t>(fc.reference.triangles(k, t))] = 1;
+  }
+  for (Eigen::Index i = 0; i < n; ++i)
+    if (in[static_cast<std::size_t>(i)] != 0) scannable.push_back(i);
+  ex.valid = MaskX::Zero(n);
+  if (scannable.empty()) return invalid_argument("face class: no triangle");
+  const UvLocator loc(fc);
+  std::vector<Vector2d> uv(scannable.size());
+  for (std::size_t k = 0; k < scannable.size(); ++k) uv[k] = fc.uv.col(scannable[k]).cast<double>();
+  Rng hole_rng(rng.next_u64());
+  const std::vector<double> keys = hole_keys(fc, loc, uv, hole_rng);
+  std::vector<std::size_t> order(keys.size());
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return keys[a] < keys[b]; });
+  const auto cut = static_cast<std::size_t>(std::llround(o.missing * static_cast<double>(order.size())));
+  for (std::size_t k = cut; k < order.size(); ++k) ex.valid[scannable[order[k]]] = 1;
+  if (truth != nullptr) *truth = std::move(face);
+  return ex;
+}
+
 StatusOr<Scan> make_scan(const FaceClass& fc, const ScanOptions& o, std::uint64_t seed) {
   RMORPH_RETURN_IF_ERROR(validate(o));
   if (fc.num_vertices() < 3 || fc.uv.cols() != fc.num_vertices() || fc.scannable.size() != fc.reference.num_triangles()) {

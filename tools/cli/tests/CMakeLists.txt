@@ -5,3 +5,10 @@ add_test(NAME "cli: contract"
           "${CMAKE_CURRENT_BINARY_DIR}/work")
 add_test(NAME "cli: train and resume"
   COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/train_resume.sh" $<TARGET_FILE:rmorph> "${CMAKE_CURRENT_BINARY_DIR}/train_work")
+# Every command on the real scans of ../shared/data/scans with the default model (issue 17); skipped,
+# visibly, where that folder is absent (a user's clone).
+add_test(NAME "cli: real scans"
+  COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/real_scans.sh" $<TARGET_FILE:rmorph> $<TARGET_FILE:rmorph_measure_real>
+          "${CMAKE_BINARY_DIR}/assets/default_model.glb" "${PROJECT_SOURCE_DIR}/../shared/data/scans"
+          "${PROJECT_SOURCE_DIR}/../shared/data/ict-face/landmarks.json" "${CMAKE_CURRENT_BINARY_DIR}/real_work")
+set_tests_properties("cli: real scans" PROPERTIES SKIP_RETURN_CODE 77)

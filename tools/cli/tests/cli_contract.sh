@@ -24,7 +24,7 @@ expect 2 - "Usage" -- "$rmorph" frobnicate
 expect 2 - "FILE" -- "$rmorph" info
 expect 2 - "Usage" -- "$rmorph" info "$model" --bogus
 expect 2 - "Usage" -- "$rmorph" default-model
-expect 2 - "Usage" -- "$rmorph" default-model --out "$work/x.glb" --examples 1
+expect 2 - "Usage" -- "$rmorph" default-model --out "$work/x.glb" --components 0
 expect 0 - "Usage" -- "$rmorph" --help
 
 : >"$work/empty.glb"
@@ -69,11 +69,11 @@ for key in vertices triangles shape_components texture_components sigma2_shape s
 done
 node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
   if (!(j.vertices > 1000 && j.shape_components >= 2 && j.df_shape > 0 && j.df_shape < j.shape_components &&
-        j.sigma2_shape > 0 && j.unit === "m")) { console.error(JSON.stringify(j)); process.exit(1); }' \
+        j.sigma2_shape > 0 && j.unit === "mm")) { console.error(JSON.stringify(j)); process.exit(1); }' \
   "$work/info.json" || fail "info --json values are implausible"
 
 # A failed write never replaces a good file: an unwritable output directory leaves nothing behind.
-expect 1 1 "cannot write" -- "$rmorph" default-model --out "$work/no/such/dir/m.glb" --examples 3 --iterations 1
+expect 1 1 "cannot write" -- "$rmorph" default-model --out "$work/no/such/dir/m.glb" --heldout 3
 
 # synth then build: a small data set, a model from its complete faces (one topology), and the errors.
 expect 0 - "wrote 3 scans" -- "$rmorph" synth --out "$work/ds" --count 3 --seed 5 --vertices 4000:5000
@@ -102,6 +102,23 @@ expect 1 1 "missing in every training example" -- "$rmorph" build "$work"/quad[0
   --out "$work/quad.glb" --sigma2 heldout
 [ ! -e "$work/quad.glb" ] || fail "a refused build left an output file"
 expect 0 - "wrote" -- "$rmorph" build "$work/quad_full.ply" "$work"/quad[0-2].ply --out "$work/quad.glb" --sigma2 heldout
+
+# Issue 17 item 2: registered examples in millimetres (holes marked by valid = 0, vertex colours) give a
+# model in mm, not one labelled "m" that no fit could use; --unit overrides; then that model fits a scan.
+expect 0 - "wrote 1 scans" -- "$rmorph" synth --out "$work/reg0" --count 1 --seed 8 --source ict --unit mm \
+  --missing 0 --registered --vertices 2000:3000
+expect 0 - "wrote 10 scans" -- "$rmorph" synth --out "$work/reg" --count 10 --seed 7 --source ict --unit mm \
+  --missing 0.45 --registered --vertices 2000:3000
+expect 0 - "unit is mm, guessed" -- "$rmorph" build "$work/reg0/scan_0000.example.ply" "$work"/reg/scan_*.example.ply \
+  --out "$work/reg.glb" --components 6 --folds 4
+"$rmorph" info "$work/reg.glb" --json >"$work/reg.json" || fail "info of the mm model"
+node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
+  if (!(j.unit === "mm" && j.sigma2_shape > 0.001 && j.sigma2_shape < 10)) { console.error(JSON.stringify(j)); process.exit(1); }' \
+  "$work/reg.json" || fail "the mm examples' model is not in mm with a sigma2 in mm^2"
+expect 0 - "unit is m, given" -- "$rmorph" build "$work/reg0/scan_0000.example.ply" "$work"/reg/scan_*.example.ply \
+  --out "$work/reg_m.glb" --sigma2 0.1 --unit m --components 3
+expect 0 - "wrote" -- "$rmorph" fit --model "$work/reg.glb" "$work/reg/scan_0001.ply" --out "$work/reg_fit.glb" --iterations 10
+expect 2 - "Usage" -- "$rmorph" build "$work"/reg/scan_*.example.ply --out "$work/x.glb" --unit furlong
 
 # fit and correspond: the model of the scans' own faces fitted to a scan.
 expect 0 - "wrote" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_0001.ply" --out "$work/fit.glb" \

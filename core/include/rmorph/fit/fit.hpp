@@ -75,6 +75,15 @@ struct FitOptions {
   std::optional<Pose> initial_pose;
   /// Options of that alignment (coarse_iterations at least 30; reference_unit is not read: the model's).
   align::AlignOptions align;
+  /// FitResult::warnings: fewer than warn_matched (default 0.3) of the model's vertices matched; an RMS
+  /// residual over the matched vertices above warn_rms (default 0.01, 3 mm on a 0.3 m face) of the mean
+  /// face's diagonal; the initial alignment's scale within 2 % of the bound of its search.
+  double warn_matched = 0.3;
+  double warn_rms = 0.01;
+  /// finish() refuses the scan as not a face (kInvalidData) when the mean squared shape coefficient of
+  /// the first 10 components exceeds this (default 12, i.e. 3.5 standard deviations per component; real
+  /// scans fitted with the default model gave 2.4–6.1, a box 27); 0 never refuses.
+  double refuse_mean_alpha2 = 12.0;
 };
 
 /// Checks ranges; kInvalidArgument naming the option.
@@ -111,6 +120,12 @@ struct FitResult {
   double matched_fraction = 0;  ///< of the model's vertices
   double observed_rms = 0;      ///< RMS distance approximation → scan over the matched vertices, scan units
   std::vector<FitStepReport> steps;
+  /// Why this fit may be poor, one sentence each (empty when nothing is suspect; see FitOptions::warn_*):
+  /// little of the model matched, a large residual, the alignment's scale at its bound.
+  std::vector<std::string> warnings;
+  /// The scan's triangles wind clockwise seen from outside (its normals point inwards); the fit took its
+  /// normals reversed (decided by a vote of normal agreement at the initial pose).
+  bool scan_inside_out = false;
 };
 
 /// The part of fitting that depends on the model alone, built once and shared by any number of fits (the
@@ -162,7 +177,8 @@ class Fitter {
   [[nodiscard]] const VectorXd& alpha() const { return alpha_; }
   [[nodiscard]] const Pose& pose() const { return pose_; }
   /// The final dense matching of every model vertex and the outputs (may be called at any time; the
-  /// usual caller calls it once done()). Errors: kInvalidData when nothing matches.
+  /// usual caller calls it once done()). Errors: kInvalidData when nothing matches, or when the scan does
+  /// not look like a face (FitOptions::refuse_mean_alpha2).
   [[nodiscard]] StatusOr<FitResult> finish() const;
 
  private:
@@ -176,6 +192,8 @@ class Fitter {
   };
   [[nodiscard]] Vector3d model_point(Eigen::Index vertex, int components) const;  // model frame
   [[nodiscard]] Match match(const Vector3d& y, const Vector3d& model_normal, double gate) const;
+  /// +1, or −1 when the scan's normals point inwards (see FitResult::scan_inside_out).
+  [[nodiscard]] double winding_sign() const;
 
   const model::MorphableModel* model_ = nullptr;
   const mesh::Mesh* scan_ = nullptr;
@@ -192,6 +210,7 @@ class Fitter {
   int components_ = 0;
   int iteration_ = 0;
   double robust_scale_ = -1.0;  // scan units; < 0 before the first step
+  double normal_sign_ = 1.0;     // −1: the scan's normals are reversed before the normal test
   std::uint64_t rng_state_ = 0;
   std::vector<FitStepReport> steps_;
   std::optional<align::AlignReport> alignment_;

@@ -4,6 +4,10 @@
 //   scan_0007.truth.json  true coefficients, the similarity (4×4, face metres → scan unit), counts,
 //                         missing fraction, noise, the file names
 //   scan_0007.face.ply    the complete true face in reference topology (face frame, metres, no noise)
+//   scan_0007.example.ply with `registered`: a registered example of another face of the class, as a
+//                         correspondence step gives it (make_registered_example: reference topology, the
+//                         scan unit, noise, holes marked by the `uchar valid` property) — input for
+//                         `rmorph build`
 // and once: reference.ply (the mean face, whose triangles the truth indexes) and dataset.json (the manifest:
 // generator, options, class variances, the list of scans). Every file is written atomically.
 #pragma once
@@ -26,6 +30,9 @@ struct DatasetOptions {
   std::string ict_path;               ///< ict_face_identity.bin, used when source is "ict"
   std::string unit = "mm";            ///< scan unit: "mm", "cm" or "m" (sets scan.unit_factor)
   ScanOptions scan;                   ///< per-scan options (unit_factor is overwritten from `unit`)
+  /// Also write scan_NNNN.example.ply (see above), with the scan's missing fraction, noise and colour
+  /// noise (default false).
+  bool registered = false;
 };
 
 /// Scan units per metre for "mm", "cm", "m"; kInvalidArgument otherwise.

@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "rmorph/common/eigen.hpp"
 #include "rmorph/common/status.hpp"
@@ -70,11 +71,23 @@ struct IctClassOptions {
 };
 
 /// The ICT class from the bytes of `ict_face_identity.bin` (format in its README: "ICTFACE1", counts,
-/// neutral, triangles, modes; centimetres, converted to metres here). Its modes are already scaled and
+/// neutral, triangles, modes; centimetres, converted to metres here) or of its packed face part
+/// (`pack_ict_face`: "ICTFACEQ", the project's embedded copy). Its modes are already scaled and
 /// orthogonal; colour is the procedural one. Only the face part (vertices below 9409) is scannable.
 /// Errors (kInvalidData, naming `name`): wrong magic, truncated, counts that do not match the bytes or
-/// the landmark table (11,248 vertices expected), indices out of range, non-finite values.
+/// the landmark table (11,248 vertices expected, 9,409 for the packed face), indices out of range,
+/// non-finite values.
 StatusOr<FaceClass> ict_face_class(std::span<const std::uint8_t> bytes, const std::string& name,
                                    const IctClassOptions& options = {});
+
+/// The face part of an "ICTFACE1" file, packed small enough to ship with the project (the default model's
+/// source, tools/default-model/): vertices 0..9408 (the face; the back of the head and the neck dropped),
+/// the triangles among them, and the first `modes` identity modes (0: all), each quantized to int16 with
+/// its own scale (step = max |coordinate| / 32767, under 1 µm for ICT's modes). Layout, little-endian:
+/// "ICTFACEQ", uint32 n_vertices, n_triangles, n_modes; float32 neutral n_vertices×3 (cm); uint16
+/// triangles n_triangles×3; per mode: float32 scale (cm), int16 n_vertices×3 (value = scale · q).
+/// Errors: those of ict_face_class for the input.
+StatusOr<std::vector<std::uint8_t>> pack_ict_face(std::span<const std::uint8_t> bytes, const std::string& name,
+                                                  int modes);
 
 }  // namespace rmorph::synth

@@ -64,6 +64,22 @@ struct Scan {
 /// 100 vertices (a degenerate class).
 StatusOr<Scan> make_scan(const FaceClass& face_class, const ScanOptions& options, std::uint64_t seed);
 
+/// What `make_registered_example` does to a face in reference topology.
+struct ExampleOptions {
+  double missing = 0.3;       ///< fraction of the reference's vertices marked missing (holes and cuts as
+                              ///< make_scan's: eyes, nostrils, forehead, chin, sides, dropouts), [0, 0.6]
+  double noise_mm = 0.2;      ///< Gaussian noise along the vertex normal, millimetres of the face (default 0.2), >= 0
+  double color_noise = 0.01;  ///< Gaussian noise on each linear RGB channel (default 0.01), [0, 1]
+};
+
+/// A registered example as a correspondence step delivers it: a face drawn from `face_class` with Rng(seed)
+/// (every mode's coefficient ~N(0, 1)), in reference topology and the class's frame (metres), with noise
+/// along the normal and the vertices of holes and cuts marked missing (`valid` = 0; candidates are all
+/// vertices a triangle uses, the scannable region or not; vertices of no triangle stay missing). The complete true face is `truth` when given. Errors:
+/// kInvalidArgument for options out of range or a class whose sizes disagree.
+StatusOr<mesh::Mesh> make_registered_example(const FaceClass& face_class, const ExampleOptions& options,
+                                            std::uint64_t seed, mesh::Mesh* truth = nullptr);
+
 /// The seed of scan `index` of a data set with seed `seed` (a splitmix64 mix of the two).
 std::uint64_t scan_seed(std::uint64_t seed, std::uint64_t index);
 

@@ -1,0 +1,277 @@
+// rmorph_measure_real MODEL.glb SCAN... [--model-landmarks LANDMARKS.json] [--json OUT.json]
+//
+// How a model fits real scans (issue 17), the figures of its table: for every scan the unit and scale the
+// alignment found, the fraction of the model matched, the distance scan → fit (RMS over the scan's
+// vertices within 10 mm of the fitted surface, in the model's millimetres, so that a scan in no unit is
+// measured too), the fraction of scan vertices within those 10 mm, the fit's warnings and its time (read
+// + fit, wall clock, this process). With --model-landmarks (ICT-FaceKit's landmarks.json: 68 Multi-PIE
+// vertex indices into the model) and a menpo `.ljson` beside a scan (same stem), the mean distance of the
+// model's landmark vertices after the fit to the scan's landmarks, over the 51 off the jaw line (iBUG
+// 17–67) and over all 68, in mm. Not a timing benchmark: a measurement, printed as a table.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "rmorph/eval/surface_distance.hpp"
+#include "rmorph/fit/fit.hpp"
+#include "rmorph/io/file.hpp"
+#include "rmorph/io/mesh_io.hpp"
+#include "rmorph/io/model_file.hpp"
+#include <Eigen/Geometry>
+#define STB_IMAGE_WRITE_IMPLEMENTATION
+#include <stb/stb_image_write.h>
+
+namespace {
+
+using namespace rmorph;
+using Clock = std::chrono::steady_clock;
+
+/// menpo's ljson grouping of the 68 iBUG points (james.ljson) → iBUG index, by the group order of the
+/// file: chin 0–16, leye 36–41, reye 42–47, leyebrow 17–21, nose 27–35, reyebrow 22–26, mouth 48–67.
+std::vector<int> menpo_to_ibug() {
+  std::vector<int> map;
+  const std::pair<int, int> groups[] = {{0, 17}, {36, 6}, {42, 6}, {17, 5}, {27, 9}, {22, 5}, {48, 20}};
+  for (const auto& [first, count] : groups)
+    for (int i = 0; i < count; ++i) map.push_back(first + i);
+  return map;
+}
+
+/// Renders meshes (model frame, model units) side by side, front and turned 0.6 rad about +Y, grey shaded
+/// (Lambert), each in a window of `extent` model units: a look at what a fit did (--png).
+std::vector<std::uint8_t> render(const std::vector<mesh::Mesh>& meshes, double extent, int size, int& width, int& height) {
+  width = size * static_cast<int>(meshes.size());
+  height = 2 * size;
+  std::vector<std::uint8_t> rgb(static_cast<std::size_t>(width) * height * 3, 60);
+  std::vector<float> depth(static_cast<std::size_t>(width) * height, -1e30f);
+  for (std::size_t s = 0; s < meshes.size(); ++s) {
+    const mesh::Mesh& m = meshes[s];
+    Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+    for (int view = 0; view < 2; ++view) {
+      const Eigen::Matrix3d r = Eigen::AngleAxisd(view == 0 ? 0.0 : 0.6, Eigen::Vector3d::UnitY()).toRotationMatrix();
+      const double scale = size / extent;
+      const int ox = static_cast<int>(s) * size + size / 2, oy = view * size + size / 2;
+      const Eigen::Vector3d light = Eigen::Vector3d(0.3, 0.4, 1.0).normalized();
+      for (Eigen::Index t = 0; t < m.num_triangles(); ++t) {
+        const auto c = m.triangles.col(t);
+        if (!m.is_valid(c[0]) || !m.is_valid(c[1]) || !m.is_valid(c[2])) continue;
+        Eigen::Vector3d p[3];
+        Eigen::Vector2d q[3];
+        for (int k = 0; k < 3; ++k) {
+          p[k] = r * (m.positions.col(c[k]).cast<double>() - centre);
+          q[k] = Eigen::Vector2d(ox + scale * p[k].x(), oy - scale * p[k].y());
+        }
+        const Eigen::Vector3d n = (p[1] - p[0]).cross(p[2] - p[0]).normalized();
+        const double shade = 0.2 + 0.8 * std::abs(n.dot(light));
+        const double area = (q[1] - q[0]).x() * (q[2] - q[0]).y() - (q[1] - q[0]).y() * (q[2] - q[0]).x();
+        if (!(std::abs(area) > 1e-12)) continue;
+        const int x0 = std::max(static_cast<int>(s) * size, static_cast<int>(std::floor(std::min({q[0].x(), q[1].x(), q[2].x()}))));
+        const int x1 = std::min(static_cast<int>(s + 1) * size - 1, static_cast<int>(std::ceil(std::max({q[0].x(), q[1].x(), q[2].x()}))));
+        const int y0 = std::max(view * size, static_cast<int>(std::floor(std::min({q[0].y(), q[1].y(), q[2].y()}))));
+        const int y1 = std::min((view + 1) * size - 1, static_cast<int>(std::ceil(std::max({q[0].y(), q[1].y(), q[2].y()}))));
+        for (int y = y0; y <= y1; ++y)
+          for (int x = x0; x <= x1; ++x) {
+            const Eigen::Vector2d pm(x + 0.5, y + 0.5);
+            double w[3];
+            for (int k = 0; k < 3; ++k) {
+              const Eigen::Vector2d& a = q[(k + 1) % 3];
+              const Eigen::Vector2d& b = q[(k + 2) % 3];
+              w[k] = ((b - a).x() * (pm - a).y() - (b - a).y() * (pm - a).x()) / area;
+            }
+            if (w[0] < 0 || w[1] < 0 || w[2] < 0) continue;
+            const float z = static_cast<float>(w[0] * p[0].z() + w[1] * p[1].z() + w[2] * p[2].z());
+            const std::size_t pix = static_cast<std::size_t>(y) * width + x;
+            if (z <= depth[pix]) continue;
+            depth[pix] = z;
+            for (int ch = 0; ch < 3; ++ch) rgb[pix * 3 + ch] = static_cast<std::uint8_t>(std::lround(235.0 * shade));
+          }
+      }
+    }
+  }
+  return rgb;
+}
+
+StatusOr<nlohmann::json> read_json(const std::string& path) {
+  RMORPH_ASSIGN_OR_RETURN(std::vector<std::uint8_t> bytes, io::read_file(path));
+  nlohmann::json j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
+  if (j.is_discarded()) return invalid_data(path + ": not JSON");
+  return j;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string model_path, model_landmarks, json_out, png_dir;
+  std::vector<std::string> scans;
+  fit::FitOptions fit_options;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--model-landmarks" && i + 1 < argc) {
+      model_landmarks = argv[++i];
+    } else if (a == "--prior-log-scale" && i + 1 < argc) {
+      fit_options.prior_log_scale = std::stod(argv[++i]);
+    } else if (a == "--refuse" && i + 1 < argc) {
+      fit_options.refuse_mean_alpha2 = std::stod(argv[++i]);
+    } else if (a == "--png" && i + 1 < argc) {
+      png_dir = argv[++i];
+    } else if (a == "--json" && i + 1 < argc) {
+      json_out = argv[++i];
+    } else if (model_path.empty()) {
+      model_path = a;
+    } else {
+      scans.push_back(a);
+    }
+  }
+  if (model_path.empty() || scans.empty()) {
+    std::fprintf(stderr, "usage: rmorph_measure_real MODEL.glb SCAN... [--model-landmarks L.json] [--json OUT]\n");
+    return 2;
+  }
+  auto model = io::read_model(model_path);
+  if (!model.ok()) {
+    std::fprintf(stderr, "%s\n", model.status().message().c_str());
+    return 1;
+  }
+  const double model_mm = 1000.0 * fit::meters_per_unit(model->unit);  // mm per model unit
+  std::vector<int> lm_vertices;
+  if (!model_landmarks.empty()) {
+    auto j = read_json(model_landmarks);
+    if (!j.ok() || !j->contains("landmarks_68_multipie")) {
+      std::fprintf(stderr, "%s: no landmarks_68_multipie\n", model_landmarks.c_str());
+      return 1;
+    }
+    lm_vertices = (*j)["landmarks_68_multipie"].get<std::vector<int>>();
+  }
+  auto prepared = fit::PreparedModel::create(*model);
+  if (!prepared.ok()) {
+    std::fprintf(stderr, "%s\n", prepared.status().message().c_str());
+    return 1;
+  }
+  nlohmann::json out = nlohmann::json::array();
+  std::printf("%-28s %8s %9s %9s %8s %8s %9s %9s %7s  %s\n", "scan", "unit", "mm/unit", "start", "matched", "RMS mm",
+              "within10", "lm51 mm", "time s", "warnings");
+  std::vector<double> rms_all;
+  for (const std::string& path : scans) {
+    nlohmann::json row;
+    row["scan"] = path;
+    const auto t0 = Clock::now();
+    auto scan = io::read_mesh(path);
+    if (!scan.ok()) {
+      row["error"] = scan.status().message();
+      std::printf("%-28s error: %s\n", std::filesystem::path(path).filename().c_str(), scan.status().message().c_str());
+      out.push_back(row);
+      continue;
+    }
+    auto r = fit::fit(*prepared, *scan, fit_options, path);
+    const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    row["seconds"] = seconds;
+    if (!r.ok()) {
+      row["error"] = r.status().message();
+      std::printf("%-28s error: %s\n", std::filesystem::path(path).filename().c_str(), r.status().message().c_str());
+      out.push_back(row);
+      continue;
+    }
+    // Scan units → model mm through the fitted scale (x_scan = s·R·x_model + t).
+    const double mm_per_scan_unit = model_mm / r->pose.scale;
+    const mesh::Mesh fitted = fit::to_scan_frame(r->approximation, r->pose);
+    Eigen::Index used = 0;
+    for (Eigen::Index i = 0; i < scan->num_vertices(); ++i) used += scan->is_valid(i) ? 1 : 0;
+    Matrix3Xf pts(3, used);
+    used = 0;
+    for (Eigen::Index i = 0; i < scan->num_vertices(); ++i)
+      if (scan->is_valid(i)) pts.col(used++) = scan->positions.col(i);
+    auto d = eval::point_to_surface(pts, fitted);
+    double sum2 = 0.0;
+    Eigen::Index within = 0;
+    if (d.ok()) {
+      for (Eigen::Index i = 0; i < d->size(); ++i) {
+        const double mm = (*d)[i] * mm_per_scan_unit;
+        if (mm <= 10.0) {
+          sum2 += mm * mm;
+          ++within;
+        }
+      }
+    }
+    const double rms = within > 0 ? std::sqrt(sum2 / static_cast<double>(within)) : NAN;
+    rms_all.push_back(rms);
+    row["mm_per_scan_unit"] = mm_per_scan_unit;
+    row["matched_fraction"] = r->matched_fraction;
+    row["fit_rms_mm"] = r->observed_rms * mm_per_scan_unit;  // approximation → scan over the matched vertices
+    const Eigen::Index top = std::min<Eigen::Index>(r->alpha.size(), 10);
+    row["mean_alpha2_top10"] = top > 0 ? r->alpha.head(top).squaredNorm() / static_cast<double>(top) : 0.0;
+    row["rms_mm"] = rms;
+    row["within_10mm"] = static_cast<double>(within) / static_cast<double>(std::max<Eigen::Index>(1, used));
+    row["warnings"] = r->warnings;
+    std::string start = "-";
+    if (r->alignment) {
+      row["scale_source"] = r->alignment->scale_source;
+      row["unit_guess"] = r->alignment->scan_unit.unit;
+      const auto& names = r->alignment->start_names;
+      if (r->alignment->start >= 0) start = names[static_cast<std::size_t>(r->alignment->start)];
+      row["start"] = start;
+    }
+    double lm51 = NAN, lm68 = NAN;
+    std::filesystem::path lj(path);
+    lj.replace_extension(".ljson");
+    if (!lm_vertices.empty() && std::filesystem::exists(lj)) {
+      auto j = read_json(lj.string());
+      if (j.ok()) {
+        const nlohmann::json pts_l = j->value("/groups/LJSON/landmarks/points"_json_pointer, nlohmann::json::array());
+        const std::vector<int> ibug = menpo_to_ibug();
+        double s51 = 0.0, s68 = 0.0;
+        int n51 = 0, n68 = 0;
+        for (std::size_t k = 0; k < pts_l.size() && k < ibug.size(); ++k) {
+          const int v = lm_vertices[static_cast<std::size_t>(ibug[k])];
+          if (v < 0 || v >= fitted.num_vertices()) continue;
+          const Eigen::Vector3d p(pts_l[k][0].get<double>(), pts_l[k][1].get<double>(), pts_l[k][2].get<double>());
+          const double e = (fitted.positions.col(v).cast<double>() - p).norm() * mm_per_scan_unit;
+          s68 += e;
+          ++n68;
+          if (ibug[k] >= 17) {
+            s51 += e;
+            ++n51;
+          }
+        }
+        if (n51 > 0) lm51 = s51 / n51;
+        if (n68 > 0) lm68 = s68 / n68;
+        row["landmarks51_mm"] = lm51;
+        row["landmarks68_mm"] = lm68;
+      }
+    }
+    if (!png_dir.empty()) {
+      // The scan in the model frame (the fitted pose undone) beside the fit.
+      mesh::Mesh in_model = *scan;
+      const fit::Pose inv = r->pose.inverse();
+      for (Eigen::Index i = 0; i < in_model.num_vertices(); ++i) {
+        in_model.positions.col(i) = inv.apply(Eigen::Vector3d(in_model.positions.col(i).cast<double>())).cast<float>();
+      }
+      const Eigen::Vector3f lo = r->approximation.positions.rowwise().minCoeff(), hi = r->approximation.positions.rowwise().maxCoeff();
+      int w = 0, h = 0;
+      const std::vector<std::uint8_t> rgb = render({in_model, r->approximation}, 1.3 * (hi - lo).maxCoeff(), 320, w, h);
+      std::vector<std::uint8_t> png;
+      stbi_write_png_to_func([](void* ctx, void* data, int n) {
+        auto* o = static_cast<std::vector<std::uint8_t>*>(ctx);
+        o->insert(o->end(), static_cast<std::uint8_t*>(data), static_cast<std::uint8_t*>(data) + n);
+      }, &png, w, h, 3, rgb.data(), w * 3);
+      const std::string name = png_dir + "/" + std::filesystem::path(path).stem().string() + ".png";
+      (void)io::write_file_atomic(name, std::string(png.begin(), png.end()));
+    }
+    std::string warnings;
+    for (const std::string& w : r->warnings) warnings += (warnings.empty() ? "" : "; ") + w;
+    std::printf("%-28s %8s %9.4g %9s %7.0f%% %8.3f %8.0f%% %9.2f %7.2f  %s\n",
+                std::filesystem::path(path).filename().c_str(),
+                r->alignment ? r->alignment->scale_source.c_str() : "-", mm_per_scan_unit, start.substr(0, 9).c_str(),
+                100.0 * r->matched_fraction, rms, 100.0 * row["within_10mm"].get<double>(), lm51, seconds,
+                warnings.c_str());
+    out.push_back(row);
+  }
+  if (!json_out.empty()) {
+    if (const Status s = io::write_file_atomic(json_out, out.dump(2) + "\n"); !s.ok()) {
+      std::fprintf(stderr, "%s\n", s.message().c_str());
+      return 1;
+    }
+  }
+  return 0;
+}

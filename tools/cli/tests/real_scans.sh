@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# Every command on the real scans of ../shared/data/scans (issue 17): info, convert, fit, fit --complete,
+# correspond, and train on three of them, each in its own unit and axes, with the default model; then the
+# figures (rmorph_measure_real): distance scan → fit and, for james, the 51 landmarks off the jaw line.
+# Thresholds are the figures measured when this was written, with a margin (stated per check).
+# Usage: real_scans.sh RMORPH MEASURE MODEL.glb SCANS_DIR ICT_LANDMARKS.json WORKDIR
+# Exits 77 (CTest: skipped) when SCANS_DIR is absent, as in a user's clone: never a silent pass.
+set -u
+rmorph=$1 measure=$2 model=$3 scans=$4 landmarks=$5 work=$6
+if [ ! -d "$scans" ]; then
+  echo "SKIPPED: the real scans ($scans) are not here (a user's clone has no ../shared)"
+  exit 77
+fi
+rm -rf "$work" && mkdir -p "$work"
+failures=0
+fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
+
+# name, file, what the scan is (README of the scans)
+files=(james/james.obj fran/fran_cut.obj demoface/DemoFace_10K.obj marble-bust/marble_bust_01_1k.gltf
+       demosthenes/demosthenes-low-res.obj)
+for f in "${files[@]}"; do
+  [ -f "$scans/$f" ] || fail "missing $scans/$f"
+done
+
+for f in "${files[@]}"; do
+  path="$scans/$f" stem=$(basename "${f%.*}")
+  "$rmorph" info "$path" >"$work/$stem.info" 2>&1 || fail "info $f exited $?: $(tail -1 "$work/$stem.info")"
+  grep -q "vertices" "$work/$stem.info" || fail "info $f printed no vertex count"
+  "$rmorph" convert "$path" "$work/$stem.ply" 2>"$work/$stem.convert.err" || fail "convert $f: $(cat "$work/$stem.convert.err")"
+  "$rmorph" fit --model "$model" "$path" --out "$work/$stem.fit.glb" --report "$work/$stem.fit.json" \
+    2>"$work/$stem.fit.err" || fail "fit $f exited $?: $(tail -1 "$work/$stem.fit.err")"
+  "$rmorph" fit --model "$model" "$path" --out "$work/$stem.done.glb" --complete 2>"$work/$stem.done.err" \
+    || fail "fit --complete $f exited $?: $(tail -1 "$work/$stem.done.err")"
+  "$rmorph" correspond --model "$model" "$path" --out "$work/$stem.warped.ply" --report "$work/$stem.corr.json" \
+    2>"$work/$stem.corr.err" || fail "correspond $f exited $?: $(tail -1 "$work/$stem.corr.err")"
+  # The warnings: a good fit of a real face has none (stderr and the report agree).
+  if grep -q "warning" "$work/$stem.fit.err"; then fail "fit $f warned: $(grep warning "$work/$stem.fit.err")"; fi
+  grep -q '"warnings": \[\]' "$work/$stem.fit.json" || fail "fit $f report has warnings"
+done
+# Colour from textures in separate files: james (OBJ + MTL + JPG) and the bust (glTF + .bin + JPG).
+grep -q "colours    yes" "$work/james.info" || fail "james: no colour from its MTL texture"
+grep -q "colours    yes" "$work/marble_bust_01_1k.info" || fail "marble bust: no colour from its external texture"
+
+# train on three real scans, one iteration (the loop runs on real data; its quality is issue 18's).
+"$rmorph" train "$scans/james/james.obj" "$scans/fran/fran_cut.obj" "$scans/demoface/DemoFace_10K.obj" \
+  --out "$work/trained.glb" --iterations 1 --reference "$scans/james/james.obj" --report "$work/train.json" \
+  2>"$work/train.err" || fail "train on real scans exited $?: $(tail -2 "$work/train.err")"
+
+# The figures: RMS scan → fit over the scan's vertices within 10 mm (model mm), the landmarks of james.
+"$measure" "$model" "${files[@]/#/$scans/}" --model-landmarks "$landmarks" --json "$work/measure.json" \
+  | tee "$work/measure.txt" || fail "measure exited $?"
+node -e '
+const rows = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
+// Measured when written (default model, 80 components): james 2.9, fran 0.95, demoface 2.4, bust and
+// Demosthenes (sculptures) about 3 mm; the bound is 1.3 times that (scans with hair, ears and clothes
+// the face model does not have). James landmarks: 4.2 mm measured, the issue asks at most 5.
+const bound = { james: 3.8, fran_cut: 1.3, DemoFace_10K: 3.2, marble_bust_01_1k: 4.5, "demosthenes-low-res": 4.2 };
+let bad = 0;
+for (const r of rows) {
+  const stem = r.scan.split("/").pop().replace(/\.[^.]+$/, "");
+  if (r.error) { console.error(`FAIL: ${stem}: ${r.error}`); bad++; continue; }
+  if (!(r.rms_mm <= bound[stem])) { console.error(`FAIL: ${stem}: RMS ${r.rms_mm} mm > ${bound[stem]}`); bad++; }
+  if (!(r.matched_fraction >= 0.3)) { console.error(`FAIL: ${stem}: matched ${r.matched_fraction}`); bad++; }
+  if (stem === "james" && !(r.landmarks51_mm <= 5.0)) { console.error(`FAIL: james landmarks ${r.landmarks51_mm} mm`); bad++; }
+}
+process.exit(bad ? 1 : 0);' "$work/measure.json" || fail "figures out of bounds (see above)"
+
+[ $failures = 0 ] && echo "real scans: all checks passed"
+exit $((failures > 0))
