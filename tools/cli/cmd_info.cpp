@@ -50,7 +50,9 @@ int run_info(const std::string& path, bool json) {
   const std::string name = io::file_name(path);
   const io::MeshFormat format = io::detect_mesh_format(*bytes, name);
   const auto as_mesh = [&]() {
-    auto m = format == io::MeshFormat::kObj ? io::read_mesh(path) : io::read_mesh_bytes(*bytes, name);
+    io::MeshReadOptions options;
+    options.open_related = io::open_beside(path);  // an OBJ's .mtl and texture, a glTF's .bin and images
+    auto m = io::read_mesh_bytes(*bytes, name, options);
     if (!m.ok()) return fail(m.status());
     return mesh_info(path, io::mesh_format_name(format), *m, json);
   };

@@ -245,7 +245,16 @@ inline Status precheck_draco_payload(std::span<const std::uint8_t> payload, cons
 }
 #endif
 
-inline Status precheck_structure(const json& doc, const Source& src) {
+/// Whether a buffer or image URI names another file (it is not a data: URI).
+inline bool is_external_uri(const json* uri) {
+  return uri != nullptr && uri->is_string() && uri->get_ref<const std::string&>().rfind("data:", 0) != 0;
+}
+
+/// `external`: the bytes of every buffer whose URI names another file, by buffer index (gltf_mesh.cpp
+/// opens them; each at least its byteLength, cut to it), or nullptr to refuse such buffers (the model
+/// file is self-contained).
+inline Status precheck_structure(const json& doc, const Source& src,
+                                 const std::vector<std::vector<std::uint8_t>>* external = nullptr) {
   for (const json& e : array_or_empty(doc, "extensionsRequired")) {
     if (!e.is_string()) continue;
     const std::string name = e.get<std::string>();
@@ -261,23 +270,31 @@ inline Status precheck_structure(const json& doc, const Source& src) {
   // Buffers: byteLength >= 1 (schema minimum; tinygltf calls data.at(0) on an empty one).
   const json& buffers = array_or_empty(doc, "buffers");
   std::vector<std::uint64_t> buffer_lengths;
-  std::vector<bool> buffer_in_bin;
+  std::vector<std::span<const std::uint8_t>> buffer_data;  // empty for data URIs (decoded by tinygltf)
   for (std::size_t i = 0; i < buffers.size(); ++i) {
     const std::string where = "buffer " + num(std::uint64_t{i});
     const auto len = as_int(member(buffers[i], "byteLength"));
     if (!len || *len < 1) return invalid_data(where + ": byteLength must be a positive integer");
     const json* uri = member(buffers[i], "uri");
-    if (uri != nullptr && uri->is_string() && uri->get_ref<const std::string&>().rfind("data:", 0) != 0) {
-      return unsupported(where + " refers to the external file " + describe(*uri) +
-                         "; rmorph reads self-contained files only (GLB, or glTF with data URIs)");
+    std::span<const std::uint8_t> data;  // the buffer's bytes where known before tinygltf loads it
+    if (is_external_uri(uri)) {
+      if (external == nullptr) {
+        return unsupported(where + " refers to the external file " + describe(*uri) +
+                           "; rmorph reads self-contained files only (GLB, or glTF with data URIs)");
+      }
+      if (i >= external->size() || (*external)[i].size() != static_cast<std::uint64_t>(*len)) {
+        return invalid_data(where + ": the external file was not given at its byteLength");  // internal misuse
+      }
+      data = (*external)[i];
     }
     const bool in_bin = src.binary && i == 0 && uri == nullptr;
     if (in_bin && (!src.has_bin || static_cast<std::uint64_t>(*len) > src.bin.size())) {
       return invalid_data(where + ": byteLength " + num(*len) + " exceeds the GLB binary chunk (" +
                           num(std::uint64_t{src.bin.size()}) + " bytes)");
     }
+    if (in_bin) data = src.bin;
     buffer_lengths.push_back(static_cast<std::uint64_t>(*len));
-    buffer_in_bin.push_back(in_bin);
+    buffer_data.push_back(data);
   }
 
   // Buffer views inside their buffer.
@@ -377,14 +394,14 @@ inline Status precheck_structure(const json& doc, const Source& src) {
       }
       const json& v = views[static_cast<std::size_t>(*view)];
       const auto b = static_cast<std::size_t>(*as_int(member(v, "buffer")));
-      if (!buffer_in_bin[b]) {
-        return unsupported(where + ": Draco-compressed data must be in the GLB binary chunk");
+      if (buffer_data[b].empty()) {
+        return unsupported(where + ": Draco-compressed data must be in the GLB binary chunk or an external file");
       }
       const json* off_json = member(v, "byteOffset");
       const auto off = static_cast<std::size_t>(off_json == nullptr ? 0 : *as_int(off_json));
       const auto len = static_cast<std::size_t>(*as_int(member(v, "byteLength")));
       RMORPH_RETURN_IF_ERROR(
-          precheck_draco_payload(src.bin.subspan(off, len), *draco_attributes, index_accessor.has_value(), where));
+          precheck_draco_payload(buffer_data[b].subspan(off, len), *draco_attributes, index_accessor.has_value(), where));
 #endif
     }
   }
@@ -396,14 +413,76 @@ inline bool ignore_image(tinygltf::Image*, const int, std::string*, std::string*
   return true;  // rmorph never needs image pixels; the bytes stay undecoded
 }
 
+/// tinygltf 2.7's reading of a URI into a file name (dlib::urldecode, private to its implementation):
+/// '+' becomes a space and "%XY" a byte. Only used to recognise the name it asks its file callbacks for.
+inline std::string tinygltf_decoded_uri(const std::string& uri) {
+  const auto hex = [](unsigned char c) -> unsigned char {
+    if (c >= '0' && c <= '9') return static_cast<unsigned char>(c - '0');
+    if (c >= 'a' && c <= 'f') return static_cast<unsigned char>(c - 'a' + 10);
+    if (c >= 'A' && c <= 'F') return static_cast<unsigned char>(c - 'A' + 10);
+    return 0;
+  };
+  std::string out;
+  for (std::size_t i = 0; i < uri.size(); ++i) {
+    if (uri[i] == '+') {
+      out += ' ';
+    } else if (uri[i] == '%' && uri.size() > i + 2) {
+      out += static_cast<char>((hex(static_cast<unsigned char>(uri[i + 1])) << 4) |
+                               hex(static_cast<unsigned char>(uri[i + 2])));
+      i += 2;
+    } else {
+      out += uri[i];
+    }
+  }
+  return out;
+}
+
+/// The external buffers' bytes handed to tinygltf through its file callbacks, in buffer order (tinygltf
+/// asks for each external buffer once, in order, by its decoded URI). Nothing is read from disk here:
+/// a name other than the next one expected is "not found", so tinygltf fails on it.
+struct ServedFiles {
+  std::vector<std::string> names;                 ///< tinygltf's name of each, in buffer order
+  std::vector<std::vector<std::uint8_t>*> bytes;  ///< moved into tinygltf's buffer when read
+  std::size_t next = 0;
+
+  static bool exists(const std::string& path, void* user) {
+    const auto* s = static_cast<const ServedFiles*>(user);
+    return s->next < s->names.size() && path == s->names[s->next];
+  }
+  static std::string expand(const std::string& path, void*) { return path; }
+  static bool read(std::vector<unsigned char>* out, std::string* err, const std::string& path, void* user) {
+    auto* s = static_cast<ServedFiles*>(user);
+    if (!exists(path, user)) {
+      if (err != nullptr) *err += "unexpected file " + path;
+      return false;
+    }
+    out->swap(*s->bytes[s->next]);
+    ++s->next;
+    return true;
+  }
+};
+
 /// Loads the pre-checked source with tinygltf. `image_loader` receives each image's encoded bytes
-/// (default: ignored, the pixels stay undecoded).
+/// (default: ignored, the pixels stay undecoded). `external` (optional): the external buffers' bytes by
+/// buffer index, as given to precheck_structure; they are moved into the model (left empty).
 inline StatusOr<tinygltf::Model> load_with_tinygltf(const Source& src,
                                                     tinygltf::LoadImageDataFunction image_loader = &ignore_image,
-                                                    void* image_user_data = nullptr) {
+                                                    void* image_user_data = nullptr, const json* doc = nullptr,
+                                                    std::vector<std::vector<std::uint8_t>>* external = nullptr) {
   if (src.whole.size() > std::numeric_limits<unsigned int>::max()) return invalid_data("the file is larger than 4 GiB");
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(image_loader, image_user_data);
+  ServedFiles served;
+  if (external != nullptr && doc != nullptr) {
+    const json& buffers = array_or_empty(*doc, "buffers");
+    for (std::size_t i = 0; i < buffers.size() && i < external->size(); ++i) {
+      const json* uri = member(buffers[i], "uri");
+      if (!is_external_uri(uri)) continue;
+      served.names.push_back(tinygltf_decoded_uri(uri->get<std::string>()));
+      served.bytes.push_back(&(*external)[i]);
+    }
+    loader.SetFsCallbacks({&ServedFiles::exists, &ServedFiles::expand, &ServedFiles::read, nullptr, &served});
+  }
   tinygltf::Model gm;
   std::string err;
   std::string warn;

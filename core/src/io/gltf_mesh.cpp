@@ -4,6 +4,7 @@
 // (gltf_common.hpp); this file walks the default scene and merges its triangle primitives into one mesh.
 #include "rmorph/io/gltf.hpp"
 
+#include <cctype>
 #include <cmath>
 #include <map>
 #include <string>
@@ -52,26 +53,172 @@ std::vector<bool> base_color_images(const json& doc) {
   return wanted;
 }
 
-bool decode_into_store(tinygltf::Image*, const int index, std::string*, std::string*, int, int,
-                       const unsigned char* bytes, int size, void* user) {
-  auto* store = static_cast<ImageStore*>(user);
-  if (index < 0 || static_cast<std::size_t>(index) >= store->wanted.size() || !store->wanted[static_cast<std::size_t>(index)]) {
-    return true;  // not a base colour texture: left undecoded
-  }
+/// Decodes image `index` into the store (its pixels, or the reason it has none).
+void store_image(ImageStore* store, int index, std::span<const std::uint8_t> bytes, const std::string& what) {
   if (store->pixels_left <= 0) {
-    store->errors[index] = "image " + num(index) + ": the textures together exceed " +
+    store->errors[index] = what + ": the textures together exceed " +
                            num(std::int64_t{2 * image_detail::kMaxTexturePixels}) + " pixels";
-    return true;
+    return;
   }
-  auto image = image_detail::decode_image(
-      std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(std::max(size, 0))), "image " + num(index));
+  auto image = image_detail::decode_image(bytes, what);
   if (image.ok()) {
     store->pixels_left -= static_cast<std::int64_t>(image->width) * image->height;
     store->images[index] = std::move(image).value();
   } else {
     store->errors[index] = image.status().message();
   }
+}
+
+bool decode_into_store(tinygltf::Image*, const int index, std::string*, std::string*, int, int,
+                       const unsigned char* bytes, int size, void* user) {
+  auto* store = static_cast<ImageStore*>(user);
+  if (index < 0 || static_cast<std::size_t>(index) >= store->wanted.size() || !store->wanted[static_cast<std::size_t>(index)]) {
+    return true;  // not a base colour texture: left undecoded
+  }
+  store_image(store, index, std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(std::max(size, 0))),
+              "image " + num(index));
   return true;  // tinygltf keeps going; the pixels live in the store
+}
+
+// ------------------------------------------------------------------------------------------------
+// Files beside the glTF: external buffers and images (glTF 2.0 §3.6.1.1 and §3.8.4.1: a URI is a data
+// URI or a relative reference, RFC 3986, percent-encoded)
+
+/// `s` with control characters shown as '?', for a message.
+std::string printable_name(std::string s) {
+  for (char& c : s) {
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+  }
+  return s;
+}
+
+/// The file a relative URI names, as a path below the glTF's folder ("textures/a b.jpg"): percent-
+/// decoded, a backslash taken as '/' (some exporters write Windows paths), "." and empty segments dropped,
+/// ".." resolved. Errors (kUnsupported): an absolute URI (a scheme, "http:", "file:", "C:") or an
+/// absolute path; (kInvalidData) bad percent-encoding, a NUL, a ".." leaving the folder, no file name.
+StatusOr<std::string> related_path(const std::string& uri, const std::string& what) {
+  const std::string shown = describe(json(uri));
+  std::size_t k = 0;
+  if (!uri.empty() && std::isalpha(static_cast<unsigned char>(uri[0])) != 0) {
+    while (k < uri.size() && (std::isalnum(static_cast<unsigned char>(uri[k])) != 0 || uri[k] == '+' ||
+                              uri[k] == '-' || uri[k] == '.')) {
+      ++k;
+    }
+    if (k < uri.size() && uri[k] == ':') {
+      return unsupported(what + " refers to " + shown +
+                         ", an absolute URI; rmorph opens only files beside the glTF (relative URIs)");
+    }
+  }
+  if (!uri.empty() && (uri[0] == '/' || uri[0] == '\\')) {
+    return unsupported(what + " refers to " + shown +
+                       ", an absolute path; rmorph opens only files beside the glTF (relative URIs)");
+  }
+  std::string decoded;
+  for (std::size_t i = 0; i < uri.size(); ++i) {
+    if (uri[i] != '%') {
+      decoded += uri[i];
+      continue;
+    }
+    const auto hex = [](char c) { return std::isxdigit(static_cast<unsigned char>(c)) != 0; };
+    if (i + 2 >= uri.size() || !hex(uri[i + 1]) || !hex(uri[i + 2])) {
+      return invalid_data(what + " refers to " + shown + ", which is not a valid URI (a '%' not followed by two hex digits)");
+    }
+    decoded += static_cast<char>(std::stoi(uri.substr(i + 1, 2), nullptr, 16));
+    i += 2;
+  }
+  if (decoded.find('\0') != std::string::npos) return invalid_data(what + " refers to " + shown + ", a name with a NUL byte");
+  std::vector<std::string> parts;
+  std::string part;
+  const auto flush = [&]() -> bool {
+    if (part == "..") {
+      if (parts.empty()) return false;
+      parts.pop_back();
+    } else if (!part.empty() && part != ".") {
+      parts.push_back(part);
+    }
+    part.clear();
+    return true;
+  };
+  for (const char c : decoded) {
+    if (c == '/' || c == '\\') {
+      if (!flush()) break;
+    } else {
+      part += c;
+    }
+  }
+  if (!flush() || parts.empty() || decoded.back() == '/' || decoded.back() == '\\') {
+    const bool escapes = decoded.find("..") != std::string::npos;
+    return invalid_data(what + " refers to " + shown +
+                        (escapes ? ", which is outside the glTF's folder; rmorph opens only files in it or below it"
+                                 : ", which names no file"));
+  }
+  std::string path;
+  for (const std::string& p : parts) path += (path.empty() ? "" : "/") + p;
+  return path;
+}
+
+/// The bytes of the file `uri` names, through MeshReadOptions::open_related. `what`: "buffer 0",
+/// "image 1". Errors: kUnsupported when there is no open_related (bytes with nothing beside them);
+/// kNotFound "<what> refers to <file>, which was not found beside it"; the open's own error otherwise.
+StatusOr<std::vector<std::uint8_t>> open_related_uri(const MeshReadOptions& options, const std::string& uri,
+                                                     const std::string& what) {
+  if (!options.open_related) {
+    return unsupported(what + " refers to the external file " + describe(json(uri)) +
+                       ", and no files beside the glTF were given (open the glTF from its folder, or give the "
+                       "files it refers to with it)");
+  }
+  RMORPH_ASSIGN_OR_RETURN(const std::string path, related_path(uri, what));
+  auto bytes = options.open_related(path);
+  if (bytes.ok()) return bytes;
+  if (bytes.status().code() == StatusCode::kNotFound) {
+    return not_found(what + " refers to " + printable_name(path) + ", which was not found beside it");
+  }
+  return Status(bytes.status().code(),
+                what + " refers to " + printable_name(path) + ", which could not be read (" + bytes.status().message() + ")");
+}
+
+/// The external buffers' bytes by buffer index (empty for the others), each cut to its byteLength.
+/// Errors: open_related_uri's, "buffer i: F has N bytes, fewer than its byteLength of L".
+StatusOr<std::vector<std::vector<std::uint8_t>>> open_external_buffers(const json& doc,
+                                                                       const MeshReadOptions& options) {
+  const json& buffers = array_or_empty(doc, "buffers");
+  std::vector<std::vector<std::uint8_t>> out(buffers.size());
+  for (std::size_t i = 0; i < buffers.size(); ++i) {
+    const json* uri = member(buffers[i], "uri");
+    const auto len = as_int(member(buffers[i], "byteLength"));
+    if (!is_external_uri(uri) || !len || *len < 1) continue;  // a bad byteLength: precheck_structure says so
+    const std::string what = "buffer " + num(std::uint64_t{i});
+    const std::string& u = uri->get_ref<const std::string&>();
+    RMORPH_ASSIGN_OR_RETURN(out[i], open_related_uri(options, u, what));
+    if (out[i].size() < static_cast<std::uint64_t>(*len)) {
+      const auto path = related_path(u, what);
+      return invalid_data(what + ": " + printable_name(path.ok() ? *path : u) + " has " +
+                          num(std::uint64_t{out[i].size()}) + " bytes, fewer than the buffer's byteLength of " +
+                          num(*len));
+    }
+    out[i].resize(static_cast<std::size_t>(*len));
+  }
+  return out;
+}
+
+/// Decodes the base colour images that name files beside the glTF into the store (tinygltf, built with
+/// TINYGLTF_NO_EXTERNAL_IMAGE, keeps their URI only). A file that cannot be opened or decoded is an
+/// error of the primitives that use it.
+void open_external_images(const json& doc, const MeshReadOptions& options, ImageStore* store) {
+  const json& images = array_or_empty(doc, "images");
+  for (std::size_t i = 0; i < images.size() && i < store->wanted.size(); ++i) {
+    const json* uri = member(images[i], "uri");
+    if (!store->wanted[i] || !is_external_uri(uri) || member(images[i], "bufferView") != nullptr) continue;
+    const int index = static_cast<int>(i);
+    const std::string what = "image " + num(index);
+    auto bytes = open_related_uri(options, uri->get<std::string>(), what);
+    if (!bytes.ok()) {
+      store->errors[index] = bytes.status().message();
+      continue;
+    }
+    const auto path = related_path(uri->get<std::string>(), what);
+    store_image(store, index, *bytes, what + " (" + printable_name(path.ok() ? *path : std::string("?")) + ")");
+  }
 }
 
 /// The node's local transform (glTF 2.0 §3.5.3: matrix, or T·R·S), column-major.
@@ -359,10 +506,13 @@ StatusOr<mesh::Mesh> read_gltf_mesh_bytes(std::span<const std::uint8_t> bytes, c
     if (doc.is_discarded() || !doc.is_object()) {
       return invalid_data(src.binary ? "the GLB's JSON chunk is not valid JSON" : "not valid glTF JSON");
     }
-    RMORPH_RETURN_IF_ERROR(precheck_structure(doc, src));
+    RMORPH_ASSIGN_OR_RETURN(auto external, open_external_buffers(doc, options));
+    RMORPH_RETURN_IF_ERROR(precheck_structure(doc, src, &external));
     ImageStore store;
     store.wanted = base_color_images(doc);
-    RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(src, &decode_into_store, &store));
+    open_external_images(doc, options, &store);
+    RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm,
+                            load_with_tinygltf(src, &decode_into_store, &store, &doc, &external));
     return extract_mesh(gm, store, options);
   }();
   if (!parsed.ok()) return parsed.status().with_context(name);
@@ -371,7 +521,10 @@ StatusOr<mesh::Mesh> read_gltf_mesh_bytes(std::span<const std::uint8_t> bytes, c
 
 StatusOr<mesh::Mesh> read_gltf_mesh(const std::string& path, const MeshReadOptions& options) {
   RMORPH_ASSIGN_OR_RETURN(const auto bytes, read_file(path));
-  return read_gltf_mesh_bytes(bytes, file_name(path), options);
+  if (options.open_related) return read_gltf_mesh_bytes(bytes, file_name(path), options);
+  MeshReadOptions with_files = options;
+  with_files.open_related = open_beside(path);
+  return read_gltf_mesh_bytes(bytes, file_name(path), with_files);
 }
 
 }  // namespace rmorph::io

@@ -107,15 +107,20 @@ StatusOr<mesh::Mesh> read_mesh_bytes(std::span<const std::uint8_t> bytes, const 
   return invalid_data(name + ": not a mesh file rmorph can read (PLY, OBJ, STL, glTF/GLB)");
 }
 
+OpenRelatedFile open_beside(const std::string& path) {
+  const std::size_t slash = path.find_last_of('/');
+  const std::string dir = slash == std::string::npos ? std::string() : path.substr(0, slash + 1);
+  return [dir](const std::string& related) { return read_file(dir + related, 1ULL << 30); };
+}
+
 StatusOr<mesh::Mesh> read_mesh(const std::string& path, const MeshReadOptions& options) {
   RMORPH_ASSIGN_OR_RETURN(const auto bytes, read_file(path));
   const std::string name = file_name(path);
-  if (detect_mesh_format(bytes, name) == MeshFormat::kObj && !options.open_related) {
+  const MeshFormat format = detect_mesh_format(bytes, name);
+  if ((format == MeshFormat::kObj || format == MeshFormat::kGltf) && !options.open_related) {
     MeshReadOptions with_files = options;
-    const std::size_t slash = path.find_last_of('/');
-    const std::string dir = slash == std::string::npos ? std::string() : path.substr(0, slash + 1);
-    with_files.open_related = [dir](const std::string& related) { return read_file(dir + related, 1ULL << 30); };
-    return read_obj_bytes(bytes, name, with_files);
+    with_files.open_related = open_beside(path);
+    return read_mesh_bytes(bytes, name, with_files);
   }
   return read_mesh_bytes(bytes, name, options);
 }
