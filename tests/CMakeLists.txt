@@ -17,6 +17,7 @@ set(RMORPH_TEST_SOURCES
   io/test_mesh_formats.cpp
   io/test_bad_input.cpp
   io/test_fuzz.cpp
+  io/test_files_in_parts.cpp
   synth/test_simple_face.cpp
   synth/test_scan.cpp
   eval/test_correspondence.cpp
@@ -36,6 +37,8 @@ target_compile_definitions(rmorph_tests PRIVATE
   RMORPH_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
   RMORPH_TEST_TMP_DIR="${CMAKE_CURRENT_BINARY_DIR}/tmp"
   RMORPH_ICT_PATH="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin")
+set_source_files_properties(io/test_files_in_parts.cpp PROPERTIES
+  COMPILE_DEFINITIONS RMORPH_SHARED_SCANS_DIR="${PROJECT_SOURCE_DIR}/../shared/data/scans")
 file(MAKE_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/tmp")
 
 if(EMSCRIPTEN)
@@ -44,5 +47,7 @@ if(EMSCRIPTEN)
   target_compile_options(rmorph_tests PRIVATE -fexceptions)
   add_test(NAME rmorph_tests_wasm COMMAND rmorph_tests)
 else()
-  catch_discover_tests(rmorph_tests TEST_PREFIX "native: ")
+  # A case whose data is absent (../shared/data) says "skipped: …" in a Catch2 WARN: CTest reports it
+  # as Skipped, not Passed.
+  catch_discover_tests(rmorph_tests TEST_PREFIX "native: " PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: ")
 endif()
