@@ -131,13 +131,136 @@ export function usesDraco(bytes) {
 }
 
 /**
+ * The file a relative URI names, as a path below the glTF's folder — the rules and messages of the
+ * native reader (core/src/io/gltf_mesh.cpp related_path): percent-decoded, backslashes as '/', "." and
+ * empty segments dropped, ".." resolved; an absolute URI or path, bad percent-encoding, a NUL or a ".."
+ * leaving the folder is an Error naming `name` and `what` ("buffer 0").
+ */
+export function relatedPath(uri, what, name) {
+  const shown = JSON.stringify(uri);
+  if (/^[A-Za-z][A-Za-z0-9+.-]*:/.test(uri)) {
+    fail(name, `${what} refers to ${shown}, an absolute URI; rmorph opens only files beside the glTF (relative URIs)`);
+  }
+  if (/^[/\\]/.test(uri)) {
+    fail(name, `${what} refers to ${shown}, an absolute path; rmorph opens only files beside the glTF (relative URIs)`);
+  }
+  if (/%(?![0-9A-Fa-f]{2})/.test(uri)) {
+    fail(name, `${what} refers to ${shown}, which is not a valid URI (a '%' not followed by two hex digits)`);
+  }
+  const raw = new TextEncoder().encode(uri);
+  const bytes = [];
+  for (let i = 0; i < raw.length; i++) {
+    if (raw[i] === 0x25) {
+      bytes.push(parseInt(String.fromCharCode(raw[i + 1], raw[i + 2]), 16));
+      i += 2;
+    } else {
+      bytes.push(raw[i]);
+    }
+  }
+  const decoded = new TextDecoder().decode(new Uint8Array(bytes));
+  if (decoded.includes('\0')) fail(name, `${what} refers to ${shown}, a name with a NUL byte`);
+  const parts = [];
+  for (const part of decoded.split(/[/\\]/)) {
+    if (part === '..') {
+      if (parts.length === 0) {
+        fail(name, `${what} refers to ${shown}, which is outside the glTF's folder; rmorph opens only files in it or below it`);
+      }
+      parts.pop();
+    } else if (part !== '' && part !== '.') {
+      parts.push(part);
+    }
+  }
+  if (parts.length === 0 || /[/\\]$/.test(decoded)) fail(name, `${what} refers to ${shown}, which names no file`);
+  return parts.join('/');
+}
+
+function base64Bytes(text) {
+  const binary = atob(text);
+  const out = new Uint8Array(binary.length);
+  for (let i = 0; i < binary.length; i++) out[i] = binary.charCodeAt(i);
+  return out;
+}
+
+/**
+ * A glTF JSON, or a GLB whose buffers are not all in its binary chunk, → one GLB with every buffer in
+ * its binary chunk (each at a 4-byte aligned offset, the bufferViews moved with it), so that
+ * decompressDracoGlb can decode it; any other GLB is returned as it is. Buffers given as files are asked
+ * of `lookup(path)` (→ Uint8Array | undefined; path as relatedPath makes it); images are left as they are
+ * (the wasm reader opens external ones itself). Errors name `name` and the buffer: "scan.gltf: buffer 0
+ * refers to scan.bin, which was not found beside it", a shorter file than byteLength, a bad URI.
+ */
+export function packGltf(bytes, name, lookup) {
+  const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+  const binary = bytes.byteLength >= 4 && view.getUint32(0, true) === GLB_MAGIC;
+  let json;
+  let bin = new Uint8Array(0);
+  try {
+    if (binary) ({ json, bin } = parseGlb(bytes, name));
+    else json = JSON.parse(new TextDecoder().decode(bytes));
+  } catch (error) {
+    if (error instanceof SyntaxError) fail(name, binary ? "the GLB's JSON chunk is not valid JSON" : 'not valid glTF JSON');
+    throw error;
+  }
+  const buffers = Array.isArray(json?.buffers) ? json.buffers : [];
+  if (binary && buffers.every((b, i) => i === 0 && b?.uri === undefined)) return bytes;
+  const datas = buffers.map((buffer, i) => {
+    const what = `buffer ${i}`;
+    const length = buffer?.byteLength;
+    if (!Number.isInteger(length) || length < 1) fail(name, `${what}: byteLength must be a positive integer`);
+    let data;
+    const uri = buffer.uri;
+    if (uri === undefined) {
+      if (!binary || i !== 0) fail(name, `${what} has no uri`);
+      data = bin;
+    } else if (typeof uri !== 'string') {
+      fail(name, `${what}: uri is not a string`);
+    } else if (uri.startsWith('data:')) {
+      const comma = uri.indexOf(',');
+      if (comma < 0 || !uri.slice(0, comma).endsWith(';base64')) fail(name, `${what}: a data URI that is not base64`);
+      try {
+        data = base64Bytes(uri.slice(comma + 1));
+      } catch {
+        fail(name, `${what}: the data URI is not valid base64`);
+      }
+    } else {
+      const path = relatedPath(uri, what, name);
+      data = lookup(path);
+      if (data === undefined || data === null) fail(name, `${what} refers to ${path}, which was not found beside it`);
+      if (data.length < length) {
+        fail(name, `${what}: ${path} has ${data.length} bytes, fewer than the buffer's byteLength of ${length}`);
+      }
+    }
+    if (data.length < length) fail(name, `${what}: byteLength ${length} exceeds its data (${data.length} bytes)`);
+    return data.subarray(0, length);
+  });
+  const offsets = [];
+  let total = 0;
+  for (const d of datas) {
+    total = (total + 3) & ~3;
+    offsets.push(total);
+    total += d.length;
+  }
+  const merged = new Uint8Array(total);
+  datas.forEach((d, i) => merged.set(d, offsets[i]));
+  (json.bufferViews ?? []).forEach((bv, v) => {
+    if (!Number.isInteger(bv?.buffer) || bv.buffer < 0 || bv.buffer >= datas.length) {
+      fail(name, `bufferView ${v} refers to a buffer that does not exist`);
+    }
+    bv.byteOffset = (bv.byteOffset ?? 0) + offsets[bv.buffer];
+    bv.buffer = 0;
+  });
+  json.buffers = datas.length > 0 ? [{ byteLength: total }] : undefined;
+  return writeGlb(json, merged);
+}
+
+/**
  * A Draco-compressed GLB → the same GLB with plain accessors (the decoded data appended to the binary
  * chunk, the extension removed). Throws Errors naming `name` for malformed files.
  */
 export function decompressDracoGlb(draco, bytes, name = 'scan.glb') {
   const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
   if (bytes.byteLength < 4 || view.getUint32(0, true) !== GLB_MAGIC) {
-    fail(name, 'Draco-compressed glTF JSON is not supported in the browser; convert it to GLB');
+    fail(name, 'Draco-compressed glTF JSON must be packed into a GLB first (packGltf)');
   }
   let parsed;
   try {

@@ -13,6 +13,20 @@ export interface MeshData {
   valid: Uint8Array | null;
 }
 
+/** The files a scan refers to, by name (a base name, or a path relative to the scan's folder). */
+export type RelatedFiles = Map<string, Uint8Array> | Record<string, Uint8Array>;
+
+/** readScan's mesh, with which related files the reader used and which it asked for in vain. */
+export interface ScanData extends MeshData {
+  related: { used: string[]; missing: string[] };
+}
+
+/**
+ * The entry of `related` a scan means by `wanted` (the name written in it): the same name ("./" and
+ * backslashes aside), else the first with the same base name ignoring case; null when there is none.
+ */
+export function findRelated(related: RelatedFiles | [string, Uint8Array][], wanted: string): [string, Uint8Array] | null;
+
 export interface ModelInfo {
   vertices: number;
   triangles: number;
@@ -132,14 +146,19 @@ export interface Rmorph {
   /** Parses a PLY (ascii or binary) into a mesh, `valid` from a `uchar valid` property. */
   readPly(bytes: Uint8Array, name?: string): MeshData;
   /**
-   * Parses a scan in any format rmorph reads — PLY, OBJ (`v x y z r g b` colours; no .mtl from bytes),
-   * STL (ascii or binary, welded), glTF/GLB (all triangle primitives of the default scene, node
-   * transforms applied, COLOR_0 or base colour texture) — chosen by magic bytes, then by `name`'s
-   * extension. Colours are linear RGB. A Draco-compressed GLB is decoded with the decoder given to
-   * setDracoDecoder (or createRmorph's options). Throws an Error naming `name`, the element and the
-   * problem, e.g. "scan.obj: line 12: face refers to vertex 9 but there are 8".
+   * Parses a scan in any format rmorph reads — PLY, OBJ (`v x y z r g b` colours, or the .mtl's map_Kd
+   * texture when given in `related`), STL (ascii or binary, welded), glTF/GLB (all triangle primitives
+   * of the default scene, node transforms applied, COLOR_0 or base colour texture; external buffers and
+   * images from `related`) — chosen by magic bytes, then by `name`'s extension. Colours are linear RGB,
+   * the same as the CLI's from the scan's folder. A Draco-compressed glTF/GLB (its buffers in `related`
+   * too) is decoded with the decoder given to setDracoDecoder (or createRmorph's options).
+   * `related`: the files the scan refers to, name → bytes, found by findRelated (the name written in
+   * the scan, else the same base name ignoring case). An OBJ whose .mtl or texture is not given is read
+   * without its colours (`related.missing` says which); a glTF whose part is not given is an Error.
+   * Throws an Error naming `name`, the element and the problem, e.g. "scan.obj: line 12: face refers to
+   * vertex 9 but there are 8", "scan.gltf: buffer 0 refers to scan.bin, which was not found beside it".
    */
-  readScan(bytes: Uint8Array, name?: string): MeshData;
+  readScan(bytes: Uint8Array, name?: string, related?: RelatedFiles): ScanData;
   /** The npm `draco3d` decoder module (`await draco3d.createDecoderModule()`), for Draco GLBs. */
   setDracoDecoder(decoderModule: object): void;
 }

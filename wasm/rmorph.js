@@ -2,8 +2,13 @@
 // turns every failed Status ({ error }) into a thrown Error with the message; it holds no algorithm.
 // The one exception is Draco: a KHR_draco_mesh_compression glTF is decompressed here with the npm
 // `draco3d` decoder (draco_gltf.js says why) before the wasm reader sees it.
+//
+// Files in parts: readScan takes the files a scan refers to (an OBJ's .mtl and texture, a glTF's .bin
+// and images) as a map name → Uint8Array; the core reader asks for each by the name written in the
+// referring file and findRelated answers it (see there), so the page colours a scan exactly as the CLI
+// does from the scan's folder.
 
-import { decompressDracoGlb, usesDraco } from './draco_gltf.js';
+import { decompressDracoGlb, packGltf, usesDraco } from './draco_gltf.js';
 
 function unwrap(result) {
   if (result !== null && typeof result === 'object' && typeof result.error === 'string') {
@@ -102,23 +107,76 @@ function copyOut(view, target) {
   return view.slice();
 }
 
+/** A related name as written ("./a.mtl", "tex\\a.png") → "a.mtl", "tex/a.png". */
+function normalName(name) {
+  let n = String(name).replace(/\\/g, '/');
+  while (n.startsWith('./')) n = n.slice(2);
+  return n;
+}
+
+const baseName = (name) => normalName(name).split('/').pop();
+
+/** The entries of related files (a Map, a plain object or an array of [name, Uint8Array]), checked. */
+function relatedEntries(related, what) {
+  if (related === undefined || related === null) return [];
+  const entries = Array.isArray(related) ? related
+    : related instanceof Map ? [...related.entries()]
+      : typeof related === 'object' ? Object.entries(related) : null;
+  if (entries === null) throw new TypeError(`${what}: related files must be a Map or an object of name → Uint8Array`);
+  for (const [name, bytes] of entries) {
+    if (!(bytes instanceof Uint8Array)) throw new TypeError(`${what}: related file ${name}: expected a Uint8Array`);
+  }
+  return entries;
+}
+
+/**
+ * The file among `related` that a scan refers to as `wanted` (the name written in it; for glTF the URI
+ * percent-decoded): the entry of that name ("./" and backslashes aside), else the first whose base name
+ * equals wanted's base name ignoring case (a browser gives only base names, and exporters change case).
+ * Returns [name, bytes] or null.
+ */
+export function findRelated(related, wanted) {
+  const entries = relatedEntries(related, 'findRelated');
+  const want = normalName(wanted);
+  const exact = entries.find(([name]) => normalName(name) === want);
+  if (exact) return exact;
+  const base = baseName(want).toLowerCase();
+  return entries.find(([name]) => baseName(name).toLowerCase() === base) ?? null;
+}
+
 export async function createRmorph(factory, moduleArgs = {}, options = {}) {
   if (typeof factory !== 'function') throw new TypeError('createRmorph: expected the Emscripten module factory');
   const module = await factory(moduleArgs);
   let draco = options.dracoDecoder ?? null;
   return Object.freeze({
     setDracoDecoder(decoderModule) { draco = decoderModule; },
-    readScan(bytes, name = 'scan') {
+    readScan(bytes, name = 'scan', related = undefined) {
       checkBytes(bytes, 'readScan');
+      const entries = relatedEntries(related, 'readScan');
+      const used = [];
+      const missing = [];
+      const lookup = (wanted) => {
+        const found = findRelated(entries, wanted);
+        if (found === null) {
+          if (!missing.includes(wanted)) missing.push(wanted);
+          return undefined;
+        }
+        if (!used.includes(found[0])) used.push(found[0]);
+        return found[1];
+      };
       let input = bytes;
       if (module.scanFormat(bytes, name) === 'glTF' && usesDraco(bytes)) {
         if (draco === null) {
           throw new Error(`${name}: the mesh is Draco-compressed (KHR_draco_mesh_compression); ` +
                           'call setDracoDecoder(await draco3d.createDecoderModule()) first');
         }
-        input = decompressDracoGlb(draco, bytes, name);
+        // A .gltf, or a GLB with buffers in other files: one GLB first (its external images stay
+        // references, which the wasm reader resolves through the same lookup).
+        input = decompressDracoGlb(draco, packGltf(bytes, name, lookup), name);
       }
-      return unwrap(module.readScan(input, name));
+      const mesh = unwrap(module.readScan(input, name, lookup));
+      mesh.related = { used, missing };
+      return mesh;
     },
     loadModel(bytes, name = 'model.glb') {
       checkBytes(bytes, 'loadModel');
