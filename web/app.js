@@ -16,6 +16,7 @@
 //     sliderPosition, sliderMax, sliderDefault
 //     sigma2, df, observedRms   of the reconstruction shown (σ² in unit², RMS in unit; null without example)
 //     exampleName, exampleKind ('registered' | 'fitted' | null), observedVertices
+//     exampleColorMean    mean linear RGB of the scan panel's vertex colours, null when it has none
 //     reconstructionPositions   Float32Array copy of the shown reconstruction's positions (or null)
 //     explorePositions          Float32Array copy of the explore face's positions (or null)
 //     reconstructRequests, maxInFlight  how many reconstructions were asked for; the most at once (≤ 1)
@@ -130,6 +131,7 @@ const page = {
   completionTimer: null, // a completion waiting for the slider to rest
   review: { drawn: 0, filling: false, canvases: [] }, // the review grid: its thumbnails, how many are drawn
   modelFile: null, // the File of the model opened by the user (null: the embedded default); Cancel reopens it
+  scanNotes: { name: null, notes: [] }, // the latest scan read's notes (loadScan's done.result), by its name
 };
 
 function setStatus(text, kind = 'info') {
@@ -260,8 +262,16 @@ function onModel({ name, info, mean, training }) {
   setupReview(training);
 }
 
+/** Mean linear RGB of 3·n colours, or null. */
+function colorMean(colors) {
+  if (!colors || colors.length === 0) return null;
+  const sum = [0, 0, 0];
+  for (let i = 0; i < colors.length; i++) sum[i % 3] += colors[i];
+  return sum.map((v) => v / (colors.length / 3));
+}
+
 function onExample({ name, kind, partial, observed }) {
-  page.example = partial ? { name, kind, observed } : null;
+  page.example = partial ? { name, kind, observed, colorMean: colorMean(partial.colors) } : null;
   page.sliderStates = null; // of the example before
   viewer.setMesh('example', partial);
   page.heat = null;
@@ -403,7 +413,10 @@ function readyMessage() {
       : `${page.example.observed.toLocaleString('en')} of ${m.info.vertices.toLocaleString('en')} vertices observed`;
     ex = `example ${page.example.name}: ${how}`;
   }
-  return `Ready — ${m.name} (${m.info.shapeComponents} shape components); ${ex}.` + (viewerNote ? ` (${viewerNote})` : '');
+  // Notes of the scan's reading (several mesh files given, a part it refers to not given).
+  const notes = page.example && page.scanNotes.name === page.example.name ? page.scanNotes.notes : [];
+  return `Ready — ${m.name} (${m.info.shapeComponents} shape components); ${ex}.` +
+    notes.map((n) => ` Note: ${n}.`).join('') + (viewerNote ? ` (${viewerNote})` : '');
 }
 
 /** Runs a load request (init, loadModel, loadScan) with the progress shown; resolves when settled. */
@@ -415,7 +428,10 @@ async function runLoad(type, payload, transfer, { failedPhase = 'ready' } = {}) 
   try {
     const result = await client.call(type, payload, transfer);
     if (session !== page.session) return false;
-    if (type === REQUEST.loadScan) page.fit = result?.kind === 'fitted' ? result : page.fit;
+    if (type === REQUEST.loadScan) {
+      page.fit = result?.kind === 'fitted' ? result : page.fit;
+      page.scanNotes = { name: result?.name ?? null, notes: result?.notes ?? [] };
+    }
     setPhase('ready');
     setStatus(readyMessage());
     return true;
@@ -606,6 +622,41 @@ async function openFile(file, type) {
   if (ok && type === REQUEST.loadModel) page.modelFile = file;
 }
 
+/**
+ * Opens a scan given as several files (an OBJ with its .mtl and images, a .gltf with its .bin and images)
+ * or as a .zip: the worker picks the mesh file among them (messages.js LoadScanRequest) and reads it with
+ * the others as the files it refers to. The files together may hold at most the scan size limit.
+ */
+async function openScanFiles(files) {
+  const list = files.map((f) => f.name).join(', ');
+  const total = files.reduce((sum, f) => sum + f.size, 0);
+  if (total > SCAN_LIMIT) {
+    showError(new Error(`${list}: ${(total / 2 ** 20).toFixed(0)} MB together is larger than this page opens ` +
+      `(${(SCAN_LIMIT / 2 ** 20).toFixed(0)} MB); use the rmorph command line for it`));
+    return;
+  }
+  let buffers;
+  try {
+    buffers = await Promise.all(files.map((f) => f.arrayBuffer()));
+  } catch (e) {
+    showError(new Error(`${list}: could not be read (${e?.message ?? e})`));
+    return;
+  }
+  const [first, ...rest] = files;
+  const related = rest.map((f, i) => ({ name: f.name, bytes: buffers[i + 1] }));
+  setStatus(`Reading ${list}…`);
+  await runLoad(REQUEST.loadScan, { bytes: buffers[0], name: first.name, related, sigma2: currentSigma2(), maxBytes: SCAN_LIMIT },
+    buffers).catch(() => false);
+}
+
+/** One file opens as before (a scan, or a model dropped on the view); several, or a .zip, as a scan in parts. */
+function openFiles(fileList, type) {
+  const files = Array.from(fileList ?? []);
+  if (files.length === 0) return undefined;
+  if (files.length === 1 && !/\.zip$/i.test(files[0].name)) return openFile(files[0], type);
+  return openScanFiles(files);
+}
+
 /** Reopens the user's model after a cancel (the respawned worker starts from the default). */
 async function reopenModel(file) {
   let bytes;
@@ -624,9 +675,9 @@ async function reopenModel(file) {
 }
 
 function takeInput(input, type) {
-  const file = input.files?.[0];
+  const files = Array.from(input.files ?? []);
   input.value = '';
-  return openFile(file, type);
+  return type === REQUEST.loadScan ? openFiles(files, type) : openFile(files[0], type);
 }
 
 ui.modelInput.addEventListener('change', () => takeInput(ui.modelInput, REQUEST.loadModel));
@@ -648,13 +699,14 @@ for (const name of ['dragover', 'drop']) {
 ui.viewerArea.addEventListener('drop', (e) => {
   e.preventDefault();
   ui.viewerArea.classList.remove('dropping');
-  const file = e.dataTransfer?.files?.[0];
-  if (!file) return;
+  const files = Array.from(e.dataTransfer?.files ?? []);
+  if (files.length === 0) return;
   if (page.phase !== 'ready') {
-    showError(new Error(`${file.name}: the page is busy; drop it again when the current work is done`));
+    showError(new Error(`${files.map((f) => f.name).join(', ')}: the page is busy; drop ${files.length > 1 ? 'them' : 'it'} ` +
+      'again when the current work is done'));
     return;
   }
-  openFile(file, null);
+  openFiles(files, null);
 });
 
 // --- Export -----------------------------------------------------------------------------------------------
@@ -894,6 +946,7 @@ window.rmorphPage = Object.freeze({
       exampleName: page.example?.name ?? null,
       exampleKind: page.example?.kind ?? null,
       observedVertices: page.example?.observed ?? null,
+      exampleColorMean: page.example?.colorMean ? [...page.example.colorMean] : null,
       reconstructionPositions: page.shown.positions ? Float32Array.from(page.shown.positions) : null,
       explorePositions: page.explore.positions ? Float32Array.from(page.explore.positions) : null,
       reconstructRequests: page.reconstructRequests,

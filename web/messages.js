@@ -11,11 +11,17 @@
  * @typedef {{ type: 'loadModel', id: number, bytes: ArrayBuffer, name: string, sigma2: number | null }} LoadModelRequest
  *   Replaces the model by the .glb in `bytes` (transferred); keeps the current one when that fails. The
  *   current example is kept when it fits the new model's topology. `sigma2` null = the new model's σ².
- * @typedef {{ type: 'loadScan', id: number, bytes: ArrayBuffer, name: string, sigma2: number, fit?: boolean }} LoadScanRequest
+ * @typedef {{ type: 'loadScan', id: number, bytes: ArrayBuffer, name: string, sigma2: number, fit?: boolean,
+ *   related?: { name: string, bytes: ArrayBuffer }[], maxBytes?: number }} LoadScanRequest
  *   Reads a scan (PLY, OBJ, STL, glTF/GLB, Draco too). A PLY in the model's topology (same vertex count
  *   and triangles; `valid` optional) becomes the example as it is, unless `fit` is true; any other mesh is
  *   aligned and fitted (core/fit), then its resampling into model topology becomes the example.
- *   `done.result` is { kind: 'registered' | 'fitted', ms, vertices?, matchedFraction? }.
+ *   Files in parts: `related` are the other files given with it (transferred too), and `bytes` may be a
+ *   .zip; the worker picks the one mesh file among them all (parts.js gatherScanParts: the first by name
+ *   when there are several) and gives the rest to readScan as the files it refers to (an OBJ's .mtl and
+ *   images, a .gltf's .bin and images). `maxBytes`: the most a .zip may unpack to (default MAX_SCAN_BYTES).
+ *   `done.result` is { kind: 'registered' | 'fitted', ms, vertices?, matchedFraction?, name (the mesh file
+ *   read), notes (string[]: several mesh files given, parts referred to but not given) }.
  * @typedef {{ type: 'reconstruct', id: number, sigma2: number }} ReconstructRequest
  *   Reconstructs the current example at σ²_shape = sigma2 (≥ 0, model unit²).
  * @typedef {{ type: 'complete', id: number, sigma2: number }} CompleteRequest

@@ -4,7 +4,8 @@
 // terminating this worker and starting a new one. A fit is stepped from here (one Gauss–Newton step at a
 // time) only to report progress between steps.
 
-import { REQUEST, EVENT, meshTransfer, ownBuffer, MAX_SCAN_VERTICES } from './messages.js';
+import { REQUEST, EVENT, meshTransfer, ownBuffer, MAX_SCAN_BYTES, MAX_SCAN_VERTICES } from './messages.js';
+import { gatherScanParts, isZip } from './parts.js';
 import { Sigma2Scale } from './sigma2-scale.js';
 
 /** @type {import('./rmorph.js').Rmorph | null} */
@@ -441,13 +442,40 @@ const handlers = {
     progress('done', 1, 'Ready');
   },
 
-  async [REQUEST.loadScan]({ bytes, name, sigma2, fit }) {
+  async [REQUEST.loadScan]({ bytes, name: given, sigma2, fit, related: relatedGiven, maxBytes }) {
     if (!model) throw new Error('no model is loaded yet');
     const t0 = performance.now();
-    progress('scan', 0.02, `Reading ${name}…`);
-    const u8 = new Uint8Array(bytes);
+    progress('scan', 0.02, `Reading ${given}…`);
+    // Several files, or a .zip: the one mesh file among them, the others as the files it refers to.
+    let u8 = new Uint8Array(bytes);
+    let name = given;
+    let related = [];
+    const notes = [];
+    if ((relatedGiven?.length ?? 0) > 0 || isZip(given)) {
+      const files = [{ name: given, bytes: u8 }, ...(relatedGiven ?? []).map((f) => ({ name: f.name, bytes: new Uint8Array(f.bytes) }))];
+      const parts = await gatherScanParts(files, { maxBytes: maxBytes ?? MAX_SCAN_BYTES });
+      ({ name, bytes: u8 } = parts.main);
+      related = parts.related;
+      notes.push(...parts.notes);
+      progress('scan', 0.03, `Reading ${name}${related.length ? ` with ${related.length} related file${related.length > 1 ? 's' : ''}` : ''}…`);
+    }
     if (looksLikeGltf(u8) && usesDracoBytes(u8)) await loadDraco();
-    const mesh = rm.readScan(u8, name);
+    let mesh;
+    try {
+      mesh = rm.readScan(u8, name, related);
+    } catch (e) {
+      // A part the scan refers to was not given: say how to give it.
+      if (e instanceof Error && /which was not found beside it$/.test(e.message)) {
+        throw new Error(`${e.message} (open or drop the scan together with the files it refers to, or a .zip of them)`);
+      }
+      throw e;
+    }
+    if (mesh.related.missing.length > 0 && mesh.colors === null) {
+      notes.push(`${name} refers to ${mesh.related.missing.join(', ')}, not given, so the scan has no texture colours ` +
+                 '(open it with its .mtl and images, or a .zip of them)');
+    } else if (mesh.related.missing.length > 0) {
+      notes.push(`${name} refers to ${mesh.related.missing.join(', ')}, not given`);
+    }
     const vertices = mesh.positions.length / 3;
     if (vertices > MAX_SCAN_VERTICES) {
       throw new Error(`${name}: ${vertices.toLocaleString('en')} vertices; the page fits scans of at most ` +
@@ -459,7 +487,7 @@ const handlers = {
       fitted = null;
       postAllForExample(sigma2);
       progress('done', 1, 'Ready');
-      return { result: { kind: 'registered', ms: performance.now() - t0 } };
+      return { result: { kind: 'registered', ms: performance.now() - t0, name, notes } };
     }
     // Any other mesh: align and fit (core/fit), one step per progress report.
     progress('align', 0.05, `Aligning ${name} (${vertices.toLocaleString('en')} vertices) to the model…`);
@@ -491,7 +519,7 @@ const handlers = {
     progress('fit', 0.96, 'Reconstructing…');
     postAllForExample(sigma2, scanShown);
     progress('done', 1, 'Ready');
-    return { result: { kind: 'fitted', ms: fitMs, vertices, matchedFraction: out.matchedFraction } };
+    return { result: { kind: 'fitted', ms: fitMs, vertices, matchedFraction: out.matchedFraction, name, notes } };
   },
 
   async [REQUEST.reconstruct]({ sigma2, sentAt }) {
