@@ -10,7 +10,8 @@
 //                                 shown is the one of the slider's σ²).
 //   window.rmorphPage.state()     A snapshot (copies; changing it changes nothing):
 //     phase              'loading' | 'ready' | 'busy' | 'failed'
-//     status, statusKind the status line's text and 'info' | 'error'
+//     status, statusKind the status line's text and 'info' | 'warning' (a poor fit) | 'error'
+//     fitWarnings         the current fitted example's warnings (fit::FitResult::warnings)
 //     generation         how many workers were started (cancel starts a new one)
 //     modelName, vertices, shapeComponents, sigma2Model, unit
 //     sliderPosition, sliderMax, sliderDefault
@@ -138,6 +139,7 @@ function setStatus(text, kind = 'info') {
   page.statusKind = kind;
   ui.status.textContent = text;
   ui.status.classList.toggle('error', kind === 'error');
+  ui.status.classList.toggle('warning', kind === 'warning');
 }
 
 function showError(error) {
@@ -416,7 +418,13 @@ function readyMessage() {
   // Notes of the scan's reading (several mesh files given, a part it refers to not given).
   const notes = page.example && page.scanNotes.name === page.example.name ? page.scanNotes.notes : [];
   return `Ready — ${m.name} (${m.info.shapeComponents} shape components); ${ex}.` +
+    fitWarnings().map((w) => ` Warning: ${w}.`).join('') +
     notes.map((n) => ` Note: ${n}.`).join('') + (viewerNote ? ` (${viewerNote})` : '');
+}
+
+/** The warnings of the fit that made the current example (fit::FitResult::warnings); [] otherwise. */
+function fitWarnings() {
+  return page.example?.kind === 'fitted' && page.fit?.name === page.example.name ? (page.fit.warnings ?? []) : [];
 }
 
 /** Runs a load request (init, loadModel, loadScan) with the progress shown; resolves when settled. */
@@ -433,7 +441,7 @@ async function runLoad(type, payload, transfer, { failedPhase = 'ready' } = {}) 
       page.scanNotes = { name: result?.name ?? null, notes: result?.notes ?? [] };
     }
     setPhase('ready');
-    setStatus(readyMessage());
+    setStatus(readyMessage(), fitWarnings().length ? 'warning' : 'info');
     return true;
   } catch (e) {
     if (e instanceof CancelledError || session !== page.session) return false;
@@ -931,6 +939,7 @@ window.rmorphPage = Object.freeze({
       phase: page.phase,
       status: ui.status.textContent,
       statusKind: page.statusKind,
+      fitWarnings: fitWarnings(),
       generation: client.generation,
       modelName: m?.name ?? null,
       vertices: m?.info.vertices ?? null,

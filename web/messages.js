@@ -21,7 +21,8 @@
  *   when there are several) and gives the rest to readScan as the files it refers to (an OBJ's .mtl and
  *   images, a .gltf's .bin and images). `maxBytes`: the most a .zip may unpack to (default MAX_SCAN_BYTES).
  *   `done.result` is { kind: 'registered' | 'fitted', ms, vertices?, matchedFraction?, name (the mesh file
- *   read), notes (string[]: several mesh files given, parts referred to but not given) }.
+ *   read), notes (string[]: several mesh files given, parts referred to but not given), warnings (string[],
+ *   fitted only: why the fit may be poor, fit::FitResult::warnings) }.
  * @typedef {{ type: 'reconstruct', id: number, sigma2: number }} ReconstructRequest
  *   Reconstructs the current example at σ²_shape = sigma2 (≥ 0, model unit²).
  * @typedef {{ type: 'complete', id: number, sigma2: number }} CompleteRequest

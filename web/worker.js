@@ -519,7 +519,9 @@ const handlers = {
     progress('fit', 0.96, 'Reconstructing…');
     postAllForExample(sigma2, scanShown);
     progress('done', 1, 'Ready');
-    return { result: { kind: 'fitted', ms: fitMs, vertices, matchedFraction: out.matchedFraction, name, notes } };
+    // Why the fit may be poor (little overlap, a large residual, a scale at its bound): the page shows them.
+    return { result: { kind: 'fitted', ms: fitMs, vertices, matchedFraction: out.matchedFraction, name, notes,
+                       warnings: Array.from(out.warnings ?? []) } };
   },
 
   async [REQUEST.reconstruct]({ sigma2, sentAt }) {

@@ -27,8 +27,10 @@ const rm = await createRmorph(factory, { wasmBinary: readFileSync(join(wasmDir, 
 assert.ok(existsSync(cli), `${cli} is missing: build the native CLI (target rmorph) or set RMORPH_CLI`);
 const dir = mkdtempSync(join(tmpdir(), 'rmorph-fit-test-'));
 process.on('exit', () => rmSync(dir, { recursive: true, force: true }));
+// A scan of the default model's own class (ICT-FaceKit faces; the project's packed copy when ../shared is
+// absent), in mm.
 execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '11', '--vertices', '15000:15000',
-  '--missing', '0.25', '--unit', 'mm']);
+  '--missing', '0.25', '--unit', 'mm', '--source', 'ict']);
 const scanBytes = new Uint8Array(readFileSync(join(dir, 'scan_0000.ply')));
 const modelBytes = new Uint8Array(readFileSync(join(assets, 'default_model.glb')));
 
@@ -67,6 +69,8 @@ test('a generated scan (own tessellation, holes, mm) fits; the outputs are in th
   assert.ok(out.matchedFraction > 0.5 && out.matchedFraction <= 1, `matched ${out.matchedFraction}`);
   // Noise is 0.2 mm along the normal: the approximation lies within a few noise levels of the scan.
   assert.ok(out.observedRms > 0 && out.observedRms < 1.5e-3, `observed RMS ${out.observedRms} m`);
+  assert.deepEqual(out.warnings, [], 'a good fit has no warnings');
+  assert.equal(out.scanInsideOut, false);
 
   // The warped example's valid mask agrees with the distances: matched ⇔ distance ≥ 0.
   let matched = 0;

@@ -83,7 +83,7 @@ describe('rmorph page timings', { timeout: 900_000 }, () => {
   it('default model: load to interactive, σ² moves, fitting a 50,000-vertex scan', async (t) => {
     assert.ok(fs.existsSync(cli), `${cli} is missing: build the native CLI or set RMORPH_CLI`);
     const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'rmorph-perf-'));
-    execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '21', '--vertices', '50000:50000']);
+    execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '21', '--vertices', '50000:50000', '--source', 'ict']);
     const scan = fs.readFileSync(path.join(dir, 'scan_0000.ply'));
     const server = await startServer();
     try {

@@ -141,7 +141,7 @@ describe('rmorph page: review panel', { timeout: 180_000 }, () => {
     assert.ok(fs.existsSync(cli), `${cli} is missing: build the native CLI or set RMORPH_CLI`);
     const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'rmorph-review-test-'));
     try {
-      execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '9', '--vertices', '20000:20000', '--missing', '0.3']);
+      execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '9', '--vertices', '20000:20000', '--missing', '0.3', '--source', 'ict']);
       const scan = fs.readFileSync(path.join(dir, 'scan_0000.ply'));
       const g0 = (await state()).generation;
       await page.locator(T('scan-input')).setInputFiles({ name: 'scan_0000.ply', mimeType: 'application/octet-stream', buffer: scan });

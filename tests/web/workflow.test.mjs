@@ -97,7 +97,7 @@ describe('rmorph page: the whole workflow', { timeout: 600_000 }, () => {
     assert.ok(fs.existsSync(cli), `${cli} is missing: build the native CLI or set RMORPH_CLI`);
     fs.mkdirSync(artifactDir, { recursive: true });
     dir = fs.mkdtempSync(path.join(os.tmpdir(), 'rmorph-page-test-'));
-    execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '5', '--vertices', '20000:20000', '--missing', '0.3']);
+    execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '5', '--vertices', '20000:20000', '--missing', '0.3', '--source', 'ict']);
     scanBytes = fs.readFileSync(path.join(dir, 'scan_0000.ply'));
     server = await startServer();
     origin = new URL(server.url).origin;

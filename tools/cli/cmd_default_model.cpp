@@ -102,11 +102,13 @@ int run_default_model(const DefaultModelArgs& a) {
                                  std::to_string(fc->shape_components()) + " modes"));
   }
   TerminalProgress bar;
-  constexpr double kMm = 1000.0;  // the model is in millimetres, so σ² reads in mm²
+  // The model is in metres, as every rmorph model the page and the tests have known; σ² in m² (the
+  // message below also gives it in mm²).
+  constexpr double kUnit = 1.0;
   model::MorphableModel model;
-  model.unit = "mm";
+  model.unit = "m";
   model.triangles = fc->reference.triangles;
-  model.shape = linear_model(fc->shape_modes, fc->reference.positions, a.components, kMm);
+  model.shape = linear_model(fc->shape_modes, fc->reference.positions, a.components, kUnit);
   model.texture = linear_model(fc->color_modes, fc->reference.colors, fc->color_components(), 1.0);
 
   // σ² by eq. 9 on held-out registered examples (eq. 8 reconstructions of their observed part).
@@ -116,7 +118,7 @@ int run_default_model(const DefaultModelArgs& a) {
     bar.report("examples", static_cast<double>(i) / a.heldout, "generating held-out examples");
     auto ex = synth::make_registered_example(*fc, heldout_options(i), synth::scan_seed(a.seed, static_cast<std::uint64_t>(i)));
     if (!ex.ok()) return fail(ex.status());
-    ex->positions *= static_cast<float>(kMm);
+    ex->positions *= static_cast<float>(kUnit);
     heldout.push_back(std::move(*ex));
   }
   bar.report("sigma2", 0.0, "estimating sigma2 on the held-out examples (eq. 9)");
@@ -165,7 +167,7 @@ int run_default_model(const DefaultModelArgs& a) {
                "rmorph: wrote %s (%lld vertices, %lld shape components, sigma2 %.4g mm^2 (eq. 9 on %d held-out "
                "examples), df %.2f; texture sigma2 %.4g)\n",
                a.out.c_str(), static_cast<long long>(model.num_vertices()),
-               static_cast<long long>(model.shape.components()), model.shape.sigma2, a.heldout,
+               static_cast<long long>(model.shape.components()), model.shape.sigma2 * 1e6, a.heldout,
                model::degrees_of_freedom(model.shape, model.shape.sigma2), model.texture.sigma2);
   return 0;
 }

@@ -479,7 +479,8 @@ StatusOr<FitResult> Fitter::finish() const {
   r.approximation = model::instance(*model_, r.alpha, r.beta);
   // Not a face: a box is fitted only by coefficients far out in the tails of N(0, I) on the first, best
   // determined components (the mean α² of the first 10, measured with the default model: 27 for a box,
-  // 2.4–6.1 for the real scans of ../shared/data/scans); refuse it rather than return a monster.
+  // 2.4–6.1 for the real scans of ../shared/data/scans, up to 14 for the generator's procedural faces);
+  // refuse it rather than return a monster.
   const Eigen::Index top = std::min<Eigen::Index>(r.alpha.size(), 10);  // the best-determined components
   const double mean_alpha2 = top > 0 ? r.alpha.head(top).squaredNorm() / static_cast<double>(top) : 0.0;
   if (options_.refuse_mean_alpha2 > 0 && mean_alpha2 > options_.refuse_mean_alpha2) {

@@ -69,7 +69,7 @@ for key in vertices triangles shape_components texture_components sigma2_shape s
 done
 node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
   if (!(j.vertices > 1000 && j.shape_components >= 2 && j.df_shape > 0 && j.df_shape < j.shape_components &&
-        j.sigma2_shape > 0 && j.unit === "mm")) { console.error(JSON.stringify(j)); process.exit(1); }' \
+        j.sigma2_shape > 0 && j.unit === "m")) { console.error(JSON.stringify(j)); process.exit(1); }' \
   "$work/info.json" || fail "info --json values are implausible"
 
 # A failed write never replaces a good file: an unwritable output directory leaves nothing behind.

@@ -81,9 +81,10 @@ struct FitOptions {
   double warn_matched = 0.3;
   double warn_rms = 0.01;
   /// finish() refuses the scan as not a face (kInvalidData) when the mean squared shape coefficient of
-  /// the first 10 components exceeds this (default 12, i.e. 3.5 standard deviations per component; real
-  /// scans fitted with the default model gave 2.4–6.1, a box 27); 0 never refuses.
-  double refuse_mean_alpha2 = 12.0;
+  /// the first 10 components exceeds this (default 20, i.e. 4.5 standard deviations per component; with
+  /// the default model the real scans of ../shared/data/scans gave 2.4–6.1, the generator's procedural
+  /// faces up to 14, a box 27); 0 never refuses.
+  double refuse_mean_alpha2 = 20.0;
 };
 
 /// Checks ranges; kInvalidArgument naming the option.
