@@ -36,7 +36,8 @@ target_include_directories(rmorph_tests PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_compile_definitions(rmorph_tests PRIVATE
   RMORPH_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
   RMORPH_TEST_TMP_DIR="${CMAKE_CURRENT_BINARY_DIR}/tmp"
-  RMORPH_ICT_PATH="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin")
+  RMORPH_ICT_PATH="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin"
+  RMORPH_DEFAULT_ASSET="${PROJECT_SOURCE_DIR}/tools/default-model/ict_face.bin")
 set_source_files_properties(io/test_files_in_parts.cpp PROPERTIES
   COMPILE_DEFINITIONS RMORPH_SHARED_SCANS_DIR="${PROJECT_SOURCE_DIR}/../shared/data/scans")
 file(MAKE_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/tmp")

@@ -185,6 +185,45 @@ TEST_CASE("a data set on disk: manifest, scans and truth that reads back", "[syn
   CHECK(truth->barycentric == scan->barycentric);
 }
 
+TEST_CASE("the packed ICT face in the repository: the default model's source, and registered examples", "[synth][ict]") {
+  // tools/default-model/ict_face.bin (pack_ict_face of ICT-FaceKit's face part): in every clone.
+  const auto bytes = io::read_file(RMORPH_DEFAULT_ASSET);
+  REQUIRE(bytes.ok());
+  const auto fc = synth::ict_face_class(*bytes, "ict_face.bin");
+  REQUIRE(fc.ok());
+  CHECK(fc->num_vertices() == 9409);
+  CHECK(fc->shape_components() == 100);
+  // ICT's modes are orthogonal; quantized to int16 (steps below 1 µm) they stay so to 1e-4 relative.
+  const MatrixXd g = fc->shape_modes.leftCols(10).cast<double>().transpose() * fc->shape_modes.leftCols(10).cast<double>();
+  for (int i = 0; i < 10; ++i)
+    for (int j = 0; j < i; ++j) CHECK(std::abs(g(i, j)) < 1e-4 * std::sqrt(g(i, i) * g(j, j)));
+  CHECK(fc->shape_variances[0] > fc->shape_variances[99]);
+  const double width = mesh::bounds(fc->reference).size().x();  // metres: an ICT face is about 0.15–0.2 m wide
+  CHECK(width > 0.10);
+  CHECK(width < 0.25);
+  // The packed format refuses what is not it: truncated, wrong magic, a bad count.
+  std::vector<std::uint8_t> cut(bytes->begin(), bytes->end() - 7);
+  CHECK(synth::ict_face_class(cut, "cut.bin").status().message().find("cut.bin: expected") == 0);
+  std::vector<std::uint8_t> wrong = *bytes;
+  wrong[7] = 'X';
+  CHECK(synth::ict_face_class(wrong, "wrong.bin").status().message() == "wrong.bin: not an ICTFACE1 or ICTFACEQ file");
+  std::vector<std::uint8_t> counts = *bytes;
+  counts[8] = 0;
+  CHECK(synth::ict_face_class(counts, "counts.bin").status().message().find("counts.bin: expected 9409 vertices") == 0);
+  // A registered example: reference topology, holes as asked, noise along the normal, the truth beside it.
+  synth::ExampleOptions eo;
+  eo.missing = 0.4;
+  eo.noise_mm = 0.2;
+  mesh::Mesh truth;
+  const auto ex = synth::make_registered_example(*fc, eo, 5, &truth);
+  REQUIRE(ex.ok());
+  REQUIRE(ex->num_vertices() == 9409);
+  CHECK(std::abs(1.0 - static_cast<double>(ex->num_valid()) / 9409.0 - 0.4) < 0.01);
+  const double rms = std::sqrt((ex->positions - truth.positions).colwise().squaredNorm().mean());
+  CHECK(rms == Approx(0.2e-3).epsilon(0.1));  // metres: the 0.2 mm noise, within 10 %
+  CHECK(synth::make_registered_example(*fc, {.missing = 0.7}, 5).status().code() == StatusCode::kInvalidArgument);
+}
+
 TEST_CASE("the ict source reads the shared ICT identity model", "[synth][ict]") {
   const std::string path = std::string(RMORPH_ICT_PATH);
   if (!std::filesystem::exists(path)) {

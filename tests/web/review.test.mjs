@@ -105,7 +105,9 @@ describe('rmorph page: review panel', { timeout: 180_000 }, () => {
     await idle();
     assert.equal((await state()).reviewThumbnails, 6, 'redrawn after the colour switch');
     const clay = await firstPixels();
-    const changed = clay.reduce((n, v, i) => n + (Math.abs(v - thumbs[0].pixels[i]) > 24 ? 1 : 0), 0) / clay.length;
+    // A channel off by more than 8 levels: the default model's skin tone is close to the clay colour (with
+    // 24 levels 0.7 % of the channels differed).
+    const changed = clay.reduce((n, v, i) => n + (Math.abs(v - thumbs[0].pixels[i]) > 8 ? 1 : 0), 0) / clay.length;
     assert.ok(changed > 0.01, `the clay thumbnail differs from the coloured one (${changed.toFixed(4)})`);
     await page.locator(T('colours')).check();
     await idle();

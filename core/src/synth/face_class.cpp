@@ -162,14 +162,18 @@ T read_le(const std::uint8_t* p) {
   return v;
 }
 
-/// "ICTFACE1": the full head, float32 modes (../shared/data/ict-face/README.md).
-StatusOr<IctArrays> parse_ict_full(std::span<const std::uint8_t> bytes, int modes,
-                                   const std::function<Status(const std::string&)>& bad) {
+/// Both layouts: "ICTFACE1", the full head with float32 indices and modes (../shared/data/ict-face/README.md),
+/// and "ICTFACEQ", the packed face part with uint16 indices and int16 modes with a float32 scale each (see
+/// pack_ict_face). Counts, then neutral (float32, cm), triangles, modes.
+StatusOr<IctArrays> parse_ict(std::span<const std::uint8_t> bytes, bool packed, int modes,
+                              const std::function<Status(const std::string&)>& bad) {
   const std::uint64_t nv = read_le<std::uint32_t>(bytes.data() + 8), nt = read_le<std::uint32_t>(bytes.data() + 12),
                       nm = read_le<std::uint32_t>(bytes.data() + 16);
-  if (nv != kIctVertices) return bad("expected " + std::to_string(kIctVertices) + " vertices, got " + std::to_string(nv));
+  const std::uint32_t expected = packed ? kIctFaceVertices : kIctVertices;
+  if (nv != expected) return bad("expected " + std::to_string(expected) + " vertices, got " + std::to_string(nv));
   if (nt == 0 || nt > 10'000'000 || nm > 10'000) return bad("implausible triangle or mode count");
-  const std::uint64_t need = 20 + nv * 12 + nt * 12 + nm * nv * 12;
+  const std::uint64_t index_bytes = packed ? 2 : 4, mode_bytes = packed ? 4 + nv * 6 : nv * 12;
+  const std::uint64_t need = 20 + nv * 12 + nt * 3 * index_bytes + nm * mode_bytes;
   if (bytes.size() != need) {
     return bad("expected " + std::to_string(need) + " bytes for the counts in its header, got " +
                std::to_string(bytes.size()));
@@ -182,45 +186,17 @@ StatusOr<IctArrays> parse_ict_full(std::span<const std::uint8_t> bytes, int mode
   p += nv * 12;
   a.triangles.resize(3, static_cast<Eigen::Index>(nt));
   for (std::uint64_t i = 0; i < nt * 3; ++i) {
-    const std::uint32_t v = read_le<std::uint32_t>(p + 4 * i);
+    const std::uint32_t v = packed ? read_le<std::uint16_t>(p + 2 * i) : read_le<std::uint32_t>(p + 4 * i);
     if (v >= nv) return bad("triangle " + std::to_string(i / 3) + " refers to vertex " + std::to_string(v));
     a.triangles.data()[i] = static_cast<std::int32_t>(v);
   }
-  p += nt * 12;
-  a.modes.resize(3 * static_cast<Eigen::Index>(nv), keep);
-  std::memcpy(a.modes.data(), p, static_cast<std::size_t>(keep) * nv * 12);
-  return a;
-}
-
-/// "ICTFACEQ": the face part, modes quantized (see pack_ict_face).
-StatusOr<IctArrays> parse_ict_packed(std::span<const std::uint8_t> bytes, int modes,
-                                     const std::function<Status(const std::string&)>& bad) {
-  const std::uint64_t nv = read_le<std::uint32_t>(bytes.data() + 8), nt = read_le<std::uint32_t>(bytes.data() + 12),
-                      nm = read_le<std::uint32_t>(bytes.data() + 16);
-  if (nv != kIctFaceVertices) {
-    return bad("expected " + std::to_string(kIctFaceVertices) + " vertices, got " + std::to_string(nv));
-  }
-  if (nt == 0 || nt > 10'000'000 || nm > 10'000) return bad("implausible triangle or mode count");
-  const std::uint64_t need = 20 + nv * 12 + nt * 6 + nm * (4 + nv * 6);
-  if (bytes.size() != need) {
-    return bad("expected " + std::to_string(need) + " bytes for the counts in its header, got " +
-               std::to_string(bytes.size()));
-  }
-  const int keep = modes <= 0 ? static_cast<int>(nm) : std::min<int>(modes, static_cast<int>(nm));
-  IctArrays a;
-  const std::uint8_t* p = bytes.data() + 20;
-  a.neutral.resize(3, static_cast<Eigen::Index>(nv));
-  std::memcpy(a.neutral.data(), p, nv * 12);
-  p += nv * 12;
-  a.triangles.resize(3, static_cast<Eigen::Index>(nt));
-  for (std::uint64_t i = 0; i < nt * 3; ++i) {
-    const std::uint16_t v = read_le<std::uint16_t>(p + 2 * i);
-    if (v >= nv) return bad("triangle " + std::to_string(i / 3) + " refers to vertex " + std::to_string(v));
-    a.triangles.data()[i] = static_cast<std::int32_t>(v);
-  }
-  p += nt * 6;
+  p += nt * 3 * index_bytes;
   const Eigen::Index d = 3 * static_cast<Eigen::Index>(nv);
   a.modes.resize(d, keep);
+  if (!packed) {
+    std::memcpy(a.modes.data(), p, static_cast<std::size_t>(keep) * nv * 12);
+    return a;
+  }
   for (int j = 0; j < keep; ++j) {
     const float scale = read_le<float>(p);
     if (!std::isfinite(scale) || !(scale >= 0.0f)) return bad("mode " + std::to_string(j) + " has a bad scale");
@@ -237,7 +213,7 @@ StatusOr<std::vector<std::uint8_t>> pack_ict_face(std::span<const std::uint8_t> 
                                                   int modes) {
   auto bad = [&](const std::string& what) { return invalid_data(name + ": " + what); };
   if (bytes.size() < 20 || std::memcmp(bytes.data(), "ICTFACE1", 8) != 0) return bad("not an ICTFACE1 file");
-  RMORPH_ASSIGN_OR_RETURN(IctArrays a, parse_ict_full(bytes, modes, bad));
+  RMORPH_ASSIGN_OR_RETURN(IctArrays a, parse_ict(bytes, false, modes, bad));
   if (!a.neutral.allFinite() || !a.modes.allFinite()) return bad("non-finite coordinates");
   const auto nv = static_cast<std::uint32_t>(kIctFaceVertices);
   std::vector<std::uint16_t> tri;
@@ -276,8 +252,7 @@ StatusOr<FaceClass> ict_face_class(std::span<const std::uint8_t> bytes, const st
   const bool full = bytes.size() >= 20 && std::memcmp(bytes.data(), "ICTFACE1", 8) == 0;
   const bool packed = bytes.size() >= 20 && std::memcmp(bytes.data(), "ICTFACEQ", 8) == 0;
   if (!full && !packed) return bad("not an ICTFACE1 or ICTFACEQ file");
-  RMORPH_ASSIGN_OR_RETURN(IctArrays a, full ? parse_ict_full(bytes, options.modes, bad)
-                                            : parse_ict_packed(bytes, options.modes, bad));
+  RMORPH_ASSIGN_OR_RETURN(IctArrays a, parse_ict(bytes, packed, options.modes, bad));
   FaceClass fc;
   fc.source = "ict";
   const Eigen::Matrix3Xf& neutral = a.neutral;
