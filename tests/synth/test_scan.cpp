@@ -193,7 +193,8 @@ TEST_CASE("the packed ICT face in the repository: the default model's source, an
   REQUIRE(fc.ok());
   CHECK(fc->num_vertices() == 9409);
   CHECK(fc->shape_components() == 100);
-  // ICT's modes are orthogonal; quantized to int16 (steps below 1 µm) they stay so to 1e-4 relative.
+  // ICT's modes are orthogonal over the whole head; the packed face part's are rotated to its own
+  // principal axes, so they are orthogonal again (to float32 rounding, 1e-4 relative).
   const MatrixXd g = fc->shape_modes.leftCols(10).cast<double>().transpose() * fc->shape_modes.leftCols(10).cast<double>();
   for (int i = 0; i < 10; ++i)
     for (int j = 0; j < i; ++j) CHECK(std::abs(g(i, j)) < 1e-4 * std::sqrt(g(i, i) * g(j, j)));

@@ -113,6 +113,8 @@ int main(int argc, char** argv) {
       model_landmarks = argv[++i];
     } else if (a == "--prior-log-scale" && i + 1 < argc) {
       fit_options.prior_log_scale = std::stod(argv[++i]);
+    } else if (a == "--components-first" && i + 1 < argc) {
+      fit_options.components_first = std::stoi(argv[++i]);
     } else if (a == "--refuse" && i + 1 < argc) {
       fit_options.refuse_mean_alpha2 = std::stod(argv[++i]);
     } else if (a == "--png" && i + 1 < argc) {
@@ -201,6 +203,8 @@ int main(int argc, char** argv) {
     row["fit_rms_mm"] = r->observed_rms * mm_per_scan_unit;  // approximation → scan over the matched vertices
     const Eigen::Index top = std::min<Eigen::Index>(r->alpha.size(), 10);
     row["mean_alpha2_top10"] = top > 0 ? r->alpha.head(top).squaredNorm() / static_cast<double>(top) : 0.0;
+    row["mean_alpha2"] = r->alpha.size() > 0 ? r->alpha.squaredNorm() / static_cast<double>(r->alpha.size()) : 0.0;
+    row["alignment_uncovered"] = r->alignment ? r->alignment->uncovered : -1.0;
     row["rms_mm"] = rms;
     row["within_10mm"] = static_cast<double>(within) / static_cast<double>(std::max<Eigen::Index>(1, used));
     row["warnings"] = r->warnings;

@@ -4,7 +4,8 @@
 //
 // The embedded default model of the page: the ICT-FaceKit identity model (a PCA of light-stage scans of
 // real people, Li et al. 2020, MIT licence), face part, its first K principal components as the shape
-// model (the modes are already C = UW: orthogonal, norm wᵢ, so α ~ N(0, I) as in eq. 5), with σ²
+// model (synth::ict_face_class rotates ICT's modes to the face part's principal axes: C = UW, orthogonal,
+// norm wᵢ, so α ~ N(0, I) as in eq. 5), with σ²
 // estimated on held-out examples by eq. 9 (missing data: the eq. 8 reconstructions). The held-out examples
 // are drawn from every mode the packed file has (the components beyond K are what this model cannot
 // represent), put through what a correspondence step gives: noise along the normal and 20–50 % of the face

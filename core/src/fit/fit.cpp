@@ -477,17 +477,16 @@ StatusOr<FitResult> Fitter::finish() const {
   }
   r.beta = beta;
   r.approximation = model::instance(*model_, r.alpha, r.beta);
-  // Not a face: a box is fitted only by coefficients far out in the tails of N(0, I) on the first, best
-  // determined components (the mean α² of the first 10, measured with the default model: 27 for a box,
-  // 2.4–6.1 for the real scans of ../shared/data/scans, up to 14 for the generator's procedural faces);
-  // refuse it rather than return a monster.
-  const Eigen::Index top = std::min<Eigen::Index>(r.alpha.size(), 10);  // the best-determined components
-  const double mean_alpha2 = top > 0 ? r.alpha.head(top).squaredNorm() / static_cast<double>(top) : 0.0;
+  // Not a face: a box is fitted only by coefficients far out in the tails of N(0, I): the mean α² over
+  // all components, measured with the default model, is 24 for a box against 2.2–6.0 for the real scans
+  // of ../shared/data/scans (17 for the generator's procedural faces, which are no ICT faces, 19 for the
+  // top third of one); refuse it rather than return a monster.
+  const double mean_alpha2 = r.alpha.size() > 0 ? r.alpha.squaredNorm() / static_cast<double>(r.alpha.size()) : 0.0;
   if (options_.refuse_mean_alpha2 > 0 && mean_alpha2 > options_.refuse_mean_alpha2) {
     char line[320];
     std::snprintf(line, sizeof line,
                   "fit: the scan does not look like a face: the fitted face is %.1f standard deviations from the "
-                  "mean face on its first components (real faces: 1.5 to 2.5); is it an object, or a part of the body the "
+                  "mean face per component (real faces: 1.5 to 2.5); is it an object, or a part of the body the "
                   "model does not cover?", std::sqrt(mean_alpha2));
     return invalid_data(line);
   }

@@ -263,6 +263,16 @@ StatusOr<FaceClass> ict_face_class(std::span<const std::uint8_t> bytes, const st
   if (!neutral.allFinite() || !fc.shape_modes.allFinite()) return bad("non-finite coordinates");
   fc.reference.positions = neutral * 0.01f;  // cm → m
   fc.shape_modes *= 0.01f;
+  if (packed && fc.shape_modes.cols() > 0) {
+    // ICT's modes are orthogonal over the whole head, not over its face part (cosines up to 0.4 between
+    // the first ten): rotate them to the principal axes of the face part's own distribution, C ← C V with
+    // CᵀC = V Λ Vᵀ (descending). The faces drawn are the same in distribution (α' = Vᵀα is N(0, I) too),
+    // and the modes are orthogonal with ‖Cᵢ‖² = λᵢ, the face part's true variances.
+    const MatrixXd c = fc.shape_modes.cast<double>();
+    const Eigen::SelfAdjointEigenSolver<MatrixXd> eig(c.transpose() * c);
+    if (eig.info() != Eigen::Success) return bad("the modes' eigen-decomposition failed");
+    fc.shape_modes = (c * eig.eigenvectors().rowwise().reverse()).cast<float>();
+  }
   fc.shape_variances = fc.shape_modes.cast<double>().colwise().squaredNorm().transpose();
   // The cylinder axis behind the nose tip by a head's half depth, as simple_face's.
   const double axis_z = fc.reference.positions(2, kNoseTip) - 0.115;

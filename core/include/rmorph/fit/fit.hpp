@@ -49,7 +49,10 @@ struct FitOptions {
   int iterations = 40;         ///< Gauss–Newton steps (default 40), >= 1
   int samples_first = 400;     ///< model vertices drawn at the first iteration (default 400)
   int samples_last = 6000;     ///< ... at the last (default 6000); geometric in between
-  int components_first = 4;    ///< shape components fitted at first (default 4); all k after 2/3 of the iterations
+  /// Shape components fitted at first (default 1: the pose and the largest component settle before the
+  /// finer ones can trade shape for pose; with 4, the real scan ../shared/data/scans/james slid, its
+  /// landmarks 25 mm off against 4.5 mm); all k after 2/3 of the iterations.
+  int components_first = 1;
   /// Shape components fitted at most; -1 (default) all of the model's.
   int max_components = -1;
   /// σ_R² floor in model unit² (0, default: the model's σ²_shape; if that is 0 too, 1e-8 of the total
@@ -80,10 +83,10 @@ struct FitOptions {
   /// face's diagonal; the initial alignment's scale within 2 % of the bound of its search.
   double warn_matched = 0.3;
   double warn_rms = 0.01;
-  /// finish() refuses the scan as not a face (kInvalidData) when the mean squared shape coefficient of
-  /// the first 10 components exceeds this (default 20, i.e. 4.5 standard deviations per component; with
-  /// the default model the real scans of ../shared/data/scans gave 2.4–6.1, the generator's procedural
-  /// faces up to 14, a box 27); 0 never refuses.
+  /// finish() refuses the scan as not a face (kInvalidData) when the mean squared shape coefficient
+  /// ‖α‖²/k exceeds this (default 20, i.e. 4.5 standard deviations per component; with the default model
+  /// the real scans of ../shared/data/scans gave 2.2–6.0, a generator's procedural face 17, a box 24);
+  /// 0 never refuses.
   double refuse_mean_alpha2 = 20.0;
 };
 

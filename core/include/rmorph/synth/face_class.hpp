@@ -73,7 +73,8 @@ struct IctClassOptions {
 /// The ICT class from the bytes of `ict_face_identity.bin` (format in its README: "ICTFACE1", counts,
 /// neutral, triangles, modes; centimetres, converted to metres here) or of its packed face part
 /// (`pack_ict_face`: "ICTFACEQ", the project's embedded copy). Its modes are already scaled and
-/// orthogonal; colour is the procedural one. Only the face part (vertices below 9409) is scannable.
+/// orthogonal over the whole head; those of the packed face part are rotated to the face part's own
+/// principal axes (orthogonal again, the same distribution of faces); colour is the procedural one. Only the face part (vertices below 9409) is scannable.
 /// Errors (kInvalidData, naming `name`): wrong magic, truncated, counts that do not match the bytes or
 /// the landmark table (11,248 vertices expected, 9,409 for the packed face), indices out of range,
 /// non-finite values.
