@@ -53,7 +53,7 @@ node -e '
 const rows = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
 // Measured when written (default model, 80 components): james 2.85, fran 0.93, demoface 2.43, the bust
 // 2.28 and Demosthenes 3.06 mm (scans with hair, ears, necks and clothes the face model does not have, so
-// the RMS within 10 mm is not the face's alone); the bound is 1.3 times that. James' 51 landmarks: 4.45
+// the RMS within 10 mm is not that of the face alone); the bound is 1.3 times that. The 51 landmarks of james: 4.45
 // mm measured, the issue asks at most 5.
 const bound = { james: 3.7, fran_cut: 1.3, DemoFace_10K: 3.2, marble_bust_01_1k: 3.0, "demosthenes-low-res": 4.0 };
 let bad = 0;
