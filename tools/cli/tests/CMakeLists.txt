@@ -10,5 +10,6 @@ add_test(NAME "cli: train and resume"
 add_test(NAME "cli: real scans"
   COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/real_scans.sh" $<TARGET_FILE:rmorph> $<TARGET_FILE:rmorph_measure_real>
           "${CMAKE_BINARY_DIR}/assets/default_model.glb" "${PROJECT_SOURCE_DIR}/../shared/data/scans"
-          "${PROJECT_SOURCE_DIR}/../shared/data/ict-face/landmarks.json" "${CMAKE_CURRENT_BINARY_DIR}/real_work")
+          "${PROJECT_SOURCE_DIR}/../shared/data/ict-face/landmarks.json" "${CMAKE_CURRENT_BINARY_DIR}/real_work"
+          $<$<BOOL:${RMORPH_SANITIZE}>:quick>)
 set_tests_properties("cli: real scans" PROPERTIES SKIP_RETURN_CODE 77)

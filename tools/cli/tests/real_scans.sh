@@ -3,10 +3,12 @@
 # correspond, and train on three of them, each in its own unit and axes, with the default model; then the
 # figures (rmorph_measure_real): distance scan → fit and, for james, the 51 landmarks off the jaw line.
 # Thresholds are the figures measured when this was written, with a margin (stated per check).
-# Usage: real_scans.sh RMORPH MEASURE MODEL.glb SCANS_DIR ICT_LANDMARKS.json WORKDIR
+# Usage: real_scans.sh RMORPH MEASURE MODEL.glb SCANS_DIR ICT_LANDMARKS.json WORKDIR [quick]
+# "quick" (the sanitizer build, ten times slower): every scan through info and convert (the readers on
+# real files), the fits on fran only, no figures.
 # Exits 77 (CTest: skipped) when SCANS_DIR is absent, as in a user's clone: never a silent pass.
 set -u
-rmorph=$1 measure=$2 model=$3 scans=$4 landmarks=$5 work=$6
+rmorph=$1 measure=$2 model=$3 scans=$4 landmarks=$5 work=$6 quick=${7:-}
 if [ ! -d "$scans" ]; then
   echo "SKIPPED: the real scans ($scans) are not here (a user's clone has no ../shared)"
   exit 77
@@ -27,6 +29,7 @@ for f in "${files[@]}"; do
   "$rmorph" info "$path" >"$work/$stem.info" 2>&1 || fail "info $f exited $?: $(tail -1 "$work/$stem.info")"
   grep -q "vertices" "$work/$stem.info" || fail "info $f printed no vertex count"
   "$rmorph" convert "$path" "$work/$stem.ply" 2>"$work/$stem.convert.err" || fail "convert $f: $(cat "$work/$stem.convert.err")"
+  [ -n "$quick" ] && [ "$stem" != fran_cut ] && continue
   "$rmorph" fit --model "$model" "$path" --out "$work/$stem.fit.glb" --report "$work/$stem.fit.json" \
     2>"$work/$stem.fit.err" || fail "fit $f exited $?: $(tail -1 "$work/$stem.fit.err")"
   "$rmorph" fit --model "$model" "$path" --out "$work/$stem.done.glb" --complete 2>"$work/$stem.done.err" \
@@ -40,6 +43,11 @@ done
 # Colour from textures in separate files: james (OBJ + MTL + JPG) and the bust (glTF + .bin + JPG).
 grep -q "colours    yes" "$work/james.info" || fail "james: no colour from its MTL texture"
 grep -q "colours    yes" "$work/marble_bust_01_1k.info" || fail "marble bust: no colour from its external texture"
+
+if [ -n "$quick" ]; then
+  [ $failures = 0 ] && echo "real scans (quick): all checks passed"
+  exit $((failures > 0))
+fi
 
 # train on three real scans, one iteration (the loop runs on real data; its quality is issue 18's).
 "$rmorph" train "$scans/james/james.obj" "$scans/fran/fran_cut.obj" "$scans/demoface/DemoFace_10K.obj" \
