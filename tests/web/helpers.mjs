@@ -74,3 +74,10 @@ export async function launchChromium(extraArgs = []) {
 }
 
 export const delay = (ms) => new Promise((r) => setTimeout(r, ms));
+
+/** Opens the page at `url` in `page` and waits until it is ready (default model loaded) and idle. */
+export async function gotoReady(page, url) {
+  await page.goto(url);
+  await page.evaluate(() => window.rmorphPage.ready);
+  await page.evaluate(() => window.rmorphPage.whenIdle());
+}

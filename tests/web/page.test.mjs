@@ -11,7 +11,7 @@ import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import path from 'node:path';
 import validator from 'gltf-validator';
-import { artifactDir, delay, launchChromium, requireAssembledPage, startServer, webRoot } from './helpers.mjs';
+import { artifactDir, delay, launchChromium, requireAssembledPage, startServer, webRoot, gotoReady } from './helpers.mjs';
 import { decodePng, regionStats } from './png.mjs';
 
 /**
@@ -73,9 +73,7 @@ describe('rmorph page', { timeout: 240_000 }, () => {
     context.on('request', (r) => requests.push(r.url()));
     page = await context.newPage();
     watch(page);
-    await page.goto(server.url);
-    await page.evaluate(() => window.rmorphPage.ready);
-    await idle();
+    await gotoReady(page, server.url);
   });
 
   after(async () => {

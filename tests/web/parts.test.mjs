@@ -17,7 +17,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import zlib from 'node:zlib';
-import { artifactDir, launchChromium, repoRoot, requireAssembledPage, startServer } from './helpers.mjs';
+import { artifactDir, launchChromium, repoRoot, requireAssembledPage, startServer, gotoReady } from './helpers.mjs';
 import { decodePng } from './png.mjs';
 import { crc32, gatherScanParts, unzip } from '../../web/parts.js';
 
@@ -267,9 +267,7 @@ describe('rmorph page: scans in several files', { timeout: 600_000 }, () => {
     const context = await browser.newContext({ viewport: { width: 1200, height: 800 } });
     page = await context.newPage();
     page.on('pageerror', (err) => pageErrors.push(err.message));
-    await page.goto(server.url);
-    await page.evaluate(() => window.rmorphPage.ready);
-    await idle();
+    await gotoReady(page, server.url);
   });
 
   after(async () => {

@@ -11,7 +11,7 @@ import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import { artifactDir, launchChromium, repoRoot, requireAssembledPage, startServer, webRoot } from './helpers.mjs';
+import { artifactDir, launchChromium, repoRoot, requireAssembledPage, startServer, webRoot, gotoReady } from './helpers.mjs';
 
 const cli = process.env.RMORPH_CLI ?? path.join(repoRoot, 'build', 'native-release', 'tools', 'rmorph');
 
@@ -46,9 +46,7 @@ describe('rmorph page: review panel', { timeout: 180_000 }, () => {
     browser = await launchChromium();
     const context = await browser.newContext({ acceptDownloads: true, viewport: { width: 1400, height: 860 } });
     page = await context.newPage();
-    await page.goto(server.url);
-    await page.evaluate(() => window.rmorphPage.ready);
-    await idle();
+    await gotoReady(page, server.url);
   });
   after(async () => {
     await browser?.close();

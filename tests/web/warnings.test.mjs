@@ -13,7 +13,7 @@ import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import { launchChromium, repoRoot, requireAssembledPage, startServer } from './helpers.mjs';
+import { gotoReady, launchChromium, repoRoot, requireAssembledPage, startServer } from './helpers.mjs';
 
 const T = (id) => `[data-testid="${id}"]`;
 const cli = process.env.RMORPH_CLI ?? path.join(repoRoot, 'build', 'native-release', 'tools', 'rmorph');
@@ -83,9 +83,7 @@ describe('the page says when a fit is poor', () => {
     server = await startServer();
     browser = await launchChromium();
     page = await (await browser.newContext({ viewport: { width: 1200, height: 800 } })).newPage();
-    await page.goto(server.url);
-    await page.evaluate(() => window.rmorphPage.ready);
-    await page.evaluate(() => window.rmorphPage.whenIdle());
+    await gotoReady(page, server.url);
   });
 
   after(async () => {

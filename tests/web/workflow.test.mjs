@@ -16,7 +16,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import validator from 'gltf-validator';
-import { artifactDir, launchChromium, repoRoot, requireAssembledPage, startServer } from './helpers.mjs';
+import { artifactDir, launchChromium, repoRoot, requireAssembledPage, startServer, gotoReady } from './helpers.mjs';
 import { decodePng, regionStats } from './png.mjs';
 
 const T = (id) => `[data-testid="${id}"]`;
@@ -106,9 +106,7 @@ describe('rmorph page: the whole workflow', { timeout: 600_000 }, () => {
     context.on('request', (r) => requests.push(r.url()));
     page = await context.newPage();
     page.on('pageerror', (err) => pageErrors.push(err.message));
-    await page.goto(server.url);
-    await page.evaluate(() => window.rmorphPage.ready);
-    await idle();
+    await gotoReady(page, server.url);
   });
 
   after(async () => {
