@@ -129,6 +129,7 @@ StatusOr<Fitter> Fitter::create(std::shared_ptr<const PreparedModel> prepared, c
   f.prepared_ = prepared;
   f.model_ = &model;
   f.scan_ = &scan;
+  f.scan_name_ = scan_name;
   f.options_ = options;
   auto index = mesh::SurfaceIndex::build(scan);
   if (!index.ok()) return invalid_argument(scan_name + ": " + index.status().message());
@@ -483,11 +484,11 @@ StatusOr<FitResult> Fitter::finish() const {
   // top third of one); refuse it rather than return a monster.
   const double mean_alpha2 = r.alpha.size() > 0 ? r.alpha.squaredNorm() / static_cast<double>(r.alpha.size()) : 0.0;
   if (options_.refuse_mean_alpha2 > 0 && mean_alpha2 > options_.refuse_mean_alpha2) {
-    char line[320];
+    char line[512];
     std::snprintf(line, sizeof line,
-                  "fit: the scan does not look like a face: the fitted face is %.1f standard deviations from the "
-                  "mean face per component (real faces: 1.5 to 2.5); is it an object, or a part of the body the "
-                  "model does not cover?", std::sqrt(mean_alpha2));
+                  "%s: does not look like a face: the fitted face is %.1f standard deviations from the mean "
+                  "face per component (real faces: 1.5 to 2.5); is it an object, or a part of the body the model "
+                  "does not cover?", scan_name_.c_str(), std::sqrt(mean_alpha2));
     return invalid_data(line);
   }
   r.warnings = quality_warnings(r, prepared_->model_diagonal_, options_);

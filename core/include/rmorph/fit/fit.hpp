@@ -202,6 +202,7 @@ class Fitter {
   const model::MorphableModel* model_ = nullptr;
   const mesh::Mesh* scan_ = nullptr;
   FitOptions options_;
+  std::string scan_name_;  // for messages
   std::optional<mesh::SurfaceIndex> index_;
   Matrix3Xf scan_normals_;
   std::vector<std::uint8_t> boundary_edges_;   // per scan triangle, bit j: edge opposite corner j is on the boundary
