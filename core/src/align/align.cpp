@@ -4,7 +4,7 @@
 // Closest Point algorithm", ICPR 2002) with the point-to-plane error of Chen & Medioni ("Object modelling by
 // registration of multiple range images", 1992) plus a weak point-to-point term, linearised in a small
 // rotation, translation and log-scale about the points' centroid and solved by Gauss–Newton; the best start
-// by trimmed residual wins. Landmarks go through Umeyama (1991).
+// by trimmed residual plus the reference's cover wins (align.hpp). Landmarks go through Umeyama (1991).
 #include "rmorph/align/align.hpp"
 
 #include <Eigen/Dense>

@@ -148,8 +148,9 @@ struct AlignReport {
   /// Where the starting scale came from: "unit guess", "given unit", "size x1" (the scan as large as the
   /// reference) or "size x2.5" (see AlignOptions::scale_search_cover). transform.scale is the scale found.
   std::string scale_source;
-  /// The starting scale of that hypothesis (reference units per scan unit); the search kept the scale
-  /// within [start_scale / f, start_scale · f], f = icp.max_scale_change.
+  /// The centre of the scale bound the result was found in (reference units per scan unit): that
+  /// hypothesis's starting scale, or the scale it was continued from when it ended at its bound; the scale
+  /// stayed within [start_scale / f, start_scale · f], f = icp.max_scale_change.
   double start_scale = 1.0;
   double max_scale_change = 1.6;  ///< that f
   /// The truncated chamfer distance reference → scan of the result (0: the scan covers every reference
