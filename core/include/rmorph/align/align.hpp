@@ -53,7 +53,10 @@ struct IcpOptions {
   /// Stop when an iteration moves the sampled points by less than this RMS, as a fraction of the
   /// reference's bounding-box diagonal (default 5e-5: 15 µm on a 0.3 m face, well below scanner noise).
   double tolerance = 5e-5;
-  int max_points = 3000;         ///< scan vertices sampled, evenly over the vertex list (default 3000), >= 10
+  /// Scan vertices sampled, evenly over the vertex list (default 1500), >= 10. 1500 points pin down a
+  /// similarity's 7 parameters far below scanner noise; the fit refines the pose anyway. With 3000 the
+  /// final refinement of a 10,000-vertex bust cost 0.17 s of a 2 s fit for no change in the fit's RMS.
+  int max_points = 1500;
   bool estimate_scale = true;    ///< similarity (default) or rigid
   /// The scale stays within [s₀ / f, s₀ · f] of the starting scale s₀ (default f = 1.6): without a bound a
   /// shrinking scan would trade overlap for a small residual.
@@ -94,9 +97,11 @@ struct AlignOptions {
   /// coarse_iterations. A start that is wrong by 90° or 180° is far behind after a few steps.
   int screen_iterations = 6;
   int survivors = 3;
-  /// Scan points used in the coarse iterations, a subset of the icp.max_points samples (default 500):
-  /// enough to rank the starts, a sixth of the cost.
-  int coarse_points = 500;
+  /// Scan points used in the coarse iterations, a subset of the icp.max_points samples (default 250):
+  /// enough to rank the starts (the 28 starts' screening was 40-50 % of a real scan's fit time at 500).
+  /// Fewer screening iterations instead (4 at 250 points) let a half-missing scan of the fit tests
+  /// settle 178° off.
+  int coarse_points = 250;
   /// Overlap counts the sampled scan points within this distance of the reference after alignment, as a
   /// fraction of the reference's bounding-box diagonal (default 0.02: 6 mm on a 0.3 m face).
   double overlap_distance = 0.02;
@@ -109,7 +114,7 @@ struct AlignOptions {
   /// reference's (default 1.4; 0 = never), the starts are also tried on regions of the scan — balls of
   /// half the reference's bounding-box diagonal around up to max_regions centres (default 24) spread by
   /// farthest-point sampling at region_spacing × that radius (default 0.5) — each with the eight starts
-  /// of its own centroid and axes, screened on region_coarse_points of its samples (default 100) and
+  /// of its own centroid and axes, screened on region_coarse_points of its samples (default 60) and
   /// ranked by how well the scan covers the reference, reference → scan, so that scan parts the face lacks
   /// do not count: the truncated chamfer distance, mean over reference vertices (500 to rank, 1,500 to
   /// decide) of min(d, od)² / od², d the distance to the nearest scan point, od = overlap_distance (0 for
@@ -118,7 +123,7 @@ struct AlignOptions {
   double region_size_ratio = 1.4;
   int max_regions = 24;
   double region_spacing = 0.5;
-  int region_coarse_points = 100;
+  int region_coarse_points = 60;
   double region_margin = 0.05;
   /// Scale search, for scans in no standard unit or one the size rule misreads (photogrammetry, a
   /// unitless bust, a head and shoulders): when the scan's unit is not given and the unit guess's
