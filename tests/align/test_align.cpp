@@ -442,6 +442,19 @@ TEST_CASE("alignment from any orientation: the starts find a scan turned upside 
                   << e.translation_mm << " mm");
     CHECK(e.rotation_deg < 0.5);
     CHECK(e.translation_mm < 1.0);
+    // The starts are screened on AlignOptions::threads workers, each into its own slot: one thread and
+    // four give the same alignment, bit for bit (serial under Emscripten, where both are one thread).
+    align::AlignOptions one, four;
+    one.threads = 1;
+    four.threads = 4;
+    auto r1 = aligner->align(s.mesh, one), r4 = aligner->align(s.mesh, four);
+    REQUIRE(r1.ok());
+    REQUIRE(r4.ok());
+    CHECK(r1->transform.rotation == r4->transform.rotation);
+    CHECK(r1->transform.translation == r4->transform.translation);
+    CHECK(r1->transform.scale == r4->transform.scale);
+    CHECK(r1->start_rms == r4->start_rms);
+    CHECK(r1->start == r->start);
   }
 }
 
@@ -566,7 +579,10 @@ TEST_CASE("alignment with landmarks, progress, cancel and bad options", "[align]
     last = f;
     ++reports;
   });
-  auto r = align::align_to_reference(scan->mesh, fc.reference, {}, &progress);
+  // One worker: every start's screening reports (with more, only those the calling thread screens do).
+  align::AlignOptions serial;
+  serial.threads = 1;
+  auto r = align::align_to_reference(scan->mesh, fc.reference, serial, &progress);
   REQUIRE(r.ok());
   CHECK(reports >= 9);
   CHECK(last == 1.0);
@@ -580,12 +596,13 @@ TEST_CASE("alignment with landmarks, progress, cancel and bad options", "[align]
   bad = {};
   bad.icp.max_scale_change = 0.5;
   CHECK(align::Aligner::create(fc.reference, bad).status().code() == StatusCode::kInvalidArgument);
-  for (int k = 0; k < 4; ++k) {
+  for (int k = 0; k < 5; ++k) {
     bad = {};
     if (k == 0) bad.region_size_ratio = -1.0;
     if (k == 1) bad.max_regions = 0;
     if (k == 2) bad.region_spacing = 0.0;
     if (k == 3) bad.region_coarse_points = 5;
+    if (k == 4) bad.threads = -1;
     CHECK(align::Aligner::create(fc.reference, bad).status().code() == StatusCode::kInvalidArgument);
   }
   mesh::Mesh tiny;

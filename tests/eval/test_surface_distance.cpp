@@ -1,8 +1,10 @@
 // Point-to-triangle distance and the surface index (grid near the surface, hierarchy farther) against
 // brute force.
 #include <cmath>
+#include <vector>
 #include <catch2/catch.hpp>
 
+#include "rmorph/common/threads.hpp"
 #include "rmorph/eval/surface_distance.hpp"
 #include "rmorph/synth/simple_face.hpp"
 
@@ -54,6 +56,37 @@ TEST_CASE("the surface index finds the same distance and point as brute force, n
       CHECK(std::isinf(none.distance));
     }
   }
+}
+
+TEST_CASE("the surface index answers concurrent queries as it answers them one by one", "[eval]") {
+  // Queries keep no state in the index (the visit stamps are per thread): four threads querying one
+  // index, and two indices alternating in each, give the serial answers bit for bit.
+  synth::SimpleFaceOptions fo;
+  fo.columns = 24;
+  fo.rows = 24;
+  const mesh::Mesh face = synth::random_simple_face(3, fo), other = synth::random_simple_face(4, fo);
+  const auto index = mesh::SurfaceIndex::build(face), index2 = mesh::SurfaceIndex::build(other);
+  REQUIRE(index.ok());
+  REQUIRE(index2.ok());
+  synth::Rng rng(10);
+  const int n = 4000;
+  Eigen::Matrix3Xd q(3, n);
+  for (int i = 0; i < n; ++i) {
+    const double spread = i % 4 == 0 ? 1.0 : 0.12;  // near and far (grid shells and hierarchy)
+    q.col(i) = Vector3d(2 * rng.uniform() - 1, 2 * rng.uniform() - 1, 2 * rng.uniform() - 1) * spread;
+  }
+  std::vector<double> serial(2 * n), parallel(2 * n);
+  for (int i = 0; i < n; ++i) {
+    serial[2 * i] = index->closest(q.col(i)).distance;
+    serial[2 * i + 1] = index2->closest(q.col(i)).distance;
+  }
+  parallel_for(4, 4, [&](int w) {
+    for (int i = w; i < n; i += 4) {
+      parallel[2 * i] = index->closest(q.col(i)).distance;
+      parallel[2 * i + 1] = index2->closest(q.col(i)).distance;
+    }
+  });
+  CHECK(parallel == serial);
 }
 
 TEST_CASE("surface distance of a mesh to itself is zero, to a shifted copy the shift", "[eval]") {

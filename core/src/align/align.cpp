@@ -21,6 +21,10 @@
 #include <unordered_map>
 #include <utility>
 #include <vector>
+#include <atomic>
+#include <thread>
+
+#include "rmorph/common/threads.hpp"
 
 namespace rmorph::align {
 
@@ -196,6 +200,7 @@ Status check_align_options(const AlignOptions& options) {
     return invalid_argument("align: iterations must be >= 0");
   }
   if (options.survivors < 1) return invalid_argument("align: survivors must be >= 1");
+  if (options.threads < 0) return invalid_argument("align: threads must be >= 0 (0: the machine's cores)");
   if (!(o.adaptive_gate >= 0.0) || !std::isfinite(o.adaptive_gate) || !(o.min_gate > 0.0) || !std::isfinite(o.min_gate)) {
     return invalid_argument("align: adaptive gate must be >= 0 and min gate > 0");
   }
@@ -497,15 +502,29 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       const std::size_t keep = std::min(cand.size(), static_cast<std::size_t>(options.survivors));
       const double steps = static_cast<double>(cand.size() + keep) + 1.0;
       const auto at = [&](double k) { return at_fraction(q0 + (q1 - q0) * k / steps); };
-      std::vector<IcpResult> results;
-      std::vector<double> score;
-      for (std::size_t k = 0; k < cand.size(); ++k) {
-        report_progress(progress, "align", at(static_cast<double>(k)), names[k]);
-        RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, *coarse_set[k], cand[k], screen, slo, shi, cancel, 0.0));
-        res.start_rms.push_back(r.rms);
-        score.push_back(rank(r));
-        results.push_back(r);
-      }
+      // The screening of each start is independent: on options.threads workers, each writing its own
+      // slot, so the result does not depend on the thread count or the order the starts finish in.
+      // Progress is reported from the calling thread only (a sink need not be thread-safe).
+      std::vector<IcpResult> results(cand.size());
+      std::vector<double> score(cand.size());
+      std::vector<Status> errors(cand.size());
+      res.start_rms.resize(cand.size());
+      std::atomic<int> screened{0};
+      const std::thread::id caller = std::this_thread::get_id();
+      parallel_for(static_cast<int>(cand.size()), thread_count(options.threads), [&](int ki) {
+        const auto k = static_cast<std::size_t>(ki);
+        if (std::this_thread::get_id() == caller) report_progress(progress, "align", at(screened.load()), names[k]);
+        auto r = refine(icp, *coarse_set[k], cand[k], screen, slo, shi, cancel, 0.0);
+        if (r.ok()) {
+          res.start_rms[k] = r->rms;
+          score[k] = rank(*r);
+          results[k] = *r;
+        } else {
+          errors[k] = r.status();
+        }
+        ++screened;
+      });
+      for (const Status& e : errors) RMORPH_RETURN_IF_ERROR(e);
       std::vector<std::size_t> order(cand.size());
       std::iota(order.begin(), order.end(), std::size_t{0});
       std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });

@@ -115,7 +115,9 @@ StatusOr<int> choose_reference(const std::vector<mesh::Mesh>& scans, ProgressSin
     if (is_cancelled(cancel)) return cancelled("choosing the reference cancelled");
     report_progress(progress, "reference", static_cast<double>(c) / static_cast<double>(cands.size()), "typicality");
     const mesh::Mesh& ref = scans[static_cast<std::size_t>(cands[c].index)];
-    RMORPH_ASSIGN_OR_RETURN(const align::Aligner aligner, align::Aligner::create(ref));
+    align::AlignOptions ao;
+    ao.threads = thread_count(threads) > 1 ? 1 : 0;  // the alignments below already run in parallel
+    RMORPH_ASSIGN_OR_RETURN(const align::Aligner aligner, align::Aligner::create(ref, ao));
     const auto ref_unit = align::guess_unit(ref);
     const int others = static_cast<int>(scans.size()) - 1, take = std::min(8, others);
     // Each alignment writes its own slot (a failed one counts as infinitely far), so the order the
@@ -242,6 +244,7 @@ StatusOr<IterationReport> Learner::step(ProgressSink* progress, const CancelToke
       fit::CorrespondOptions co = options_.correspond;
       co.method = method;
       co.fit.seed = example_seed(options_.seed, j, i);
+      if (thread_count(options_.threads) > 1) co.fit.align.threads = 1;  // the examples run in parallel
       auto c = fit::correspond(model_, scans_[static_cast<std::size_t>(i)], co, names_[static_cast<std::size_t>(i)],
                                nullptr, cancel);
       if (!c.ok()) {

@@ -4,11 +4,42 @@
 #include "rmorph/mesh/surface_index.hpp"
 
 #include <algorithm>
+#include <array>
+#include <atomic>
+#include <cstdint>
 #include <cmath>
 #include <limits>
 #include <numeric>
 
 namespace rmorph::mesh {
+
+namespace {
+
+/// Visit stamps of one thread's queries, so that a triangle listed in several grid cells is tested once
+/// per query: per thread (no state in the index, so concurrent queries share nothing), for the last four
+/// indices the thread queried (a fit alternates between the model's and the scan's).
+struct Stamps {
+  std::uint64_t owner = 0;  // SurfaceIndex id; 0: unused
+  std::uint32_t query = 0;
+  std::vector<std::uint32_t> stamp;
+};
+
+std::atomic<std::uint64_t> next_index_id{1};
+
+Stamps& stamps_for(std::uint64_t id, std::size_t triangles) {
+  thread_local std::array<Stamps, 4> cache;
+  thread_local std::size_t victim = 0;
+  for (Stamps& s : cache)
+    if (s.owner == id && s.stamp.size() == triangles) return s;
+  Stamps& s = cache[victim];
+  victim = (victim + 1) % cache.size();
+  s.owner = id;
+  s.query = 0;
+  s.stamp.assign(triangles, 0);
+  return s;
+}
+
+}  // namespace
 
 Vector3d closest_point_on_triangle(const Vector3d& p, const Vector3d& a, const Vector3d& b, const Vector3d& c,
                                    Vector3d* bary) {
@@ -100,7 +131,7 @@ StatusOr<SurfaceIndex> SurfaceIndex::build(const mesh::Mesh& mesh) {
   for (std::size_t t = 0; t < s.tris_.size(); ++t) {
     each_cell(t, [&](std::size_t c) { s.items_[static_cast<std::size_t>(count[c]++)] = static_cast<std::int32_t>(t); });
   }
-  s.stamp_.assign(s.tris_.size(), 0);
+  s.id_ = next_index_id++;
   s.build_bvh();
   return s;
 }
@@ -217,10 +248,13 @@ void SurfaceIndex::bvh_closest(const Vector3d& p, double& best2, ClosestPoint& b
 }
 
 ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const {
-  if (++query_ == 0) {
-    std::fill(stamp_.begin(), stamp_.end(), 0);
-    query_ = 1;
+  Stamps& visit = stamps_for(id_, tris_.size());
+  if (++visit.query == 0) {
+    std::fill(visit.stamp.begin(), visit.stamp.end(), 0);
+    visit.query = 1;
   }
+  std::uint32_t* const stamp = visit.stamp.data();
+  const std::uint32_t query = visit.query;
   const int cx = std::clamp(static_cast<int>(std::floor((p.x() - lo_.x()) / cell_)), 0, nx_ - 1);
   const int cy = std::clamp(static_cast<int>(std::floor((p.y() - lo_.y()) / cell_)), 0, ny_ - 1);
   const int cz = std::clamp(static_cast<int>(std::floor((p.z() - lo_.z()) / cell_)), 0, nz_ - 1);
@@ -250,8 +284,8 @@ ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const
           }
           for (int i = start_[c]; i < start_[c + 1]; ++i) {
             const std::int32_t t = items_[static_cast<std::size_t>(i)];
-            if (stamp_[static_cast<std::size_t>(t)] == query_) continue;
-            stamp_[static_cast<std::size_t>(t)] = query_;
+            if (stamp[t] == query) continue;
+            stamp[t] = query;
             test_triangle(p, t, best2, best);
           }
         }

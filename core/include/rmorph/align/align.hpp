@@ -97,6 +97,10 @@ struct AlignOptions {
   /// coarse_iterations. A start that is wrong by 90° or 180° is far behind after a few steps.
   int screen_iterations = 6;
   int survivors = 3;
+  /// Worker threads for the screening of the starts (default 0: the machine's cores; always 1 under
+  /// Emscripten). The result is the same for any count. Callers that already run alignments in
+  /// parallel (the learning loop) pass 1.
+  int threads = 0;
   /// Scan points used in the coarse iterations, a subset of the icp.max_points samples (default 250):
   /// enough to rank the starts (the 28 starts' screening was 40-50 % of a real scan's fit time at 500).
   /// Fewer screening iterations instead (4 at 250 points) let a half-missing scan of the fit tests

@@ -25,7 +25,8 @@ struct ClosestPoint {
 };
 
 /// A reusable index of a mesh's triangles (those whose three vertices are observed) for closest-point
-/// queries. Build once, query many times; queries are const but not thread-safe (a visit stamp).
+/// queries. Build once, query many times; queries are const and safe to run concurrently (the visit
+/// stamps that keep a query from testing a triangle twice are per thread).
 class SurfaceIndex {
  public:
   /// Errors: kInvalidArgument when the mesh has no triangle with three observed, finite vertices.
@@ -59,8 +60,7 @@ class SurfaceIndex {
   void bvh_closest(const Vector3d& p, double& best2, ClosestPoint& best) const;
   /// Takes triangle t (index into tris_) as `best` when it is strictly nearer to p than sqrt(best2).
   void test_triangle(const Vector3d& p, std::int32_t t, double& best2, ClosestPoint& best) const;
-  mutable std::vector<std::uint32_t> stamp_;
-  mutable std::uint32_t query_ = 0;
+  std::uint64_t id_ = 0;  // unique per build (copies share it): the key of the per-thread visit stamps
 };
 
 /// Closest point of triangle (a, b, c) to p; `bary` receives its barycentric coordinates.
