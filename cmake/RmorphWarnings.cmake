@@ -15,10 +15,12 @@ if(EMSCRIPTEN)
   target_link_options(rmorph_options INTERFACE -msimd128)
 endif()
 if(RMORPH_SANITIZE AND NOT EMSCRIPTEN)
-  # -O1 after the Debug -O0: Eigen's expression templates at -O0 made the sanitized learning tests
-  # about 150x slower than Release (665 s for a 4.5 s test, CI stop 11); -O1 is what the sanitizers'
-  # own documentation suggests for usable speed. Assertions (no NDEBUG) and the sanitizers stay on.
-  target_compile_options(rmorph_options INTERFACE -O1 -fsanitize=address,undefined -fno-omit-frame-pointer
+  # -O2 after the Debug -O0: Eigen's expression templates at -O0 made the sanitized learning tests
+  # about 150x slower than Release (665 s for a 4.5 s test, CI stop 11), and at -O1 (no inlining of
+  # small functions) still about 50x (the region-search alignment test: 4.7 s in Release, 255 s
+  # sanitized, CI stop 23, which ran out of CI time). Assertions (no NDEBUG), frame pointers for the
+  # sanitizers' stack traces, and the sanitizers themselves stay on.
+  target_compile_options(rmorph_options INTERFACE -O2 -fsanitize=address,undefined -fno-omit-frame-pointer
                                                   -fno-sanitize-recover=undefined)
   target_link_options(rmorph_options INTERFACE -fsanitize=address,undefined)
 endif()

@@ -11,6 +11,14 @@ presets=(native-release wasm-release "$@")
 for preset in "${presets[@]}"; do
   echo "== rmorph build: $preset"
   [ -f "build/$preset/CMakeCache.txt" ] || cmake --preset "$preset"
-  cmake --build --preset "$preset"
+  if [ "$preset" = native-debug ]; then
+    # The sanitizer build serves the tests only: the suite, the CLI and what the CLI tests read (the
+    # default model, the written GLBs, the real-scan measure), not the benchmarks (a sanitized timing
+    # means nothing, and compiling them cost CI minutes).
+    cmake --build --preset "$preset" --target rmorph_tests rmorph rmorph_default_model rmorph_written_glbs \
+      rmorph_measure_real
+  else
+    cmake --build --preset "$preset"
+  fi
 done
 bash tools/assemble-web.sh

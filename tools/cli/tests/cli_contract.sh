@@ -107,16 +107,19 @@ expect 0 - "wrote" -- "$rmorph" build "$work/quad_full.ply" "$work"/quad[0-2].pl
 # model in mm, not one labelled "m" that no fit could use; --unit overrides; then that model fits a scan.
 expect 0 - "wrote 1 scans" -- "$rmorph" synth --out "$work/reg0" --count 1 --seed 8 --source ict --unit mm \
   --missing 0 --registered --vertices 2000:3000
-expect 0 - "wrote 10 scans" -- "$rmorph" synth --out "$work/reg" --count 10 --seed 7 --source ict --unit mm \
+# Six examples, three components, three folds: enough for the check; the sanitizer build took 8 minutes
+# over the two builds below with eleven examples, six components and four folds (16 s in Release).
+expect 0 - "wrote 5 scans" -- "$rmorph" synth --out "$work/reg" --count 5 --seed 7 --source ict --unit mm \
   --missing 0.45 --registered --vertices 2000:3000
 expect 0 - "unit is mm, guessed" -- "$rmorph" build "$work/reg0/scan_0000.example.ply" "$work"/reg/scan_*.example.ply \
-  --out "$work/reg.glb" --components 6 --folds 4
+  --out "$work/reg.glb" --components 3 --folds 3
 "$rmorph" info "$work/reg.glb" --json >"$work/reg.json" || fail "info of the mm model"
+# sigma2 in mm^2: 13 with these six examples; the same data labelled m would give about 1e-5.
 node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
-  if (!(j.unit === "mm" && j.sigma2_shape > 0.001 && j.sigma2_shape < 10)) { console.error(JSON.stringify(j)); process.exit(1); }' \
+  if (!(j.unit === "mm" && j.sigma2_shape > 0.001 && j.sigma2_shape < 100)) { console.error(JSON.stringify(j)); process.exit(1); }' \
   "$work/reg.json" || fail "the mm examples' model is not in mm with a sigma2 in mm^2"
 expect 0 - "unit is m, given" -- "$rmorph" build "$work/reg0/scan_0000.example.ply" "$work"/reg/scan_*.example.ply \
-  --out "$work/reg_m.glb" --sigma2 0.1 --unit m --components 3
+  --out "$work/reg_m.glb" --sigma2 0.1 --sigma2-texture 0.01 --unit m --components 3
 expect 0 - "wrote" -- "$rmorph" fit --model "$work/reg.glb" "$work/reg/scan_0001.ply" --out "$work/reg_fit.glb" --iterations 10
 expect 2 - "Usage" -- "$rmorph" build "$work"/reg/scan_*.example.ply --out "$work/x.glb" --unit furlong
 
