@@ -101,11 +101,11 @@ struct AlignOptions {
   /// Emscripten). The result is the same for any count. Callers that already run alignments in
   /// parallel (the learning loop) pass 1.
   int threads = 0;
-  /// Scan points used in the coarse iterations, a subset of the icp.max_points samples (default 250):
-  /// enough to rank the starts (the 28 starts' screening was 40-50 % of a real scan's fit time at 500).
-  /// Fewer screening iterations instead (4 at 250 points) let a half-missing scan of the fit tests
-  /// settle 178° off.
-  int coarse_points = 250;
+  /// Scan points used in the coarse iterations, a subset of the icp.max_points samples (default 500):
+  /// enough to rank the starts. Fewer are 10-15 % faster on real scans but less robust: at 250 the top
+  /// third of a face (tests/web/warnings.test.mjs) went so wrong that fewer than 10 model vertices
+  /// matched, and with 4 screening iterations a half-missing scan of the fit tests settled 178° off.
+  int coarse_points = 500;
   /// Overlap counts the sampled scan points within this distance of the reference after alignment, as a
   /// fraction of the reference's bounding-box diagonal (default 0.02: 6 mm on a 0.3 m face).
   double overlap_distance = 0.02;
