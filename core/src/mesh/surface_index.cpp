@@ -17,7 +17,9 @@ namespace {
 
 /// Visit stamps of one thread's queries, so that a triangle listed in several grid cells is tested once
 /// per query: per thread (no state in the index, so concurrent queries share nothing), for the last four
-/// indices the thread queried (a fit alternates between the model's and the scan's).
+/// indices the thread queried (a fit alternates between the model's and the scan's). 4 bytes per
+/// triangle, kept until the thread ends or it has queried four other indices (0.4 MB for a
+/// 50,000-vertex scan; parallel_for's workers end with their loop).
 struct Stamps {
   std::uint64_t owner = 0;  // SurfaceIndex id; 0: unused
   std::uint32_t query = 0;
