@@ -28,11 +28,12 @@ struct Stamps {
 
 std::atomic<std::uint64_t> next_index_id{1};
 
+/// The stamps of index `id` (unique per build; copies share it and their triangles) in this thread.
 Stamps& stamps_for(std::uint64_t id, std::size_t triangles) {
   thread_local std::array<Stamps, 4> cache;
   thread_local std::size_t victim = 0;
   for (Stamps& s : cache)
-    if (s.owner == id && s.stamp.size() == triangles) return s;
+    if (s.owner == id) return s;
   Stamps& s = cache[victim];
   victim = (victim + 1) % cache.size();
   s.owner = id;

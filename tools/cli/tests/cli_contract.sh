@@ -107,14 +107,14 @@ expect 0 - "wrote" -- "$rmorph" build "$work/quad_full.ply" "$work"/quad[0-2].pl
 # model in mm, not one labelled "m" that no fit could use; --unit overrides; then that model fits a scan.
 expect 0 - "wrote 1 scans" -- "$rmorph" synth --out "$work/reg0" --count 1 --seed 8 --source ict --unit mm \
   --missing 0 --registered --vertices 2000:3000
-# Six examples, three components, three folds: enough for the check; the sanitizer build took 8 minutes
-# over the two builds below with eleven examples, six components and four folds (16 s in Release).
+# Six examples, three components, three folds: enough for the check; with eleven examples, six
+# components and four folds the two builds below took 297 s and 215 s sanitized (16 s and 14.5 s Release).
 expect 0 - "wrote 5 scans" -- "$rmorph" synth --out "$work/reg" --count 5 --seed 7 --source ict --unit mm \
   --missing 0.45 --registered --vertices 2000:3000
 expect 0 - "unit is mm, guessed" -- "$rmorph" build "$work/reg0/scan_0000.example.ply" "$work"/reg/scan_*.example.ply \
   --out "$work/reg.glb" --components 3 --folds 3
 "$rmorph" info "$work/reg.glb" --json >"$work/reg.json" || fail "info of the mm model"
-# sigma2 in mm^2: 13 with these six examples; the same data labelled m would give about 1e-5.
+# sigma2 in mm^2 (13.1 with these six examples): a plausibility bound; the unit label is the check.
 node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
   if (!(j.unit === "mm" && j.sigma2_shape > 0.001 && j.sigma2_shape < 100)) { console.error(JSON.stringify(j)); process.exit(1); }' \
   "$work/reg.json" || fail "the mm examples' model is not in mm with a sigma2 in mm^2"

@@ -53,9 +53,9 @@ struct IcpOptions {
   /// Stop when an iteration moves the sampled points by less than this RMS, as a fraction of the
   /// reference's bounding-box diagonal (default 5e-5: 15 µm on a 0.3 m face, well below scanner noise).
   double tolerance = 5e-5;
-  /// Scan vertices sampled, evenly over the vertex list (default 1500), >= 10. 1500 points pin down a
-  /// similarity's 7 parameters far below scanner noise; the fit refines the pose anyway. With 3000 the
-  /// final refinement of a 10,000-vertex bust cost 0.17 s of a 2 s fit for no change in the fit's RMS.
+  /// Scan vertices sampled, evenly over the vertex list (default 1500), >= 10; the fit refines the pose
+  /// anyway. With 3000 the final refinements of Demosthenes (8,394 vertices) took 0.69 s of a 2.0 s fit;
+  /// at 1500 the fits' RMS on the five real scans moved by at most 0.05 mm (marble bust 2.28 → 2.33).
   int max_points = 1500;
   bool estimate_scale = true;    ///< similarity (default) or rigid
   /// The scale stays within [s₀ / f, s₀ · f] of the starting scale s₀ (default f = 1.6): without a bound a
@@ -104,7 +104,8 @@ struct AlignOptions {
   /// Scan points used in the coarse iterations, a subset of the icp.max_points samples (default 500):
   /// enough to rank the starts. Fewer are 10-15 % faster on real scans but less robust: at 250 the top
   /// third of a face (tests/web/warnings.test.mjs) went so wrong that fewer than 10 model vertices
-  /// matched, and with 4 screening iterations a half-missing scan of the fit tests settled 178° off.
+  /// matched, and at 250 points with 4 screening iterations a half-missing scan of the fit tests settled
+  /// 178° off.
   int coarse_points = 500;
   /// Overlap counts the sampled scan points within this distance of the reference after alignment, as a
   /// fraction of the reference's bounding-box diagonal (default 0.02: 6 mm on a 0.3 m face).
