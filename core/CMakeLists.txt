@@ -50,6 +50,9 @@ add_library(rmorph_io STATIC
   src/io/stl.cpp
   src/io/mesh_io.cpp
   src/io/image_decode.cpp
+  src/io/statismo_model.cpp  # statismo content → model (no HDF5: the page fills the content itself)
+  src/io/meshopt.cpp         # EXT_meshopt_compression's attribute codec (decoder rmorph's own)
+  src/io/gltf_meshopt.cpp
   src/synth/dataset.cpp  # synth's file output: it needs io (PLY, atomic writes)
   src/learn/checkpoint_file.cpp  # learn's checkpoint files: atomic writes
 )
@@ -59,4 +62,16 @@ if(NOT EMSCRIPTEN)
   # Natively tinygltf decodes KHR_draco_mesh_compression through Draco (Debian's libdraco-dev).
   target_link_libraries(rmorph_io PRIVATE draco::draco)
   target_compile_definitions(rmorph_io PRIVATE TINYGLTF_ENABLE_DRACO RMORPH_HAVE_DRACO=1)
+  # The meshopt encoder (the model GLB's compact targets): Debian's libmeshoptimizer-dev.
+  target_link_libraries(rmorph_io PRIVATE meshoptimizer::meshoptimizer)
+  target_compile_definitions(rmorph_io PRIVATE RMORPH_HAVE_MESHOPT=1)
+else()
+  target_compile_definitions(rmorph_io PRIVATE RMORPH_HAVE_MESHOPT=0)
+endif()
+
+if(NOT EMSCRIPTEN)
+  # rmorph_statismo: statismo / Basel Face Model HDF5 files through libhdf5 (Debian's libhdf5-dev, serial).
+  add_library(rmorph_statismo STATIC src/io/statismo_hdf5.cpp)
+  add_library(rmorph::statismo ALIAS rmorph_statismo)
+  target_link_libraries(rmorph_statismo PUBLIC rmorph_io PRIVATE HDF5::HDF5 rmorph::json rmorph_options)
 endif()

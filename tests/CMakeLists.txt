@@ -18,6 +18,7 @@ set(RMORPH_TEST_SOURCES
   io/test_bad_input.cpp
   io/test_fuzz.cpp
   io/test_files_in_parts.cpp
+  io/test_meshopt.cpp
   synth/test_simple_face.cpp
   synth/test_scan.cpp
   eval/test_correspondence.cpp
@@ -32,7 +33,8 @@ set(RMORPH_TEST_SOURCES
 )
 add_executable(rmorph_tests ${RMORPH_TEST_SOURCES})
 target_link_libraries(rmorph_tests PRIVATE rmorph::io rmorph::core rmorph::catch2 rmorph_options)
-target_include_directories(rmorph_tests PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+target_include_directories(rmorph_tests PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}"
+                           "${PROJECT_SOURCE_DIR}/core/src/io")  # io/test_meshopt.cpp: the private codec
 target_compile_definitions(rmorph_tests PRIVATE
   RMORPH_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
   RMORPH_TEST_TMP_DIR="${CMAKE_CURRENT_BINARY_DIR}/tmp"
@@ -41,6 +43,13 @@ target_compile_definitions(rmorph_tests PRIVATE
 set_source_files_properties(io/test_files_in_parts.cpp PROPERTIES
   COMPILE_DEFINITIONS RMORPH_SHARED_SCANS_DIR="${PROJECT_SOURCE_DIR}/../shared/data/scans")
 file(MAKE_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/tmp")
+if(NOT EMSCRIPTEN)
+  # Statismo HDF5 files (libhdf5): native only; the test writes its files with raw libhdf5 calls.
+  target_sources(rmorph_tests PRIVATE io/test_statismo.cpp)
+  target_link_libraries(rmorph_tests PRIVATE rmorph::statismo HDF5::HDF5 meshoptimizer::meshoptimizer)
+  set_source_files_properties(io/test_statismo.cpp PROPERTIES
+    COMPILE_DEFINITIONS RMORPH_SHARED_STATISMO_DIR="${PROJECT_SOURCE_DIR}/../shared/data/statismo")
+endif()
 
 if(EMSCRIPTEN)
   target_link_options(rmorph_tests PRIVATE -sNODERAWFS=1 -sALLOW_MEMORY_GROWTH=1 -sEXIT_RUNTIME=1

@@ -10,8 +10,9 @@ add_executable(rmorph
   cli/cmd_correspond.cpp
   cli/cmd_convert.cpp
   cli/cmd_train.cpp
+  cli/cmd_statismo.cpp
 )
-target_link_libraries(rmorph PRIVATE rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
+target_link_libraries(rmorph PRIVATE rmorph::statismo rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)
 # The default model's source, in the repository (tools/default-model/README.md: ICT-FaceKit's face, packed).
 set(RMORPH_DEFAULT_ASSET "${PROJECT_SOURCE_DIR}/tools/default-model/ict_face.bin")
 target_compile_definitions(rmorph PRIVATE
@@ -32,13 +33,16 @@ add_custom_command(
 add_custom_target(rmorph_default_model ALL DEPENDS "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}")
 # GLBs that rmorph writes, for the Khronos validator and three.js in tests/wasm/module.test.mjs: the
 # example as a coloured mesh GLB, the same Draco-compressed, and the default model Draco-compressed.
+# Also the default model as statismo 0.9 (`rmorph export`), which the node and browser tests open through
+# h5wasm as a user's .h5 would be.
 set(RMORPH_WRITTEN_GLBS "${CMAKE_BINARY_DIR}/assets/example_colors.glb" "${CMAKE_BINARY_DIR}/assets/example_draco.glb"
-                        "${CMAKE_BINARY_DIR}/assets/model_draco.glb")
+                        "${CMAKE_BINARY_DIR}/assets/model_draco.glb" "${CMAKE_BINARY_DIR}/assets/default_model.h5")
 add_custom_command(
   OUTPUT ${RMORPH_WRITTEN_GLBS}
   COMMAND rmorph convert "${RMORPH_DEFAULT_EXAMPLE}" "${CMAKE_BINARY_DIR}/assets/example_colors.glb"
   COMMAND rmorph convert "${RMORPH_DEFAULT_EXAMPLE}" "${CMAKE_BINARY_DIR}/assets/example_draco.glb" --draco
   COMMAND rmorph convert "${RMORPH_DEFAULT_MODEL}" "${CMAKE_BINARY_DIR}/assets/model_draco.glb" --draco
+  COMMAND rmorph export --model "${RMORPH_DEFAULT_MODEL}" --out "${CMAKE_BINARY_DIR}/assets/default_model.h5"
   DEPENDS rmorph "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}"
   COMMENT "Writing the GLBs the glTF validator checks"
   VERBATIM)
@@ -91,6 +95,10 @@ set_target_properties(rmorph_bench_slider PROPERTIES RUNTIME_OUTPUT_DIRECTORY "$
 add_executable(rmorph_bench_learn bench/bench_learn.cpp)
 target_link_libraries(rmorph_bench_learn PRIVATE rmorph::core rmorph_options)
 set_target_properties(rmorph_bench_learn PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# The model GLB's target storage (issue 19): sizes, read/write times, quantization error of big models.
+add_executable(rmorph_bench_model_file bench/bench_model_file.cpp)
+target_link_libraries(rmorph_bench_model_file PRIVATE rmorph::io rmorph::core rmorph_options)
+set_target_properties(rmorph_bench_model_file PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 # How a model fits real scans (issue 17): unit and scale found, matched fraction, scan → fit RMS, landmarks.
 add_executable(rmorph_measure_real bench/measure_real.cpp)
 target_link_libraries(rmorph_measure_real PRIVATE rmorph::io rmorph::core rmorph::json rmorph_options)

@@ -8,6 +8,7 @@
 #   web/*                                              the page (HTML, CSS, ES modules)
 #   node_modules/three/build/three.module.js (+ three.core.js), examples/jsm/controls/OrbitControls.js
 #   node_modules/draco3d/draco_decoder_nodejs.js + draco_decoder.wasm  (Draco scans, loaded on demand)
+#   node_modules/h5wasm/dist/esm/hdf5_hl.js + hdf5_util.js  (statismo .h5 models, loaded on demand)
 #   $RMORPH_WASM_BUILD/wasm/rmorph_web.js + .wasm      the page's ES6 wasm module (default build/wasm-release)
 #   wasm/rmorph.js                                     the JS layer over it
 #   $RMORPH_NATIVE_BUILD/assets/default_model.glb, default_example.ply  (default build/native-release)
@@ -36,6 +37,7 @@ need "$three/build/three.module.js" "run: npm ci"
 need "$three/examples/jsm/controls/OrbitControls.js" "run: npm ci"
 need "node_modules/draco3d/draco_decoder_nodejs.js" "run: npm ci"
 need "node_modules/draco3d/draco_decoder.wasm" "run: npm ci"
+need "node_modules/h5wasm/dist/esm/hdf5_util.js" "run: npm ci"
 need "$wasm_build/wasm/rmorph_web.js" "run: cmake --preset wasm-release && cmake --build --preset wasm-release"
 need "$wasm_build/wasm/rmorph_web.wasm" "run: cmake --build --preset wasm-release"
 need "wasm/rmorph.js" "the wasm JS layer"
@@ -67,6 +69,11 @@ cp "$three/LICENSE" "$out/vendor/three/LICENSE" 2>/dev/null || true
 mkdir -p "$out/vendor/draco"
 cp node_modules/draco3d/draco_decoder_nodejs.js "$out/vendor/draco/draco_decoder.js"
 cp node_modules/draco3d/draco_decoder.wasm "$out/vendor/draco/"
+# h5wasm (npm; HDF5 compiled to wasm, its binary inside hdf5_util.js): the worker imports it only when a
+# statismo .h5 model arrives (web/statismo.js).
+mkdir -p "$out/vendor/h5wasm"
+cp node_modules/h5wasm/dist/esm/hdf5_hl.js node_modules/h5wasm/dist/esm/hdf5_util.js "$out/vendor/h5wasm/"
+cp node_modules/h5wasm/LICENSE.txt "$out/vendor/h5wasm/LICENSE.txt"
 cp "$wasm_build/wasm/rmorph_web.js" "$wasm_build/wasm/rmorph_web.wasm" "$out/"
 cp wasm/rmorph.js "$out/"
 cp "$native_build/assets/default_model.glb" "$native_build/assets/default_example.ply" "$out/"

@@ -8,7 +8,7 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 packages=(
   build-essential cmake make git ca-certificates
   libeigen3-dev libtinygltf-dev nlohmann-json3-dev libstb-dev libdraco-dev draco
-  libcli11-dev catch2 libtinyobjloader-dev libbenchmark-dev
+  libcli11-dev catch2 libtinyobjloader-dev libbenchmark-dev libhdf5-dev libmeshoptimizer-dev
   emscripten
   clang-14 libclang-rt-14-dev
   chromium

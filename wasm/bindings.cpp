@@ -10,6 +10,7 @@ EMSCRIPTEN_BINDINGS(rmorph) {
   emscripten::class_<ModelHandle>("ModelHandle")
       .constructor<>()
       .function("load", &ModelHandle::load)
+      .function("loadStatismo", &ModelHandle::load_statismo)
       .function("info", &ModelHandle::info)
       .function("mean", &ModelHandle::mean)
       .function("df", &ModelHandle::df)

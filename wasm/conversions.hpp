@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "rmorph/common/status.hpp"
+#include "rmorph/io/statismo.hpp"
 #include "rmorph/mesh/mesh.hpp"
 
 namespace rmorph::wasm {
@@ -23,6 +24,11 @@ emscripten::val bytes_to_js(const std::vector<std::uint8_t>& bytes);
 StatusOr<mesh::Mesh> mesh_from_js(const emscripten::val& data);
 /// Mesh → MeshData (copies).
 emscripten::val mesh_to_js(const mesh::Mesh& mesh);
+
+/// StatismoContent (rmorph.d.ts) → io::StatismoContent. Absent datasets stay absent (the conversion names
+/// them); a dataset is { dims: number[], values: typed array or array of numbers }. Errors
+/// (kInvalidData) name the field: "shape.basis.values has 12 numbers for dims 75 × 10".
+StatusOr<io::StatismoContent> statismo_from_js(const emscripten::val& content);
 
 /// { error: message } — the JS layer turns it into a thrown Error.
 emscripten::val error_to_js(const Status& status);

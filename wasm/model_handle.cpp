@@ -7,6 +7,7 @@
 #include "rmorph/fit/completion.hpp"
 #include "rmorph/io/model_file.hpp"
 #include "rmorph/io/ply.hpp"
+#include "rmorph/io/statismo.hpp"
 #include "rmorph/model/linear_model.hpp"
 
 namespace rmorph::wasm {
@@ -16,13 +17,28 @@ using emscripten::val;
 val ModelHandle::load(const val& bytes, const std::string& name) {
   auto model = io::model_from_glb(bytes_from_js(bytes), name);
   if (!model.ok()) return error_to_js(model.status());
+  install(std::move(model).value());
+  return val::undefined();
+}
+
+val ModelHandle::load_statismo(const val& content, const std::string& name) {
+  auto c = statismo_from_js(content);
+  if (!c.ok()) return error_to_js(c.status().with_context(name));
+  io::StatismoOptions options;
+  if (content["unit"].isString()) options.unit = content["unit"].as<std::string>();
+  auto model = io::model_from_statismo(*c, options);
+  if (!model.ok()) return error_to_js(model.status().with_context(name));
+  install(std::move(model).value());
+  return val::undefined();
+}
+
+void ModelHandle::install(model::MorphableModel&& model) {
   example_.reset();  // it points into the model it replaces
   fit_abort();
   prepared_.reset();  // so does the fit's preparation
   synth_.reset();
   slider_mesh_ = mesh::Mesh();
-  model_ = std::make_unique<model::MorphableModel>(std::move(model).value());
-  return val::undefined();
+  model_ = std::make_unique<model::MorphableModel>(std::move(model));
 }
 
 val ModelHandle::info() const {
@@ -33,6 +49,8 @@ val ModelHandle::info() const {
   out.set("triangles", static_cast<double>(m.triangles.cols()));
   out.set("shapeComponents", static_cast<double>(m.shape.components()));
   out.set("textureComponents", static_cast<double>(m.texture.components()));
+  out.set("expressionComponents", static_cast<double>(m.expression.components()));
+  out.set("landmarks", static_cast<double>(m.landmarks.size()));
   out.set("sigma2Shape", m.shape.sigma2);
   out.set("sigma2Texture", m.texture.sigma2);
   out.set("unit", m.unit);
@@ -102,8 +120,12 @@ val ModelHandle::reconstruct_arrays(double sigma2_shape, double sigma2_texture, 
   mesh::Mesh& m = slider_mesh_;
   if (m.triangles.cols() != model_->triangles.cols()) m.triangles = model_->triangles;  // once per model
   m.positions.resize(3, model_->num_vertices());
-  example_->shape_synthesizer()->synthesize_to(example_->shape_coefficients(sigma2_shape),
-                                               Eigen::Map<VectorXf>(m.positions.data(), m.positions.size()));
+  Eigen::Map<VectorXf> x(m.positions.data(), m.positions.size());
+  example_->shape_synthesizer()->synthesize_to(example_->shape_coefficients(sigma2_shape), x);
+  if (model_->has_expression() && model_->expression.components() > 0) {
+    // The joint eq. 8 solution's expression part (Reconstructor): + C_e γ̂.
+    x.noalias() += model_->expression.basis * example_->expression_coefficients(sigma2_shape).cast<float>();
+  }
   // Normals here (area-weighted, core/mesh): about 10× cheaper than three.js's computeVertexNormals.
   slider_normals_ = mesh::vertex_normals(m);
   // Views into this handle's buffers, not copies: rmorph.js copies them out before anything else runs in
@@ -235,6 +257,7 @@ val ModelHandle::fit_finish() {
   out.set("poseScale", s);
   out.set("alpha", doubles_to_js(fr.alpha));
   out.set("beta", doubles_to_js(fr.beta));
+  out.set("gamma", doubles_to_js(fr.gamma));
   // Why the fit may be poor (fit::FitResult::warnings), one sentence each; the page shows them.
   val warnings = val::array();
   for (const std::string& w : fr.warnings) warnings.call<void>("push", val(w));
@@ -256,6 +279,7 @@ val ModelHandle::coefficients(double sigma2_shape, double sigma2_texture) const 
   val out = val::object();
   out.set("alpha", doubles_to_js(example_->shape_coefficients(sigma2_shape)));
   out.set("beta", doubles_to_js(example_->texture_coefficients(sigma2_texture)));
+  out.set("gamma", doubles_to_js(example_->expression_coefficients(sigma2_shape)));
   return out;
 }
 

@@ -21,6 +21,10 @@ class ModelHandle {
   ModelHandle() = default;
   /// Parses a model GLB into this handle: undefined or { error }. On error the handle stays as it was.
   emscripten::val load(const emscripten::val& bytes, const std::string& name);
+  /// A statismo / Basel Face Model file's content, read on the JS side by an HDF5 reader (StatismoContent
+  /// in rmorph.d.ts: the datasets of io::StatismoContent as { dims, values } typed arrays, plus `unit`),
+  /// validated and converted by io::model_from_statismo: undefined or { error } ("NAME: …").
+  emscripten::val load_statismo(const emscripten::val& content, const std::string& name);
 
   emscripten::val info() const;
   emscripten::val mean() const;
@@ -56,13 +60,15 @@ class ModelHandle {
   /// model frame and unit), scan (the scan's positions mapped into the model frame: Float32Array 3·m),
   /// distance (Float32Array n, closest distance of each approximation vertex to the scan in MODEL units;
   /// -1 where unmatched), matchedFraction, observedRms (model units), poseScale, alpha, beta
-  /// (Float64Array) } or { error }. Ends the fit session either way.
+  /// (Float64Array), gamma (expression coefficients, empty without an expression part) } or { error }.
+  /// Ends the fit session either way.
   emscripten::val fit_finish();
   /// Drops a fit in progress (nothing to do when none is).
   void fit_abort();
 
   // --- The current example's coefficients and the explore helpers of morphable_model.hpp ---------------
-  /// { alpha, beta } (Float64Array) of the reconstruction at σ² (eq. 8), or { error }.
+  /// { alpha, beta, gamma } (Float64Array; gamma empty without an expression part) of the reconstruction
+  /// at σ² (eq. 8), or { error }.
   emscripten::val coefficients(double sigma2_shape, double sigma2_texture) const;
   /// model::caricature(α, β, factor) (α, β Float64Array, zero-padded): MeshData or { error }.
   emscripten::val caricature(const emscripten::val& alpha, const emscripten::val& beta, double factor) const;
@@ -71,6 +77,7 @@ class ModelHandle {
   emscripten::val complete(double sigma2_shape, double sigma2_texture) const;
 
  private:
+  void install(model::MorphableModel&& model);  // replaces the model, dropping what pointed into the old
   std::unique_ptr<model::MorphableModel> model_;  // stable address for the Reconstructor
   std::optional<model::Reconstructor> example_;
   mesh::Mesh example_mesh_;  // the example given to the Reconstructor (model topology, `valid` mask)

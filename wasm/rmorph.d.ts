@@ -27,11 +27,46 @@ export interface ScanData extends MeshData {
  */
 export function findRelated(related: RelatedFiles | [string, Uint8Array][], wanted: string): [string, Uint8Array] | null;
 
+/** One HDF5 dataset: dimensions (row-major) and values. */
+export interface StatismoArray {
+  dims: number[];
+  values: ArrayLike<number>;
+}
+/** A statismo group (shape, color, expression) as stored; any member may be absent. */
+export interface StatismoGroup {
+  mean?: StatismoArray;
+  basis?: StatismoArray;
+  variance?: StatismoArray;
+  noiseVariance?: number;
+  points?: StatismoArray;
+  cells?: StatismoArray;
+  majorVersion?: number;
+  minorVersion?: number;
+}
+/** core/include/rmorph/io/statismo.hpp's StatismoContent, plus the length unit (default "mm"). */
+export interface StatismoContent {
+  majorVersion?: number;
+  minorVersion?: number;
+  shape?: StatismoGroup;
+  color?: StatismoGroup;
+  expression?: StatismoGroup;
+  landmarksJson?: string;
+  landmarksText?: string;
+  /** metadata/rmorph/unit: the unit rmorph's export wrote. */
+  fileUnit?: string;
+  /** The length unit to use (overrides fileUnit; default fileUnit, else "mm"). */
+  unit?: 'm' | 'cm' | 'mm';
+}
+
 export interface ModelInfo {
   vertices: number;
   triangles: number;
   shapeComponents: number;
   textureComponents: number;
+  /** Expression components (a Basel Face Model's `expression` group; 0 for most models). */
+  expressionComponents: number;
+  /** Named landmarks the model carries. */
+  landmarks: number;
   /** σ² of the shape model (eq. 5), in unit². */
   sigma2Shape: number;
   /** σ² of the texture model, linear RGB². */
@@ -91,7 +126,7 @@ export interface Model {
   /** Drops a fit in progress. */
   fitAbort(): void;
   /** Coefficients α̂(σ²), β̂(σ²) of the current example's reconstruction (eq. 8). */
-  coefficients(sigma2Shape: number, sigma2Texture?: number): { alpha: Float64Array, beta: Float64Array };
+  coefficients(sigma2Shape: number, sigma2Texture?: number): { alpha: Float64Array, beta: Float64Array, gamma: Float64Array };
   /** instance(factor·α, factor·β) (eq. 10; shorter vectors zero-padded): caricature 2, anti-face −1. */
   caricature(alpha: Float64Array, beta: Float64Array, factor?: number): MeshData;
   /**
@@ -149,6 +184,12 @@ export interface FitOutcome {
 export interface Rmorph {
   /** Parses an rmorph model GLB. Throws e.g. "model.glb: not an rmorph model (no asset.extras.rmorph)". */
   loadModel(bytes: Uint8Array, name?: string): Model;
+  /**
+   * A statismo / Basel Face Model file's content, read by an HDF5 reader on the JS side (the page uses
+   * h5wasm: web/statismo.js), validated and converted by the core (io::model_from_statismo). Throws an
+   * Error "NAME: …" naming the dataset at fault.
+   */
+  loadStatismo(content: StatismoContent, name?: string): Model;
   /** Parses a PLY (ascii or binary) into a mesh, `valid` from a `uchar valid` property. */
   readPly(bytes: Uint8Array, name?: string): MeshData;
   /**

@@ -147,6 +147,17 @@ export function findRelated(related, wanted) {
 export async function createRmorph(factory, moduleArgs = {}, options = {}) {
   if (typeof factory !== 'function') throw new TypeError('createRmorph: expected the Emscripten module factory');
   const module = await factory(moduleArgs);
+  /** A Model around a new handle that `load` fills (throws, deleting the handle, when it fails). */
+  const newModel = (load) => {
+    const handle = new module.ModelHandle();
+    try {
+      unwrap(load(handle));
+    } catch (error) {
+      handle.delete();
+      throw error;
+    }
+    return new Model(handle);
+  };
   let draco = options.dracoDecoder ?? null;
   return Object.freeze({
     setDracoDecoder(decoderModule) { draco = decoderModule; },
@@ -183,14 +194,10 @@ export async function createRmorph(factory, moduleArgs = {}, options = {}) {
       // A Draco model (its base mesh compressed, the targets plain): decoded here when a decoder is set,
       // else the wasm reader refuses it with a message saying so.
       const input = draco !== null && usesDraco(bytes) ? decompressDracoGlb(draco, bytes, name) : bytes;
-      const handle = new module.ModelHandle();
-      try {
-        unwrap(handle.load(input, name));
-      } catch (error) {
-        handle.delete();
-        throw error;
-      }
-      return new Model(handle);
+      return newModel((handle) => handle.load(input, name));
+    },
+    loadStatismo(content, name = 'model.h5') {
+      return newModel((handle) => handle.loadStatismo(content, name));
     },
     readPly(bytes, name = 'scan.ply') {
       checkBytes(bytes, 'readPly');

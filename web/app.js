@@ -621,7 +621,10 @@ async function openFile(file, type) {
     showError(new Error(`${file.name}: could not be read (${e?.message ?? e})`));
     return;
   }
-  if (type === null) type = /\.(glb|gltf)$/i.test(file.name) && isRmorphModel(bytes) ? REQUEST.loadModel : REQUEST.loadScan;
+  if (type === null) {
+    const model = (/\.(glb|gltf)$/i.test(file.name) && isRmorphModel(bytes)) || /\.h5$/i.test(file.name);
+    type = model ? REQUEST.loadModel : REQUEST.loadScan;
+  }
   const payload = type === REQUEST.loadModel
     ? { bytes, name: file.name, sigma2: null }
     : { bytes, name: file.name, sigma2: currentSigma2() };

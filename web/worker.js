@@ -7,6 +7,7 @@
 import { REQUEST, EVENT, meshTransfer, ownBuffer, MAX_SCAN_BYTES, MAX_SCAN_VERTICES } from './messages.js';
 import { gatherScanParts, isZip } from './parts.js';
 import { Sigma2Scale } from './sigma2-scale.js';
+import { isHdf5, readStatismo } from './statismo.js';
 
 /** @type {import('./rmorph.js').Rmorph | null} */
 let rm = null;
@@ -416,11 +417,15 @@ const handlers = {
     if (!rm) throw new Error('the wasm module is not loaded yet');
     progress('model', 0.1, `Reading ${name}…`);
     const u8 = new Uint8Array(bytes);
-    const next = rm.loadModel(u8, name);
+    // A statismo / Basel Face Model .h5 (by its HDF5 signature): h5wasm reads the datasets, the core
+    // converts them (the CLI's `rmorph import`); statismo files carry no training examples.
+    const h5 = isHdf5(u8);
+    if (h5) progress('model', 0.2, `Reading ${name} (statismo HDF5)…`);
+    const next = h5 ? rm.loadStatismo(await readStatismo(u8, name), name) : rm.loadModel(u8, name);
     const old = model;
     model = next;
     modelName = name;
-    training = trainingOf(u8);
+    training = h5 ? null : trainingOf(u8);
     old?.delete();
     fitted = null;
     pinned = null;

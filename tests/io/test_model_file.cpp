@@ -211,8 +211,12 @@ rmorph::mesh::Mesh grid_mesh(int g, bool colored) {
   return mesh;
 }
 
+/// The model as a GLB with float32 targets: the layout most tests below take apart (the compact storage,
+/// the default, has its own tests at the end).
 Bytes to_glb(const model::MorphableModel& m) {
-  auto glb = io::model_to_glb(m);
+  io::GlbWriteOptions options;
+  options.targets = io::TargetStorage::kFloat32;
+  auto glb = io::model_to_glb(m, options);
   INFO(glb.status().message());
   REQUIRE(glb.ok());
   return std::move(glb).value();
@@ -237,6 +241,7 @@ TEST_CASE("a Draco model: base mesh within quantization, vertex order and target
   const model::MorphableModel m = make_model(9, 5, 3, true, "m", 21);
   io::GlbWriteOptions options;
   options.draco = true;
+  options.targets = io::TargetStorage::kFloat32;
   const auto glb = io::model_to_glb(m, options);
   REQUIRE(glb.ok());
   const Glb g = split(*glb);
@@ -374,6 +379,41 @@ TEST_CASE("a model in mm or cm is stored in metres and read back in its unit", "
   CHECK(back->shape.sigma2 == m.shape.sigma2);
 }
 
+TEST_CASE("a model with an expression part and landmarks: version 2, its targets after the shape's", "[model_file]") {
+  model::MorphableModel m = make_model(6, 4, 3, true, "mm", 6);
+  m.expression.mean = rmorph::VectorXf::Constant(m.shape.dim(), 0.5f);
+  m.expression.basis = m.shape.basis.leftCols(2) * 0.5f;
+  m.expression.w = m.shape.w.head(2) * 0.5;
+  m.expression.sigma2 = 0.125;
+  m.landmarks = {model::Landmark{"nose", rmorph::Vector3d(1, 2, 3)}, model::Landmark{"chin", rmorph::Vector3d(-1, 0.5, 2)}};
+  const std::vector<std::uint8_t> bytes = to_glb(m);
+  const Glb g = split(bytes);
+  const json& rm = g.doc["asset"]["extras"]["rmorph"];
+  CHECK(rm["version"] == 2);
+  CHECK(rm["expression"]["components"] == 2);
+  CHECK(rm["landmarks"][1]["name"] == "chin");
+  const json& names = g.doc["meshes"][0]["extras"]["targetNames"];
+  REQUIRE(names.size() == 4 + 2 + 1 + 3);
+  CHECK(names[4] == "expression_0");
+  CHECK(names[6] == "expression_mean");
+  CHECK(names[7] == "texture_0");
+  auto back = io::model_from_glb(bytes, "e.glb");
+  REQUIRE(back.ok());
+  CHECK(back->expression.components() == 2);
+  CHECK((back->expression.mean - m.expression.mean).cwiseAbs().maxCoeff() < 1e-6f);
+  CHECK((back->expression.basis - m.expression.basis).cwiseAbs().maxCoeff() < 1e-6f);
+  CHECK(back->expression.sigma2 == 0.125);
+  REQUIRE(back->landmarks.size() == 2);
+  CHECK(back->landmarks[1].point == rmorph::Vector3d(-1, 0.5, 2));
+  CHECK((back->texture.basis - m.texture.basis).cwiseAbs().maxCoeff() < 1e-6f);
+  // γ moves the instance by C_e γ.
+  rmorph::VectorXd gamma(2);
+  gamma << 1.0, -2.0;
+  const rmorph::mesh::Mesh a = model::instance(*back, rmorph::VectorXd(), rmorph::VectorXd(), gamma);
+  const rmorph::VectorXf expect = back->shape.mean + back->expression.basis * gamma.cast<float>();
+  CHECK((model::flatten(a.positions) - expect).cwiseAbs().maxCoeff() < 1e-5f);
+}
+
 TEST_CASE("the model GLB follows the documented layout", "[model_file]") {
   const model::MorphableModel m = make_model(6, 4, 3, true, "m", 6);
   const Glb g = split(to_glb(m));
@@ -382,7 +422,7 @@ TEST_CASE("the model GLB follows the documented layout", "[model_file]") {
   CHECK(doc["asset"]["generator"] == "rmorph");
   const json& rm = doc["asset"]["extras"]["rmorph"];
   CHECK(rm["format"] == "rmorph-model");
-  CHECK(rm["version"] == io::kModelFileVersion);
+  CHECK(rm["version"] == 1);  // a model without an expression part is written as version 1
   CHECK(rm["unit"] == "m");
   CHECK(rm["vertices"] == 36);
   CHECK(rm["triangles"] == 50);
@@ -646,11 +686,11 @@ TEST_CASE("model_from_glb refuses malformed input with a message naming the file
         "bad.glb");
     REQUIRE_FALSE(v2.ok());
     CHECK(v2.status().code() == StatusCode::kUnsupported);
-    CHECK(v2.status().message() == "bad.glb: model file version 2 is newer than this rmorph reads (1)");
+    CHECK(v2.status().message() == "bad.glb: model file version 3 is newer than this rmorph reads (2)");
     const auto v7 = io::model_from_glb(edited(good, [](json& d, Bytes&) { d["asset"]["extras"]["rmorph"]["version"] = 7; }),
                                        "bad.glb");
     CHECK(v7.status().code() == StatusCode::kUnsupported);
-    CHECK(v7.status().message() == "bad.glb: model file version 7 is newer than this rmorph reads (1)");
+    CHECK(v7.status().message() == "bad.glb: model file version 7 is newer than this rmorph reads (2)");
     expect_refused(edited(good, [](json& d, Bytes&) { d["asset"]["extras"]["rmorph"]["version"] = "1"; }),
                    StatusCode::kInvalidData, "version");
   }
@@ -830,8 +870,13 @@ TEST_CASE("write_model and read_model go through files", "[model_file]") {
   INFO(back.status().message());
   REQUIRE(back.ok());
   CHECK(back->unit == "mm");
-  CHECK(bit_equal(back->texture.basis, m.texture.basis));
+  CHECK(bit_equal(back->shape.mean, m.shape.mean));
   CHECK(bit_equal(back->shape.w, m.shape.w));
+  // The default storage quantizes the targets: within 1/16382 of each column's largest value.
+  for (Eigen::Index j = 0; j < m.texture.components(); ++j) {
+    CHECK((back->texture.basis.col(j) - m.texture.basis.col(j)).cwiseAbs().maxCoeff() <=
+          m.texture.basis.col(j).cwiseAbs().maxCoeff() / 16382.0f * 1.001f);
+  }
 
   const auto missing = io::read_model(out_dir() + "/no-such-model.glb");
   CHECK(missing.status().code() == StatusCode::kNotFound);
@@ -910,4 +955,105 @@ TEST_CASE("a learnt model's training coefficients round-trip; malformed ones are
                  StatusCode::kInvalidData, "training.alpha is missing");
   expect_refused(edited(glb, [](json& d, Bytes&) { d["asset"]["extras"]["rmorph"]["training"]["beta"][0][1] = "x"; }),
                  StatusCode::kInvalidData, "training.beta[0][1]");
+}
+
+TEST_CASE("compact targets: quantized shape and expression targets within their bound, texture exact", "[model_file][compact]") {
+  model::MorphableModel m = make_model(40, 5, 3, true, "mm", 31);  // 1,600 vertices: meshopt pays off
+  m.expression.mean = rmorph::VectorXf::Constant(m.shape.dim(), 0.25f);
+  m.expression.basis = m.shape.basis.leftCols(2) * 0.5f;
+  m.expression.w = m.shape.w.head(2) * 0.5;
+  io::GlbWriteOptions float32, int16, compact;
+  float32.targets = io::TargetStorage::kFloat32;
+  int16.targets = io::TargetStorage::kInt16;
+  const auto f = io::model_to_glb(m, float32);
+  const auto q = io::model_to_glb(m, int16);
+  const auto c = io::model_to_glb(m, compact);  // the default
+  REQUIRE(f.ok());
+  REQUIRE(q.ok());
+  REQUIRE(c.ok());
+  const Glb gq = split(*q);
+  CHECK(gq.doc["extensionsRequired"] == json::array({"KHR_mesh_quantization"}));
+  const json& prim = gq.doc["meshes"][0]["primitives"][0];
+  const json& t0 = gq.doc["accessors"][prim["targets"][0]["POSITION"].get<std::size_t>()];
+  CHECK(t0["componentType"] == 5122);
+  CHECK(t0["normalized"] == true);
+  CHECK(gq.doc["bufferViews"][t0["bufferView"].get<std::size_t>()]["byteStride"] == 8);
+  const json& rm = gq.doc["asset"]["extras"]["rmorph"];
+  REQUIRE(rm["shape"]["target_scale"].size() == 5);
+  REQUIRE(rm["expression"]["target_scale"].size() == 3);  // two components and the mean
+  REQUIRE(rm["texture"]["target_scale"].size() == 3);
+#ifndef __EMSCRIPTEN__
+  const Glb gc = split(*c);
+  CHECK(gc.doc["extensionsRequired"] == json::array({"KHR_mesh_quantization", "EXT_meshopt_compression"}));
+  CHECK(gc.doc["buffers"].size() == 2);
+  CHECK(gc.doc["buffers"][1]["extensions"]["EXT_meshopt_compression"]["fallback"] == true);
+  CHECK(c->size() < q->size());
+#endif
+  INFO("float32 " << f->size() << " B, int16 " << q->size() << " B, compact " << c->size() << " B");
+  CHECK(q->size() < f->size());
+
+  const auto rq = io::model_from_glb(*q, "q.glb");
+  const auto rc = io::model_from_glb(*c, "c.glb");
+  REQUIRE(rq.ok());
+  REQUIRE(rc.ok());
+  // meshopt is lossless: the compact file decodes to the int16 file's values exactly.
+  CHECK(bit_equal(rc->shape.basis, rq->shape.basis));
+  CHECK(bit_equal(rc->expression.basis, rq->expression.basis));
+  CHECK(bit_equal(rc->texture.basis, rq->texture.basis));
+  CHECK(bit_equal(rc->shape.w, m.shape.w));
+  CHECK(bit_equal(rc->shape.mean, rq->shape.mean));
+  // Quantization: each target within half its step δ_j = s_j / 32767 (model unit), plus float rounding.
+  const auto within = [](const rmorph::MatrixXf& got, const rmorph::MatrixXf& want, const json& scales) {
+    for (Eigen::Index j = 0; j < want.cols(); ++j) {
+      const double step_mm = scales[static_cast<std::size_t>(j)].get<double>() / 0.001 / 32767.0;
+      const double err = (got.col(j) - want.col(j)).cwiseAbs().maxCoeff();
+      CHECK(err <= 0.5 * step_mm * 1.0001 + 1e-6 * want.col(j).cwiseAbs().maxCoeff());
+    }
+  };
+  within(rc->shape.basis, m.shape.basis, rm["shape"]["target_scale"]);
+  within(rc->expression.basis, m.expression.basis, rm["expression"]["target_scale"]);
+  for (Eigen::Index j = 0; j < m.texture.components(); ++j) {
+    const double step = rm["texture"]["target_scale"][static_cast<std::size_t>(j)].get<double>() / 32767.0;
+    CHECK((rc->texture.basis.col(j) - m.texture.basis.col(j)).cwiseAbs().maxCoeff() <= 0.5 * step * 1.0001 + 1e-7);
+    // At least 13 bits of each column's range (io::GlbWriteOptions::quantization_min_bits).
+    CHECK(step <= m.texture.basis.col(j).cwiseAbs().maxCoeff() / 8191.0 * 1.0001);
+  }
+  // An instance with α in [−3, 3] moves by at most the documented Σ|α_j| δ_j / 2 per coordinate.
+  // (C'α − Cα in double, so that float rounding of the instances does not blur the bound.)
+  rmorph::VectorXd alpha = rmorph::VectorXd::LinSpaced(5, -3.0, 3.0);
+  const rmorph::VectorXd moved = (rc->shape.basis.cast<double>() - m.shape.basis.cast<double>()) * alpha;
+  double bound = 0;
+  for (int j = 0; j < 5; ++j) bound += std::abs(alpha[j]) * rm["shape"]["target_scale"][j].get<double>() / 0.001 / 65534.0;
+  CHECK(moved.cwiseAbs().maxCoeff() <= bound * 1.0001);
+}
+
+TEST_CASE("compact targets: a broken meshopt stream or extension is one message naming the bufferView", "[model_file][compact]") {
+  const model::MorphableModel m = make_model(6, 3, 0, false, "m", 32);
+  io::GlbWriteOptions options;
+  options.targets = io::TargetStorage::kInt16Meshopt;
+  const auto glb = io::model_to_glb(m, options);
+#ifdef __EMSCRIPTEN__
+  CHECK(glb.status().code() == StatusCode::kUnsupported);  // no encoder in wasm
+#else
+  REQUIRE(glb.ok());
+  int view = -1;
+  const Glb g = split(*glb);
+  for (std::size_t i = 0; i < g.doc["bufferViews"].size(); ++i) {
+    if (g.doc["bufferViews"][i].contains("extensions")) view = static_cast<int>(i);
+  }
+  REQUIRE(view >= 0);
+  const auto vname = "bufferView " + std::to_string(view) + " (EXT_meshopt_compression)";
+  expect_refused(edited(*glb, [&](json& d, Bytes&) { d["bufferViews"][view]["extensions"]["EXT_meshopt_compression"]["mode"] = "TRIANGLES"; }),
+                 StatusCode::kUnsupported, vname + ": mode TRIANGLES");
+  expect_refused(edited(*glb, [&](json& d, Bytes&) { d["bufferViews"][view]["extensions"]["EXT_meshopt_compression"]["filter"] = "OCTAHEDRAL"; }),
+                 StatusCode::kUnsupported, "filter");
+  expect_refused(edited(*glb, [&](json& d, Bytes&) { d["bufferViews"][view]["extensions"]["EXT_meshopt_compression"]["byteLength"] = 7; }),
+                 StatusCode::kInvalidData, vname + ": meshopt stream");
+  expect_refused(edited(*glb, [&](json& d, Bytes&) { d["bufferViews"][view]["extensions"]["EXT_meshopt_compression"]["byteOffset"] = 1u << 30; }),
+                 StatusCode::kInvalidData, "runs past the binary chunk");
+  expect_refused(edited(*glb, [&](json& d, Bytes&) { d["bufferViews"][view]["extensions"]["EXT_meshopt_compression"]["count"] = 1u << 30; }),
+                 StatusCode::kInvalidData, "far more than the file holds");
+  expect_refused(edited(*glb, [&](json& d, Bytes&) { d["bufferViews"][view]["extensions"]["EXT_meshopt_compression"]["byteStride"] = 6; }),
+                 StatusCode::kInvalidData, "byteStride");
+#endif
 }

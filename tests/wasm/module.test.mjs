@@ -14,6 +14,7 @@ import { fileURLToPath } from 'node:url';
 import validator from 'gltf-validator';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 import { DRACOLoader } from 'three/examples/jsm/loaders/DRACOLoader.js';
+import { MeshoptDecoder } from 'three/examples/jsm/libs/meshopt_decoder.module.js';
 import draco3d from 'draco3d';
 
 import { createRmorph } from '../../wasm/rmorph.js';
@@ -134,8 +135,18 @@ test('GLBs pass the Khronos validator; three.js loads the model with its morph t
   assert.equal(again.info.shapeComponents, model.info.shapeComponents);
   assert.equal(again.info.sigma2Shape, model.info.sigma2Shape);
 
+  // The default model's targets are compact (16-bit, KHR_mesh_quantization; EXT_meshopt_compression,
+  // which the validator reports as unsupported and three.js decodes with its MeshoptDecoder).
+  const header = JSON.parse(new TextDecoder().decode(modelBytes.subarray(20, 20 + new DataView(modelBytes.buffer, modelBytes.byteOffset).getUint32(12, true))));
+  assert.deepEqual(header.extensionsRequired, ['KHR_mesh_quantization', 'EXT_meshopt_compression']);
+  // The wasm build writes int16 targets without meshopt (no encoder there): the validator checks their data.
+  const int16 = JSON.parse(new TextDecoder().decode(roundTrip.subarray(20, 20 + new DataView(roundTrip.buffer, roundTrip.byteOffset).getUint32(12, true))));
+  assert.deepEqual(int16.extensionsRequired, ['KHR_mesh_quantization']);
   const buffer = modelBytes.buffer.slice(modelBytes.byteOffset, modelBytes.byteOffset + modelBytes.byteLength);
-  const gltf = await new Promise((resolve, reject) => new GLTFLoader().parse(buffer, '', resolve, reject));
+  await MeshoptDecoder.ready;
+  const loader = new GLTFLoader();
+  loader.setMeshoptDecoder(MeshoptDecoder);
+  const gltf = await new Promise((resolve, reject) => loader.parse(buffer, '', resolve, reject));
   let mesh = null;
   gltf.scene.traverse((o) => { if (o.isMesh) mesh = o; });
   assert.ok(mesh, 'the scene has a mesh');
@@ -145,6 +156,20 @@ test('GLBs pass the Khronos validator; three.js loads the model with its morph t
   assert.equal(morph.position.length, shapeComponents + textureComponents);
   assert.ok(morph.color, 'texture components are COLOR_0 morph targets');
   assert.equal(mesh.morphTargetInfluences.length, shapeComponents + textureComponents);
+  // three.js decodes target 0 to what the wasm reader read: decoded × target_scale = the first shape
+  // component (metres; the model is in metres), e.g. its first vertex.
+  const scale0 = header.asset.extras.rmorph.shape.target_scale[0];
+  const t0 = morph.position[0];
+  const mean = model.mean().positions;
+  const alpha = new Float64Array(shapeComponents);
+  alpha[0] = 1;
+  const one = model.caricature(alpha, new Float64Array(0), 1).positions;
+  assert.ok(t0.normalized, 'target 0 is normalized SHORT');
+  for (const i of [0, 1, 2, 3 * 100 + 1, 3 * (vertices - 1) + 2]) {
+    const item = Math.floor(i / 3), comp = i % 3;
+    const threeValue = [t0.getX(item), t0.getY(item), t0.getZ(item)][comp] * scale0;  // getX denormalizes
+    assert.ok(Math.abs(threeValue - (one[i] - mean[i])) < 1e-6, `target 0, coordinate ${i}: ${threeValue} vs ${one[i] - mean[i]}`);
+  }
   model.delete();
   again.delete();
 });
@@ -183,6 +208,8 @@ async function validateClean(bytes, label) {
 async function loadThree(bytes) {
   const loader = new GLTFLoader();
   loader.setDRACOLoader(new InProcessDRACOLoader());
+  await MeshoptDecoder.ready;
+  loader.setMeshoptDecoder(MeshoptDecoder);  // rmorph's model GLBs have compact (meshopt) targets
   const buffer = bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength);
   const gltf = await new Promise((resolve, reject) => loader.parse(buffer, '', resolve, reject));
   let mesh = null;

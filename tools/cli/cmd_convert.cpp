@@ -14,7 +14,7 @@ namespace rmorph::cli {
 
 namespace {
 
-int run_convert(const std::string& in, const std::string& out, bool draco) {
+int run_convert(const std::string& in, const std::string& out, bool draco, const std::string& targets) {
   auto bytes = io::read_file(in);
   if (!bytes.ok()) return fail(bytes.status());
   const std::string name = io::file_name(in);
@@ -25,6 +25,7 @@ int run_convert(const std::string& in, const std::string& out, bool draco) {
       if (ext != ".glb") return fail(invalid_argument(io::file_name(out) + ": a model can only be written as .glb"));
       io::GlbWriteOptions options;
       options.draco = draco;
+      options.targets = static_cast<io::TargetStorage>(target_storage(targets));
       if (const Status s = io::write_model(out, *model, options); !s.ok()) return fail(s);
       std::printf("wrote model %s\n", out.c_str());
       return 0;
@@ -48,7 +49,9 @@ void add_convert(CLI::App& app, Commands& commands) {
   sub->add_option("IN", *in, "mesh or model file")->required();
   sub->add_option("OUT", *out, "output .ply, .obj or .glb")->required();
   sub->add_flag("--draco", *draco, "compress a .glb with KHR_draco_mesh_compression");
-  commands.push_back({sub, [in, out, draco] { return run_convert(*in, *out, *draco); }});
+  auto targets = std::make_shared<std::string>("compact");
+  add_targets_option(sub, targets.get());
+  commands.push_back({sub, [in, out, draco, targets] { return run_convert(*in, *out, *draco, *targets); }});
 }
 
 }  // namespace rmorph::cli

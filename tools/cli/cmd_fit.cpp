@@ -124,6 +124,7 @@ int run_fit(const FitArgs& args) {
     j["sigma2_shape"] = sigma2;
     j["df_shape"] = model::degrees_of_freedom(model->shape, sigma2);
     j["alpha"] = to_vector(result.alpha);
+    if (model->has_expression()) j["gamma"] = to_vector(result.gamma);  // expression coefficients
     j["beta"] = to_vector(result.beta);
     j["alpha_reconstruction"] = to_vector(rec->shape_coefficients(sigma2));
     j["pose"] = similarity_json(result.pose);  // model → scan: x_scan = scale·R·x_model + t (scan units)

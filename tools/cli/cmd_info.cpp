@@ -78,6 +78,8 @@ int run_info(const std::string& path, bool json) {
     j["generator"] = m.generator;
     j["shape_components"] = m.shape.components();
     j["texture_components"] = m.texture.components();
+    j["expression_components"] = m.expression.components();
+    j["landmarks"] = m.landmarks.size();
     j["sigma2_shape"] = m.shape.sigma2;
     j["sigma2_texture"] = m.texture.sigma2;
     j["df_shape"] = df_s;
@@ -98,6 +100,11 @@ int run_info(const std::string& path, bool json) {
               model::variance_sum(m.shape));
   std::printf("  texture components  %lld   sigma2 %.6g   df %.3f\n", static_cast<long long>(m.texture.components()),
               m.texture.sigma2, df_t);
+  if (m.has_expression()) {
+    std::printf("  expression components %lld   variance sum %.6g %s^2\n", static_cast<long long>(m.expression.components()),
+                model::variance_sum(m.expression), m.unit.c_str());
+  }
+  if (!m.landmarks.empty()) std::printf("  landmarks           %zu\n", m.landmarks.size());
   return 0;
 }
 

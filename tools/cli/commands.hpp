@@ -18,6 +18,12 @@ struct Command {
 };
 using Commands = std::vector<Command>;
 
+/// `--targets float32|int16|compact` (default compact): how a model GLB stores its morph targets
+/// (io::TargetStorage). Adds the option to `command`, writing into `*out`.
+void add_targets_option(CLI::App* command, std::string* out);
+/// The io::TargetStorage of a `--targets` value (validated by the option).
+int target_storage(const std::string& value);
+
 /// Prints "rmorph: <message>" on stderr and returns 1 (bad input).
 int fail(const Status& status);
 /// Bad arguments found after parsing: prints "rmorph: <message>" and the subcommand's usage on stderr and
@@ -31,6 +37,8 @@ void add_build(CLI::App& app, Commands& commands);          ///< rmorph build EX
 void add_fit(CLI::App& app, Commands& commands);            ///< rmorph fit --model MODEL.glb SCAN --out FIT.glb
 void add_correspond(CLI::App& app, Commands& commands);     ///< rmorph correspond --model MODEL.glb SCAN --out WARPED.ply
 void add_convert(CLI::App& app, Commands& commands);        ///< rmorph convert IN OUT [--draco]
+void add_import(CLI::App& app, Commands& commands);          ///< rmorph import MODEL.h5 --out MODEL.glb (statismo)
+void add_export(CLI::App& app, Commands& commands);          ///< rmorph export --model MODEL.glb --out OUT.h5|.glb
 void add_train(CLI::App& app, Commands& commands);          ///< rmorph train SCAN... --out MODEL.glb (paper sec. 4)
 
 }  // namespace rmorph::cli

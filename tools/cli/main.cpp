@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "rmorph/io/model_file.hpp"
 
 namespace rmorph::cli {
 
@@ -14,6 +15,18 @@ int fail(const Status& status) {
 int usage_error(const CLI::App& command, const std::string& message) {
   std::cerr << "rmorph: " << message << "\n\n" << command.help();
   return 2;
+}
+
+void add_targets_option(CLI::App* command, std::string* out) {
+  command->add_option("--targets", *out,
+                      "model morph targets: compact (default: 16-bit quantized, meshopt-compressed), int16, float32")
+      ->check(CLI::IsMember({"compact", "int16", "float32"}));
+}
+
+int target_storage(const std::string& value) {
+  if (value == "float32") return static_cast<int>(io::TargetStorage::kFloat32);
+  if (value == "int16") return static_cast<int>(io::TargetStorage::kInt16);
+  return static_cast<int>(io::TargetStorage::kCompact);
 }
 
 }  // namespace rmorph::cli
@@ -30,6 +43,8 @@ int main(int argc, char** argv) {
   rmorph::cli::add_correspond(app, commands);
   rmorph::cli::add_convert(app, commands);
   rmorph::cli::add_train(app, commands);
+  rmorph::cli::add_import(app, commands);
+  rmorph::cli::add_export(app, commands);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

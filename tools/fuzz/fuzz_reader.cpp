@@ -1,6 +1,6 @@
 // libFuzzer harness for rmorph's readers (clang -fsanitize=fuzzer,address; tools/fuzz/run.sh builds and
-// runs it). RMORPH_FUZZ_READER picks the reader: 1 PLY, 2 OBJ, 3 STL, 4 glTF mesh, 5 model GLB, 0 the
-// read_mesh_bytes dispatcher. Every input must end in a mesh that passes mesh::validate or in a Status
+// runs it). RMORPH_FUZZ_READER picks the reader: 1 PLY, 2 OBJ, 3 STL, 4 glTF mesh, 5 model GLB, 6 statismo
+// HDF5 (libhdf5 on an in-memory image, then the conversion to a model), 0 the read_mesh_bytes dispatcher. Every input must end in a mesh that passes mesh::validate or in a Status
 // whose message starts with the file name; anything else aborts (a finding).
 #include <cstdint>
 #include <cstdio>
@@ -13,6 +13,7 @@
 #include "rmorph/io/model_file.hpp"
 #include "rmorph/io/obj.hpp"
 #include "rmorph/io/ply.hpp"
+#include "rmorph/io/statismo.hpp"
 #include "rmorph/io/stl.hpp"
 
 #ifndef RMORPH_FUZZ_READER
@@ -58,6 +59,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
 #elif RMORPH_FUZZ_READER == 5
   const auto m = rmorph::io::model_from_glb(bytes, "f.glb");
   if (!m.ok()) check(m.status(), "f.glb");
+#elif RMORPH_FUZZ_READER == 6
+  const auto m = rmorph::io::statismo_from_bytes(bytes, "f.h5");
+  if (m.ok()) {
+    if (!m->check().ok()) std::abort();
+  } else {
+    check(m.status(), "f.h5");
+  }
 #else
   check_mesh(rmorph::io::read_mesh_bytes(bytes, "f", options), "f", options);
 #endif

@@ -2,7 +2,7 @@
 # Builds the libFuzzer harnesses (tools/fuzz/fuzz_reader.cpp, one binary per reader) with clang 14
 # (-fsanitize=fuzzer,address,undefined) and runs each for SECONDS (default 600) on a seed corpus of the
 # repository's test files and, when built, the GLBs rmorph writes (build/native-release/assets).
-# Usage: tools/fuzz/run.sh [SECONDS] [READER...]   READER: ply obj stl gltf model any (default all)
+# Usage: tools/fuzz/run.sh [SECONDS] [READER...]   READER: ply obj stl gltf model statismo any (default all)
 # Output: build/fuzz/<reader> (binary), build/fuzz/<reader>.log (libFuzzer's log), crash-* inputs in
 # build/fuzz/, and one summary line per reader (executions, coverage, peak memory). Exits 1 when any
 # reader's run ended in a finding (crash, leak, timeout, sanitizer report or an unclean message).
@@ -12,20 +12,25 @@ cd "$(dirname "$0")/../.."
 seconds=${1:-600}
 shift || true
 readers=("$@")
-[ ${#readers[@]} -gt 0 ] || readers=(ply obj stl gltf model any)
+[ ${#readers[@]} -gt 0 ] || readers=(ply obj stl gltf model statismo any)
 cxx=${RMORPH_FUZZ_CXX:-clang++-14}
 command -v "$cxx" >/dev/null || { echo "fuzz: $cxx not found (tools/setup.sh installs clang-14)" >&2; exit 2; }
 out=build/fuzz
 mkdir -p "$out/lib"
 common=(-std=c++20 -O1 -g -fno-omit-frame-pointer -Icore/include -Icore/src/io -isystem /usr/include/eigen3
-        -DTINYGLTF_ENABLE_DRACO -DRMORPH_HAVE_DRACO=1)
+        -isystem /usr/include/hdf5/serial -DTINYGLTF_ENABLE_DRACO -DRMORPH_HAVE_DRACO=1 -DRMORPH_HAVE_MESHOPT=1)
+# libhdf5 itself (Debian's serial build) is not instrumented: the statismo harness finds what reaches
+# rmorph's code and any crash inside the library on rmorph's calls.
+hdf5_libs=(-L/usr/lib/x86_64-linux-gnu/hdf5/serial -lhdf5 -lmeshoptimizer)
 lib_flags=("${common[@]}" -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined)
 bin_flags=("${common[@]}" -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined)
 srcs=(core/src/common/status.cpp core/src/mesh/mesh.cpp core/src/model/linear_model.cpp
       core/src/model/morphable_model.cpp core/src/model/ppca.cpp core/src/model/synthesizer.cpp
       core/src/io/file.cpp core/src/io/ply.cpp
       core/src/io/obj.cpp core/src/io/stl.cpp core/src/io/gltf_mesh.cpp core/src/io/mesh_io.cpp
-      core/src/io/image_decode.cpp core/src/io/model_file.cpp core/src/io/tinygltf_impl.cpp)
+      core/src/io/image_decode.cpp core/src/io/model_file.cpp core/src/io/tinygltf_impl.cpp
+      core/src/io/statismo_model.cpp core/src/io/statismo_hdf5.cpp core/src/io/meshopt.cpp
+      core/src/io/gltf_meshopt.cpp)
 # The library objects once (without the fuzzer's main; rebuilt when a source or header is newer), then
 # one harness per reader.
 newest_header=$(find core/include core/src -name '*.hpp' -newer "$out/lib" 2>/dev/null | head -1 || true)
@@ -72,11 +77,11 @@ printf 'solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nver
   printf '\x00\x00\x80\x3f\x00\x00\x00\x00\x00\x00\x00\x00'   # (1, 0, 0)
   printf '\x00\x00\x00\x00\x00\x00\x80\x3f\x00\x00\x00\x00'   # (0, 1, 0)
   printf '\x00\x00'; } >"$seed_dir/binary.stl"
-declare -A id=([ply]=1 [obj]=2 [stl]=3 [gltf]=4 [model]=5 [any]=0)
+declare -A id=([ply]=1 [obj]=2 [stl]=3 [gltf]=4 [model]=5 [statismo]=6 [any]=0)
 failed=()
 for r in "${readers[@]}"; do
   [ -n "${id[$r]:-}" ] || { echo "fuzz: unknown reader $r" >&2; exit 2; }
-  "$cxx" "${bin_flags[@]}" -DRMORPH_FUZZ_READER="${id[$r]}" tools/fuzz/fuzz_reader.cpp "${objs[@]}" -ldraco -pthread \
+  "$cxx" "${bin_flags[@]}" -DRMORPH_FUZZ_READER="${id[$r]}" tools/fuzz/fuzz_reader.cpp "${objs[@]}" -ldraco "${hdf5_libs[@]}" -pthread \
     -o "$out/$r"
   corpus="$out/corpus-$r"
   mkdir -p "$corpus"
@@ -86,6 +91,7 @@ for r in "${readers[@]}"; do
     obj) seeds=("$seed_dir"/*.obj tests/data/*.obj) ;;
     stl) seeds=("$seed_dir"/*.stl) ;;
     gltf|model) seeds=("$seed_dir"/*.glb build/native-release/assets/*.glb) ;;
+    statismo) seeds=(tests/data/statismo/*.h5) ;;
     any) seeds=("$seed_dir"/*.* tests/data/*) ;;
   esac
   for f in "${seeds[@]}"; do

@@ -97,9 +97,26 @@ StatusOr<std::shared_ptr<const PreparedModel>> PreparedModel::create(const model
   // touch of fresh pages, not the copy: 0.17 s of 0.21 s for 60 MB on the benchmark machine. Asking for
   // transparent huge pages on the untouched buffer first cuts the page faults ~512× where the kernel
   // allows it (Linux "madvise" mode); elsewhere, or when refused, it is the same copy.
-  p->basis_rows_.resize(model.shape.basis.rows(), model.shape.basis.cols());
+  // With an expression part the fitted basis is [C_s | C_e], both priors N(0, I), its columns ordered by
+  // norm (wᵢ, descending) so that the coarse-to-fine schedule frees the largest shape and expression
+  // components first; column_source_ maps each back. Without one it is C_s in its own order.
+  const Eigen::Index ks = model.shape.components();
+  const Eigen::Index ke = model.has_expression() ? model.expression.components() : 0;
+  std::vector<std::pair<double, int>> order;
+  for (Eigen::Index j = 0; j < ks; ++j) order.emplace_back(model.shape.w[j], static_cast<int>(j));
+  for (Eigen::Index j = 0; j < ke; ++j) order.emplace_back(model.expression.w[j], -1 - static_cast<int>(j));
+  std::stable_sort(order.begin(), order.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  p->basis_rows_.resize(model.shape.basis.rows(), ks + ke);
   advise_huge_pages(p->basis_rows_.data(), sizeof(float) * static_cast<std::size_t>(p->basis_rows_.size()));
-  p->basis_rows_ = model.shape.basis;
+  if (ke == 0) {
+    p->basis_rows_ = model.shape.basis;
+  } else {
+    for (std::size_t c = 0; c < order.size(); ++c) {
+      const int src = order[c].second;
+      p->basis_rows_.col(static_cast<Eigen::Index>(c)) = src >= 0 ? model.shape.basis.col(src) : model.expression.basis.col(-1 - src);
+    }
+  }
+  for (const auto& o : order) p->column_source_.push_back(o.second);
   return std::shared_ptr<const PreparedModel>(std::move(p));
 }
 
@@ -185,7 +202,7 @@ StatusOr<Fitter> Fitter::create(std::shared_ptr<const PreparedModel> prepared, c
   }
   f.pose_ = f.initial_pose_;
   f.normal_sign_ = f.winding_sign();
-  const int k_all = static_cast<int>(model.shape.components());
+  const int k_all = static_cast<int>(prepared->basis_rows_.cols());
   const int k_max = options.max_components < 0 ? k_all : std::min(k_all, options.max_components);
   f.alpha_ = VectorXd::Zero(k_max);
   f.components_ = std::min(k_max, options.components_first);
@@ -433,7 +450,11 @@ StatusOr<FitResult> Fitter::finish() const {
       : gate_first;
   FitResult r;
   r.alpha = VectorXd::Zero(model_->shape.components());
-  r.alpha.head(alpha_.size()) = alpha_;
+  r.gamma = VectorXd::Zero(model_->has_expression() ? model_->expression.components() : 0);
+  for (Eigen::Index c = 0; c < alpha_.size(); ++c) {
+    const int src = prepared_->column_source_[static_cast<std::size_t>(c)];
+    (src >= 0 ? r.alpha[src] : r.gamma[-1 - src]) = alpha_[c];
+  }
   r.pose = pose_;
   r.initial_pose = initial_pose_;
   r.alignment = alignment_;
@@ -477,12 +498,13 @@ StatusOr<FitResult> Fitter::finish() const {
     }
   }
   r.beta = beta;
-  r.approximation = model::instance(*model_, r.alpha, r.beta);
+  r.approximation = model::instance(*model_, r.alpha, r.beta, r.gamma);
   // Not a face: a box is fitted only by coefficients far out in the tails of N(0, I): the mean α² over
   // all components, measured with the default model, is 24 for a box against 2.2–6.0 for the real scans
   // of ../shared/data/scans (17 for the generator's procedural faces, which are no ICT faces, 19 for the
   // top third of one); refuse it rather than return a monster.
-  const double mean_alpha2 = r.alpha.size() > 0 ? r.alpha.squaredNorm() / static_cast<double>(r.alpha.size()) : 0.0;
+  const double mean_alpha2 = r.alpha.size() + r.gamma.size() > 0
+      ? (r.alpha.squaredNorm() + r.gamma.squaredNorm()) / static_cast<double>(r.alpha.size() + r.gamma.size()) : 0.0;
   if (options_.refuse_mean_alpha2 > 0 && mean_alpha2 > options_.refuse_mean_alpha2) {
     char line[512];
     std::snprintf(line, sizeof line,

@@ -33,6 +33,8 @@ constexpr std::uint32_t kChunkBin = 0x004E4942u;   // "BIN\0"
 constexpr int kMaxJsonDepth = 64;
 inline constexpr const char* kFormatName = "rmorph-model";
 inline constexpr const char* kDraco = "KHR_draco_mesh_compression";
+/// Normalized 8/16-bit attributes and morph targets; AccessorReader reads them (no other work needed).
+inline constexpr const char* kQuantization = "KHR_mesh_quantization";
 [[maybe_unused]] inline constexpr const char* kNoDraco =
     "the mesh is Draco-compressed (KHR_draco_mesh_compression) and this build cannot decode Draco";
 
@@ -264,6 +266,7 @@ inline Status precheck_structure(const json& doc, const Source& src,
 #endif
       continue;
     }
+    if (name == kQuantization) continue;
     return unsupported("the file requires the glTF extension " + name + ", which rmorph does not support");
   }
 

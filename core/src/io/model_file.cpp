@@ -38,6 +38,8 @@
 #include <draco/mesh/mesh.h>
 #endif
 
+#include "gltf_meshopt.hpp"
+#include "meshopt.hpp"
 #include "rmorph/io/file.hpp"
 
 namespace rmorph::io {
@@ -109,6 +111,50 @@ class GltfWriter {
     model_.accessors.push_back(std::move(a));
     return static_cast<int>(model_.accessors.size() - 1);
   }
+
+  /// `count` 3-vectors v times `scale` quantized to normalized SHORT VEC3 (KHR_mesh_quantization; each
+  /// element padded to 8 bytes, byteStride 8): q = round(v / δ), δ = max(step, max |v| / 32767), stored
+  /// as q / 32767 of s = 32767 δ. Returns the accessor and s; min/max are the integers q (POSITION
+  /// targets need them).
+  std::pair<int, double> add_int16_vec3(const float* src, Eigen::Index count, double scale, double step, int min_bits) {
+    double largest = 0.0;
+    for (Eigen::Index i = 0; i < 3 * count; ++i) largest = std::max(largest, std::abs(static_cast<double>(src[i]) * scale));
+    double delta = std::min(std::max(step, largest / 32767.0), largest / static_cast<double>((1 << min_bits) - 1));
+    if (!(delta > 0)) delta = 1.0 / 32767.0;  // an all-zero column
+    const double s = 32767.0 * delta;
+    auto& data = model_.buffers[0].data;
+    const std::size_t bytes = static_cast<std::size_t>(count) * 8;
+    const int view = add_view(bytes, TINYGLTF_TARGET_ARRAY_BUFFER);
+    model_.bufferViews[static_cast<std::size_t>(view)].byteStride = 8;
+    const std::size_t start = data.size();
+    data.resize(start + bytes, 0);
+    std::int16_t lo[3] = {32767, 32767, 32767}, hi[3] = {-32767, -32767, -32767};
+    for (Eigen::Index i = 0; i < count; ++i) {
+      for (int c = 0; c < 3; ++c) {
+        const double v = static_cast<double>(src[3 * i + c]) * scale / s;
+        const auto q = static_cast<std::int16_t>(std::clamp(std::lround(v * 32767.0), -32767L, 32767L));
+        const auto u = static_cast<std::uint16_t>(q);
+        data[start + 8 * static_cast<std::size_t>(i) + 2 * static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(u & 0xFF);
+        data[start + 8 * static_cast<std::size_t>(i) + 2 * static_cast<std::size_t>(c) + 1] = static_cast<std::uint8_t>(u >> 8);
+        lo[c] = std::min(lo[c], q);
+        hi[c] = std::max(hi[c], q);
+      }
+    }
+    tinygltf::Accessor a;
+    a.bufferView = view;
+    a.componentType = TINYGLTF_COMPONENT_TYPE_SHORT;
+    a.normalized = true;
+    a.count = static_cast<std::size_t>(count);
+    a.type = TINYGLTF_TYPE_VEC3;
+    if (count == 0) lo[0] = lo[1] = lo[2] = hi[0] = hi[1] = hi[2] = 0;
+    // KHR_mesh_quantization: min/max of a quantized accessor hold the stored integers.
+    a.minValues = {static_cast<double>(lo[0]), static_cast<double>(lo[1]), static_cast<double>(lo[2])};
+    a.maxValues = {static_cast<double>(hi[0]), static_cast<double>(hi[1]), static_cast<double>(hi[2])};
+    model_.accessors.push_back(std::move(a));
+    return {static_cast<int>(model_.accessors.size() - 1), s};
+  }
+
+  [[nodiscard]] int view_of(int accessor) const { return model_.accessors[static_cast<std::size_t>(accessor)].bufferView; }
 
   /// A FLOAT VEC3 accessor of zeros with no bufferView (glTF 2.0 §3.6.2, accessors: "When accessor.bufferView
   /// is undefined, the accessor MUST be initialized with zeros"): it costs no bytes in the buffer.
@@ -405,6 +451,7 @@ struct PartHeader {
   std::int64_t components = 0;
   double sigma2 = 0.0;
   std::vector<double> w;
+  std::vector<double> target_scale;  ///< empty: 1 for every target (float storage)
 };
 
 struct Header {
@@ -416,6 +463,8 @@ struct Header {
   std::string generator;
   PartHeader shape;
   PartHeader texture;
+  std::optional<PartHeader> expression;  ///< version 2: present when the model has an expression part
+  std::vector<model::Landmark> landmarks;
   model::TrainingExamples training;
 };
 
@@ -455,6 +504,21 @@ Status parse_part(const json& rm, const char* key, PartHeader* out) {
                           ", expected a finite number >= 0");
     }
     out->w.push_back(v.get<double>());
+  }
+  if (const json* ts = member(*p, "target_scale"); ts != nullptr) {
+    // One per target of this part: k, plus the expression mean's for the expression part.
+    const std::size_t want = static_cast<std::size_t>(out->components) + (std::strcmp(key, "expression") == 0 ? 1 : 0);
+    if (!ts->is_array() || ts->size() != want) {
+      return invalid_data(path + ".target_scale must be an array of " + num(std::uint64_t{want}) + " numbers");
+    }
+    for (std::size_t i = 0; i < ts->size(); ++i) {
+      const json& v = (*ts)[i];
+      if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() <= 0.0) {
+        return invalid_data(path + ".target_scale[" + num(std::uint64_t{i}) + "] is " + describe(v) +
+                            ", expected a finite number > 0");
+      }
+      out->target_scale.push_back(v.get<double>());
+    }
   }
   return ok_status();
 }
@@ -498,6 +562,34 @@ Status parse_training(const json& tr, Header& h) {
   if (member(tr, "alpha") == nullptr) return invalid_data(path + ".alpha is missing");
   RMORPH_RETURN_IF_ERROR(rows("alpha", h.shape.components, &h.training.alpha));
   RMORPH_RETURN_IF_ERROR(rows("beta", h.texture.components, &h.training.beta));
+  return ok_status();
+}
+
+/// asset.extras.rmorph.landmarks (optional): [{name: string, point: [x, y, z]}], model unit.
+Status parse_landmarks(const json& lm, Header& h) {
+  const std::string path = "asset.extras.rmorph.landmarks";
+  if (!lm.is_array()) return invalid_data(path + " is " + describe(lm) + ", expected an array");
+  for (std::size_t i = 0; i < lm.size(); ++i) {
+    const std::string at = path + "[" + num(std::uint64_t{i}) + "]";
+    const json& e = lm[i];
+    const json* name = e.is_object() ? member(e, "name") : nullptr;
+    const json* point = e.is_object() ? member(e, "point") : nullptr;
+    if (name == nullptr || !name->is_string() || name->get<std::string>().empty()) {
+      return invalid_data(at + ".name is missing or not a non-empty string");
+    }
+    if (point == nullptr || !point->is_array() || point->size() != 3) {
+      return invalid_data(at + ".point must be an array of 3 numbers");
+    }
+    model::Landmark l{name->get<std::string>(), Vector3d::Zero()};
+    for (std::size_t j = 0; j < 3; ++j) {
+      const json& v = (*point)[j];
+      if (!v.is_number() || !std::isfinite(v.get<double>())) {
+        return invalid_data(at + ".point[" + num(std::uint64_t{j}) + "] is " + describe(v) + ", expected a finite number");
+      }
+      l.point[static_cast<Eigen::Index>(j)] = v.get<double>();
+    }
+    h.landmarks.push_back(std::move(l));
+  }
   return ok_status();
 }
 
@@ -546,13 +638,27 @@ StatusOr<Header> parse_header(const json& doc) {
   }
   RMORPH_RETURN_IF_ERROR(parse_part(*rm, "shape", &h.shape));
   RMORPH_RETURN_IF_ERROR(parse_part(*rm, "texture", &h.texture));
+  if (member(*rm, "expression") != nullptr) {
+    h.expression.emplace();
+    RMORPH_RETURN_IF_ERROR(parse_part(*rm, "expression", &*h.expression));
+  }
+  if (const json* lm = member(*rm, "landmarks"); lm != nullptr) RMORPH_RETURN_IF_ERROR(parse_landmarks(*lm, h));
   if (const json* tr = member(*rm, "training"); tr != nullptr) RMORPH_RETURN_IF_ERROR(parse_training(*tr, h));
   return h;
 }
 
-std::string target_name(bool shape, Eigen::Index j) {
-  return std::string(shape ? "shape_" : "texture_") + std::to_string(j);
+/// The morph targets' parts, in file order: shape, expression (then its mean), texture.
+enum class Part { kShape, kExpression, kTexture };
+
+std::string target_name(Part part, Eigen::Index j) {
+  switch (part) {
+    case Part::kShape: return "shape_" + std::to_string(j);
+    case Part::kExpression: return "expression_" + std::to_string(j);
+    case Part::kTexture: break;
+  }
+  return "texture_" + std::to_string(j);
 }
+const char* const kExpressionMeanName = "expression_mean";
 
 /// Reads one morph target's attribute into `column`, which must carry data (`required`) or be zero.
 Status read_target_attribute(const AccessorReader& reader, const std::map<std::string, int>& target,
@@ -570,8 +676,8 @@ Status read_target_attribute(const AccessorReader& reader, const std::map<std::s
   bool has_data = false;
   RMORPH_RETURN_IF_ERROR(reader.read_vec3(acc, n, is_color, scratch->data(), what, &has_data));
   if (has_data && std::any_of(scratch->begin(), scratch->end(), [](float v) { return v != 0.0f; })) {
-    return invalid_data(what + " is not zero; an rmorph " + (label.rfind("shape", 0) == 0 ? "shape" : "texture") +
-                        " target moves only " + (label.rfind("shape", 0) == 0 ? "POSITION" : "COLOR_0"));
+    return invalid_data(what + " is not zero; an rmorph " + label.substr(0, label.find('_')) +
+                        " target moves only " + (is_color ? "POSITION" : "COLOR_0"));
   }
   return ok_status();
 }
@@ -605,8 +711,12 @@ StatusOr<model::MorphableModel> extract_model(const tinygltf::Model& g, const He
   const std::size_t k = prim.targets.size();
   const auto ks = static_cast<std::size_t>(h.shape.components);
   const auto kt = static_cast<std::size_t>(h.texture.components);
-  if (ks + kt != k) {
-    return invalid_data("asset.extras.rmorph has " + num(h.shape.components) + " shape and " +
+  // With an expression part: its k_e components, then its mean ē as one more target.
+  const std::size_t ke = h.expression ? static_cast<std::size_t>(h.expression->components) : 0;
+  const std::size_t ke_targets = h.expression ? ke + 1 : 0;
+  if (ks + ke_targets + kt != k) {
+    return invalid_data("asset.extras.rmorph has " + num(h.shape.components) + " shape, " +
+                        (h.expression ? num(h.expression->components) + " expression (and its mean), " : "") +
                         num(h.texture.components) + " texture components but the mesh has " +
                         num(std::uint64_t{k}) + " morph targets");
   }
@@ -615,7 +725,7 @@ StatusOr<model::MorphableModel> extract_model(const tinygltf::Model& g, const He
                         " texture components but the primitive has no COLOR_0");
   }
   // Refuse counts that would allocate far more than the file holds (zero accessors are free in a file).
-  const double columns = 1.0 + static_cast<double>(ks) + (textured ? 1.0 + static_cast<double>(kt) : 0.0);
+  const double columns = 1.0 + static_cast<double>(ks + ke_targets) + (textured ? 1.0 + static_cast<double>(kt) : 0.0);
   const double dense_bytes = 12.0 * static_cast<double>(n) * columns;
   if (dense_bytes > 16.0 * static_cast<double>(file_size) + 64.0 * 1024 * 1024) {
     return invalid_data("the model would need " + num(std::uint64_t(dense_bytes / 1e6)) +
@@ -629,6 +739,13 @@ StatusOr<model::MorphableModel> extract_model(const tinygltf::Model& g, const He
   m.num_examples = static_cast<int>(h.examples);
   m.generator = h.generator;
   m.training = h.training;
+  m.landmarks = h.landmarks;
+  // Quantized targets: the decoded values times the target's scale (model_file.hpp).
+  const auto scale_column = [](float* p, Eigen::Index size, const std::vector<double>& scales, std::size_t j) {
+    if (scales.empty()) return;
+    const double s = scales[j];
+    for (Eigen::Index i = 0; i < size; ++i) p[i] = static_cast<float>(static_cast<double>(p[i]) * s);
+  };
   auto to_unit = [&](float* p, Eigen::Index size) {
     if (h.meters_per_unit == 1.0) return;
     for (Eigen::Index i = 0; i < size; ++i) p[i] = static_cast<float>(static_cast<double>(p[i]) / h.meters_per_unit);
@@ -659,19 +776,37 @@ StatusOr<model::MorphableModel> extract_model(const tinygltf::Model& g, const He
   m.shape.basis.resize(3 * n, static_cast<Eigen::Index>(ks));
   for (std::size_t j = 0; j < ks; ++j) {
     const auto& target = prim.targets[j];
-    const std::string label = target_name(true, static_cast<Eigen::Index>(j));
+    const std::string label = target_name(Part::kShape, static_cast<Eigen::Index>(j));
     float* column = m.shape.basis.col(static_cast<Eigen::Index>(j)).data();
     RMORPH_RETURN_IF_ERROR(read_target_attribute(reader, target, "POSITION", true, n, j, label, column, &scratch));
+    scale_column(column, 3 * n, h.shape.target_scale, j);
     to_unit(column, 3 * n);
     RMORPH_RETURN_IF_ERROR(read_target_attribute(reader, target, "COLOR_0", false, n, j, label, nullptr, &scratch));
   }
+  if (h.expression) {
+    m.expression.basis.resize(3 * n, static_cast<Eigen::Index>(ke));
+    m.expression.mean.resize(3 * n);
+    for (std::size_t j = 0; j <= ke; ++j) {
+      const std::size_t t = ks + j;
+      const auto& target = prim.targets[t];
+      const std::string label = j < ke ? target_name(Part::kExpression, static_cast<Eigen::Index>(j)) : kExpressionMeanName;
+      float* column = j < ke ? m.expression.basis.col(static_cast<Eigen::Index>(j)).data() : m.expression.mean.data();
+      RMORPH_RETURN_IF_ERROR(read_target_attribute(reader, target, "POSITION", true, n, t, label, column, &scratch));
+      scale_column(column, 3 * n, h.expression->target_scale, j);
+      to_unit(column, 3 * n);
+      RMORPH_RETURN_IF_ERROR(read_target_attribute(reader, target, "COLOR_0", false, n, t, label, nullptr, &scratch));
+    }
+    m.expression.w = Eigen::Map<const VectorXd>(h.expression->w.data(), static_cast<Eigen::Index>(ke));
+    m.expression.sigma2 = h.expression->sigma2;
+  }
   m.texture.basis.resize(textured ? 3 * n : 0, static_cast<Eigen::Index>(kt));
   for (std::size_t j = 0; j < kt; ++j) {
-    const std::size_t t = ks + j;
+    const std::size_t t = ks + ke_targets + j;
     const auto& target = prim.targets[t];
-    const std::string label = target_name(false, static_cast<Eigen::Index>(j));
+    const std::string label = target_name(Part::kTexture, static_cast<Eigen::Index>(j));
     float* column = m.texture.basis.col(static_cast<Eigen::Index>(j)).data();
     RMORPH_RETURN_IF_ERROR(read_target_attribute(reader, target, "COLOR_0", true, n, t, label, column, &scratch));
+    scale_column(column, 3 * n, h.texture.target_scale, j);
     RMORPH_RETURN_IF_ERROR(read_target_attribute(reader, target, "POSITION", false, n, t, label, nullptr, &scratch));
   }
   m.shape.w = Eigen::Map<const VectorXd>(h.shape.w.data(), static_cast<Eigen::Index>(h.shape.w.size()));
@@ -718,6 +853,11 @@ double meters_per_unit(const std::string& unit) {
 StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& model, const GlbWriteOptions& options) {
   const double mpu = meters_per_unit(model.unit);
   if (mpu == 0.0) return invalid_argument("model unit \"" + model.unit + "\" is not one of \"m\", \"cm\", \"mm\"");
+  if (!(options.quantization_step > 0) || !std::isfinite(options.quantization_step) ||
+      !(options.color_quantization_step > 0) || !std::isfinite(options.color_quantization_step) ||
+      options.quantization_min_bits < 8 || options.quantization_min_bits > 15) {
+    return invalid_argument("quantization steps must be finite numbers > 0 and quantization_min_bits in 8..15");
+  }
   const Status valid = model.check();
   if (!valid.ok()) return invalid_argument("invalid model: " + valid.message());
   if (model.num_examples < 0) return invalid_argument("invalid model: num_examples is negative");
@@ -725,11 +865,12 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   const bool textured = model.has_texture();
   const Eigen::Index ks = model.shape.components();
   const Eigen::Index kt = textured ? model.texture.components() : 0;
+  const Eigen::Index ke_targets = model.has_expression() ? model.expression.components() + 1 : 0;
 
   const std::uint64_t reserve =
-      12 * static_cast<std::uint64_t>(n) * static_cast<std::uint64_t>(1 + ks + (textured ? 1 + kt : 0)) +
+      12 * static_cast<std::uint64_t>(n) * static_cast<std::uint64_t>(1 + ks + ke_targets + (textured ? 1 + kt : 0)) +
       12 * static_cast<std::uint64_t>(model.triangles.cols());
-  RMORPH_RETURN_IF_ERROR(check_glb_size(reserve + 256 * static_cast<std::uint64_t>(ks + kt)));
+  RMORPH_RETURN_IF_ERROR(check_glb_size(reserve + 256 * static_cast<std::uint64_t>(ks + ke_targets + kt)));
   GltfWriter w(static_cast<std::size_t>(reserve));
   tinygltf::Primitive prim;
   prim.mode = TINYGLTF_MODE_TRIANGLES;
@@ -755,30 +896,74 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   }
   // Every target carries the same attribute set (see model_file.hpp): a shape target's COLOR_0 and a
   // texture target's POSITION are one shared zero accessor each.
-  const int zero_color = textured && ks > 0 ? w.add_zero_vec3(n, false) : -1;
+  const int zero_color = textured && ks + ke_targets > 0 ? w.add_zero_vec3(n, false) : -1;
   const int zero_position = kt > 0 ? w.add_zero_vec3(n, true) : -1;
   json names = json::array();
+  const bool meshopt_targets = options.targets == TargetStorage::kInt16Meshopt ||
+                               (options.targets == TargetStorage::kCompact && meshopt::can_encode());
+  if (options.targets == TargetStorage::kInt16Meshopt && !meshopt::can_encode()) {
+    return unsupported("EXT_meshopt_compression is not available in this build (the Emscripten build has no encoder)");
+  }
+  const bool quantized = options.targets != TargetStorage::kFloat32;
+  std::vector<double> shape_scale, expression_scale, texture_scale;
+  std::vector<int> target_views, target_strides;  // for EXT_meshopt_compression
+  // A POSITION target: quantized (scale recorded) or float.
+  const auto position_target = [&](const float* column, std::vector<double>* scales) {
+    if (!quantized) {
+      const int acc = w.add_vec3(column, n, mpu, true);
+      target_views.push_back(w.view_of(acc));
+      target_strides.push_back(12);
+      return acc;
+    }
+    const auto [acc, s] = w.add_int16_vec3(column, n, mpu, options.quantization_step, options.quantization_min_bits);
+    scales->push_back(s);
+    target_views.push_back(w.view_of(acc));
+    target_strides.push_back(8);
+    return acc;
+  };
   for (Eigen::Index j = 0; j < ks; ++j) {
     std::map<std::string, int> target;
-    target["POSITION"] = w.add_vec3(model.shape.basis.col(j).data(), n, mpu, true);
+    target["POSITION"] = position_target(model.shape.basis.col(j).data(), &shape_scale);
     if (textured) target["COLOR_0"] = zero_color;
     prim.targets.push_back(std::move(target));
-    names.push_back(target_name(true, j));
+    names.push_back(target_name(Part::kShape, j));
+  }
+  for (Eigen::Index j = 0; j < ke_targets; ++j) {
+    // The expression components, then ē (weight 0: shape.mean, the base POSITION, already includes it).
+    const bool is_mean = j == ke_targets - 1;
+    std::map<std::string, int> target;
+    target["POSITION"] = position_target(is_mean ? model.expression.mean.data() : model.expression.basis.col(j).data(),
+                                         &expression_scale);
+    if (textured) target["COLOR_0"] = zero_color;
+    prim.targets.push_back(std::move(target));
+    names.push_back(is_mean ? std::string(kExpressionMeanName) : target_name(Part::kExpression, j));
   }
   for (Eigen::Index j = 0; j < kt; ++j) {
     std::map<std::string, int> target;
     target["POSITION"] = zero_position;
-    target["COLOR_0"] = w.add_vec3(model.texture.basis.col(j).data(), n, 1.0, false);
+    if (quantized) {
+      const auto [acc, s] = w.add_int16_vec3(model.texture.basis.col(j).data(), n, 1.0, options.color_quantization_step,
+                                             options.quantization_min_bits);
+      target["COLOR_0"] = acc;
+      texture_scale.push_back(s);
+      target_strides.push_back(8);
+    } else {
+      target["COLOR_0"] = w.add_vec3(model.texture.basis.col(j).data(), n, 1.0, false);
+      target_strides.push_back(12);
+    }
+    target_views.push_back(w.view_of(target["COLOR_0"]));
     prim.targets.push_back(std::move(target));
-    names.push_back(target_name(false, j));
+    names.push_back(target_name(Part::kTexture, j));
   }
-  w.set_mesh(std::move(prim), std::vector<double>(static_cast<std::size_t>(ks + kt), 0.0), "rmorph_model");
+  w.set_mesh(std::move(prim), std::vector<double>(static_cast<std::size_t>(ks + ke_targets + kt), 0.0), "rmorph_model");
   RMORPH_ASSIGN_OR_RETURN(std::vector<std::uint8_t> glb,
-                          w.write(4096 + model.generator.size() + 64 * static_cast<std::size_t>(ks + kt)));
+                          w.write(4096 + model.generator.size() + 64 * static_cast<std::size_t>(ks + ke_targets + kt)));
 
   json rm = json::object();
   rm["format"] = kFormatName;
-  rm["version"] = kModelFileVersion;
+  // Version 2 adds the expression part; a model without one is written as version 1, which older
+  // readers open (landmarks are an optional member they ignore).
+  rm["version"] = model.has_expression() ? kModelFileVersion : 1;
   rm["unit"] = model.unit;
   rm["vertices"] = static_cast<std::int64_t>(n);
   rm["triangles"] = static_cast<std::int64_t>(model.triangles.cols());
@@ -800,10 +985,30 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   rm["shape"] = rmorph_part(model.shape);
   model::LinearModel no_texture;
   rm["texture"] = rmorph_part(textured ? model.texture : no_texture);
-  return edit_glb_json(std::move(glb), [&](json& doc) {
+  if (model.has_expression()) rm["expression"] = rmorph_part(model.expression);
+  if (quantized && ks > 0) rm["shape"]["target_scale"] = shape_scale;
+  if (quantized && model.has_expression()) rm["expression"]["target_scale"] = expression_scale;
+  if (quantized && kt > 0) rm["texture"]["target_scale"] = texture_scale;
+  if (!model.landmarks.empty()) {
+    json lm = json::array();
+    for (const model::Landmark& l : model.landmarks) {
+      lm.push_back({{"name", l.name}, {"point", {l.point.x(), l.point.y(), l.point.z()}}});
+    }
+    rm["landmarks"] = std::move(lm);
+  }
+  const bool any_quantized = quantized && !(shape_scale.empty() && expression_scale.empty() && texture_scale.empty());
+  RMORPH_ASSIGN_OR_RETURN(glb, edit_glb_json(std::move(glb), [&](json& doc) {
     doc["asset"]["extras"]["rmorph"] = std::move(rm);
     doc["meshes"][0]["extras"]["targetNames"] = std::move(names);
-  });
+    if (any_quantized) {
+      for (const char* key : {"extensionsUsed", "extensionsRequired"}) {
+        if (!doc[key].is_array()) doc[key] = json::array();
+        doc[key].push_back(kQuantization);
+      }
+    }
+  }));
+  if (!meshopt_targets || target_views.empty()) return glb;
+  return meshopt_compress_glb(glb, target_views, target_strides);
 }
 
 StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> bytes, const std::string& name) {
@@ -816,6 +1021,18 @@ StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> byt
       return invalid_data(src.binary ? "the GLB's JSON chunk is not valid JSON" : "not valid glTF JSON");
     }
     RMORPH_ASSIGN_OR_RETURN(const Header header, parse_header(doc));
+    if (uses_meshopt(doc)) {
+      // Compressed targets: expanded into a plain GLB first (tinygltf knows no meshopt). The expansion
+      // may not exceed what the model reader accepts anyway (extract_model's bound).
+      RMORPH_ASSIGN_OR_RETURN(const std::vector<std::uint8_t> plain,
+                              meshopt_decompress_glb(src, doc, 16 * std::uint64_t{src.whole.size()} + (std::uint64_t{64} << 20)));
+      RMORPH_ASSIGN_OR_RETURN(const Source psrc, split_source(plain));
+      const json pdoc = json::parse(psrc.json_text.begin(), psrc.json_text.end(), nullptr, false);
+      if (pdoc.is_discarded()) return internal_error("the expanded GLB's JSON does not parse");
+      RMORPH_RETURN_IF_ERROR(precheck_structure(pdoc, psrc));
+      RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(psrc));
+      return extract_model(gm, header, src.whole.size());
+    }
     RMORPH_RETURN_IF_ERROR(precheck_structure(doc, src));
     RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(src));
     return extract_model(gm, header, src.whole.size());

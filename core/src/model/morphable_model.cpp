@@ -3,6 +3,7 @@
 // example (eq. 6 complete, eq. 8 with missing vertices).
 #include "rmorph/model/morphable_model.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -29,14 +30,24 @@ Status MorphableModel::check() const {
   if (shape.dim() == 0 || shape.dim() % 3 != 0) {
     return invalid_argument("shape model dimension " + std::to_string(shape.dim()) + " is not 3 × vertices");
   }
-  if (has_texture()) {
-    RMORPH_RETURN_IF_ERROR(texture.check().with_context("texture model"));
-    if (texture.dim() != shape.dim()) {
-      return invalid_argument("texture model has " + std::to_string(texture.dim() / 3) + " vertices, shape " +
+  // Texture and expression: absent (no mean, no components) or on the shape's vertices.
+  const auto optional_part = [this](const LinearModel& part, const std::string& name) -> Status {
+    if (part.dim() == 0) {
+      return part.components() == 0 ? ok_status() : invalid_argument(name + " model has components but no mean");
+    }
+    RMORPH_RETURN_IF_ERROR(part.check().with_context(name + " model"));
+    if (part.dim() != shape.dim()) {
+      return invalid_argument(name + " model has " + std::to_string(part.dim() / 3) + " vertices, shape " +
                               std::to_string(shape.dim() / 3));
     }
-  } else if (texture.components() != 0) {
-    return invalid_argument("texture model has components but no mean");
+    return ok_status();
+  };
+  RMORPH_RETURN_IF_ERROR(optional_part(texture, "texture"));
+  RMORPH_RETURN_IF_ERROR(optional_part(expression, "expression"));
+  for (std::size_t i = 0; i < landmarks.size(); ++i) {
+    if (landmarks[i].name.empty() || !landmarks[i].point.allFinite()) {
+      return invalid_argument("landmark " + std::to_string(i) + " has an empty name or a non-finite point");
+    }
   }
   const std::size_t t = training.names.size();
   if (training.alpha.size() != t || (!training.beta.empty() && training.beta.size() != t)) {
@@ -111,6 +122,16 @@ mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const Ve
   return out;
 }
 
+mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const VectorXd& beta, const VectorXd& gamma) {
+  mesh::Mesh out = instance(model, alpha, beta);
+  const Eigen::Index k = std::min<Eigen::Index>(gamma.size(), model.expression.components());
+  if (model.has_expression() && k > 0) {
+    Eigen::Map<VectorXf> x(out.positions.data(), out.positions.size());
+    x.noalias() += model.expression.basis.leftCols(k) * gamma.head(k).cast<float>();
+  }
+  return out;
+}
+
 mesh::Mesh mean_mesh(const MorphableModel& model) { return instance(model, VectorXd(), VectorXd()); }
 
 StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const mesh::Mesh& example,
@@ -129,7 +150,16 @@ StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const
   Reconstructor r;
   r.model_ = &model;
   r.shape_synth_ = std::move(shape);
-  RMORPH_ASSIGN_OR_RETURN(r.shape_, PartialInference::create(model.shape, mask, flatten(example.positions)));
+  if (model.has_expression() && model.expression.components() > 0) {
+    // Shape and expression together: eq. 8 over [C_s | C_e] (both priors N(0, I)), σ² the shape's.
+    auto combined = std::make_shared<LinearModel>();
+    combined->mean = model.shape.mean;
+    combined->basis.resize(model.shape.dim(), model.shape.components() + model.expression.components());
+    combined->basis << model.shape.basis, model.expression.basis;
+    r.combined_ = std::move(combined);
+  }
+  RMORPH_ASSIGN_OR_RETURN(r.shape_, PartialInference::create(r.combined_ ? *r.combined_ : model.shape, mask,
+                                                             flatten(example.positions)));
   if (model.has_texture() && example.has_colors() && example.colors.cols() == n) {
     RMORPH_ASSIGN_OR_RETURN(r.texture_, PartialInference::create(model.texture, mask, flatten(example.colors)));
   }
@@ -140,10 +170,22 @@ mesh::Mesh Reconstructor::at(double sigma2_shape, double sigma2_texture) const {
   assert(sigma2_shape >= 0.0 && sigma2_texture >= 0.0);
   // With every coordinate observed, PartialInference is exactly eq. 6 (tested), so one path serves both.
   const VectorXd beta = texture_ ? texture_->coefficients(sigma2_texture) : VectorXd();
+  if (combined_) return instance(*model_, shape_coefficients(sigma2_shape), beta, expression_coefficients(sigma2_shape));
   if (!shape_synth_) return instance(*model_, shape_.coefficients(sigma2_shape), beta);
   mesh::Mesh out = instance(*model_, VectorXd(), beta);  // mean positions, overwritten below
   shape_synth_->synthesize_to(shape_.coefficients(sigma2_shape), Eigen::Map<VectorXf>(out.positions.data(), out.positions.size()));
   return out;
+}
+
+VectorXd Reconstructor::shape_coefficients(double sigma2) const {
+  const VectorXd c = shape_.coefficients(sigma2);
+  return combined_ ? VectorXd(c.head(model_->shape.components())) : c;
+}
+
+VectorXd Reconstructor::expression_coefficients(double sigma2) const {
+  if (!combined_) return VectorXd();
+  const VectorXd c = shape_.coefficients(sigma2);
+  return c.tail(model_->expression.components());
 }
 
 double Reconstructor::observed_rms(double sigma2_shape) const {
@@ -152,7 +194,7 @@ double Reconstructor::observed_rms(double sigma2_shape) const {
 }
 
 VectorXd Reconstructor::vertex_variance(double sigma2_shape) const {
-  const VectorXd per_coordinate = shape_.predictive_variance(model_->shape, sigma2_shape);
+  const VectorXd per_coordinate = shape_.predictive_variance(combined_ ? *combined_ : model_->shape, sigma2_shape);
   return Eigen::Map<const Eigen::Matrix3Xd>(per_coordinate.data(), 3, per_coordinate.size() / 3).colwise().sum().transpose();
 }
 

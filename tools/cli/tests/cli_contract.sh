@@ -143,5 +143,38 @@ expect 2 - "Usage" -- "$rmorph" correspond --model "$work/built.glb" "$work/ds/s
 expect 1 1 "cut.ply: truncated" -- "$rmorph" correspond --model "$work/built.glb" "$work/cut.ply" --out "$work/w3.ply"
 [ ! -e "$work/w3.ply" ] || fail "a failed correspond left an output file"
 
+# Statismo (issue 19): the mm model of the registered examples exported as statismo 0.9 and imported
+# again is the same model; the imported model fits a scan with --complete; broken .h5 files are named.
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+expect 0 - "wrote statismo 0.9" -- "$rmorph" export --model "$work/reg.glb" --out "$work/reg.h5"
+expect 0 - "wrote model" -- "$rmorph" import "$work/reg.h5" --out "$work/reg_back.glb"
+"$rmorph" info "$work/reg_back.glb" --json >"$work/reg_back.json" || fail "info of the imported model"
+node -e 'const [a, b] = process.argv.slice(1).map(f => JSON.parse(require("fs").readFileSync(f, "utf8")));
+  const close = (x, y) => Math.abs(x - y) <= 1e-5 * (1 + Math.abs(x));
+  if (!(a.unit === b.unit && a.vertices === b.vertices && a.shape_components === b.shape_components &&
+        a.texture_components === b.texture_components && close(a.sigma2_shape, b.sigma2_shape) &&
+        close(a.variance_sum_shape, b.variance_sum_shape) && close(a.sigma2_texture, b.sigma2_texture))) {
+    console.error(JSON.stringify([a, b])); process.exit(1); }' "$work/reg.json" "$work/reg_back.json" ||
+  fail "export → import changed the model"
+expect 0 - "wrote" -- "$rmorph" fit --model "$work/reg_back.glb" "$work/reg/scan_0001.ply" --out "$work/reg_h5_fit.glb" \
+  --iterations 10 --complete
+expect 0 - "wrote model" -- "$rmorph" export --model "$work/reg.glb" --out "$work/reg_copy.glb"
+expect 1 1 "bad_truncated.h5: " -- "$rmorph" import "$here/../../../tests/data/statismo/bad_truncated.h5" --out "$work/t.glb"
+expect 1 1 "bad_nan_mean.h5: shape/model/mean\[7\] is not finite" -- \
+  "$rmorph" import "$here/../../../tests/data/statismo/bad_nan_mean.h5" --out "$work/t.glb"
+expect 1 1 "scan.ply: not an HDF5 file" -- "$rmorph" import "$work/scan.ply" --out "$work/t.glb"
+[ ! -e "$work/t.glb" ] || fail "a failed import left an output file"
+expect 1 1 "written as .glb" -- "$rmorph" import "$work/reg.h5" --out "$work/t.ply"
+expect 1 1 "applies to .glb" -- "$rmorph" export --model "$work/reg.glb" --out "$work/t.h5" --draco
+expect 1 1 "exported as .h5" -- "$rmorph" export --model "$work/reg.glb" --out "$work/t.obj"
+expect 2 - "Usage" -- "$rmorph" import "$work/reg.h5" --out "$work/t.glb" --unit furlong
+momo="$here/../../../../shared/data/statismo/random-momo.h5"
+if [ -f "$momo" ]; then
+  expect 0 - "10 expression components" -- "$rmorph" import "$momo" --out "$work/momo.glb"
+  expect 0 - "expression components" -- "$rmorph" info "$work/momo.glb"
+else
+  echo "skipped: $momo is absent (../shared/data/statismo)"
+fi
+
 [ "$failures" = 0 ] && echo "cli contract: all checks passed"
 exit "$failures"

@@ -6,6 +6,9 @@
 //
 //   E = E_data / σ_R² + ‖α‖² + ‖β‖² + Σ (ρ − ρ̄)² / σ_ρ²
 //
+// (with an expression part, model::MorphableModel::expression, also + ‖γ‖²: the expression coefficients
+// are fitted with α, since real scans are not neutral)
+//
 // is minimised with E_data measured in 3D, point-to-plane, on the overlap only: for model vertex i at
 // y_i = s·R·(s̄_i + C_i α) + t, its closest point q_i on the scan and the scan normal n_i there give the
 // residual r_i = n_iᵀ(y_i − q_i). Why 3D and not the paper's cylindrical image difference: a scan arrives
@@ -53,7 +56,8 @@ struct FitOptions {
   /// finer ones can trade shape for pose; with 4, the real scan ../shared/data/scans/james slid, its
   /// landmarks 25 mm off against 4.5 mm); all k after 2/3 of the iterations.
   int components_first = 1;
-  /// Shape components fitted at most; -1 (default) all of the model's.
+  /// Shape components (with an expression part: shape and expression components, largest first) fitted
+  /// at most; -1 (default) all of the model's.
   int max_components = -1;
   /// σ_R² floor in model unit² (0, default: the model's σ²_shape; if that is 0 too, 1e-8 of the total
   /// variance Σwᵢ²).
@@ -112,6 +116,9 @@ struct FitStepReport {
 /// scan's frame with `to_scan_frame`).
 struct FitResult {
   VectorXd alpha;               ///< k shape coefficients of the SND approximation (~N(0, 1))
+  /// k_e expression coefficients (~N(0, 1)), fitted with α under the same energy (empty without an
+  /// expression part); the approximation is s̄ + C_s α + C_e γ.
+  VectorXd gamma;
   VectorXd beta;                ///< texture coefficients (eq. 8 on the matched colours; empty without texture)
   Pose pose;                    ///< model → scan
   Pose initial_pose;            ///< ρ̄, where the fit started
@@ -149,8 +156,11 @@ class PreparedModel {
   friend class Fitter;
   PreparedModel() = default;
   const model::MorphableModel* model_ = nullptr;
-  /// C_s row-major (3n × k, float32 as the model's): the one copy of the basis a fit reads.
+  /// C_s row-major (3n × k, float32 as the model's): the one copy of the basis a fit reads; with an
+  /// expression part [C_s | C_e] (3n × (k_s + k_e)), columns ordered by wᵢ descending.
   Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> basis_rows_;
+  /// Per column of basis_rows_: j ≥ 0 is shape component j, −1 − j expression component j.
+  std::vector<int> column_source_;
   Matrix3Xf mean_normals_;                    // model frame, of the mean shape
   Vector3d model_center_ = Vector3d::Zero();  // centroid of the mean shape, model frame
   double model_diagonal_ = 1.0;               // of the mean shape, model unit
@@ -178,6 +188,8 @@ class Fitter {
   [[nodiscard]] bool done() const { return iteration_ >= options_.iterations; }
   [[nodiscard]] int iteration() const { return iteration_; }
   [[nodiscard]] double progress() const { return static_cast<double>(iteration_) / options_.iterations; }
+  /// The fitted coefficients so far: α alone, or with an expression part α and γ interleaved in the
+  /// fitted basis' order (finish() splits them).
   [[nodiscard]] const VectorXd& alpha() const { return alpha_; }
   [[nodiscard]] const Pose& pose() const { return pose_; }
   /// The final dense matching of every model vertex and the outputs (may be called at any time; the

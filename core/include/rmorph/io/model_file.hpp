@@ -9,6 +9,15 @@
 //    min/max), then the k_t texture components (COLOR_0 deltas = columns of C_t). So the morph weights
 //    are α then β, each ~N(0, 1); `mesh.weights` is k_s + k_t zeros (absent when there is no target) and
 //    `mesh.extras.targetNames` names them ("shape_0", …, "texture_0", …);
+//  - compact targets (GlbWriteOptions::targets, the default): the shape and expression targets'
+//    POSITION as normalized SHORT VEC3 (KHR_mesh_quantization, byteStride 8) with a per-target scale
+//    `target_scale` in their header part (so a glTF viewer's morph weight for α_j is α_j · s_j), and
+//    natively every target's bufferView compressed with EXT_meshopt_compression (mode ATTRIBUTES; the
+//    reader decodes it itself, natively and in wasm). Both extensions are then required;
+//  - version 2, a model with an expression part (model::MorphableModel::expression): after the shape
+//    targets its k_e components (POSITION deltas = columns of C_e, "expression_0", …) and then its mean ē
+//    ("expression_mean", weight 0: the base POSITION s̄ already includes ē); so the weights are α, γ, 0,
+//    β. A model without one is written as version 1;
 //  - when textured, every target carries both attributes: a shape target's COLOR_0 and a texture
 //    target's POSITION are one shared accessor without bufferView, which glTF 2.0 §3.6.2 defines as all
 //    zeros (it costs no bytes). glTF and gltf-validator accept targets with different attribute sets,
@@ -19,7 +28,10 @@
 //        "unit": "m" | "cm" | "mm",        // the unit the model was learnt in; the file is in metres
 //        "vertices": n, "triangles": f, "examples": m, "generator": "...",
 //        "shape":   { "components": k_s, "sigma2": σ²_s, "w": [w_i …] },   // σ² and wᵢ in the model's unit
-//        "texture": { "components": k_t, "sigma2": σ²_t, "w": [w_i …] } }  // k_t = 0, σ² 0, w [] untextured
+//        "texture": { "components": k_t, "sigma2": σ²_t, "w": [w_i …] },  // k_t = 0, σ² 0, w [] untextured
+//        "expression": { "components": k_e, "sigma2": σ²_e, "w": [w_i …] },  // version 2, optional
+//        (each part may carry "target_scale": [s_j …], one per target incl. expression_mean: quantized)
+//        "landmarks": [ { "name": "...", "point": [x, y, z] } … ] }            // optional, model unit
 //    Positions and the shape basis are multiplied by meters_per_unit(unit) on writing and divided on
 //    reading (bit-exact for "m"); σ² and wᵢ are stored unconverted (doubles, shortest round-trip form).
 //    A reader refuses a glTF without it ("not an rmorph model") and a version newer than it knows.
@@ -40,10 +52,35 @@
 namespace rmorph::io {
 
 /// The newest model file version this build reads and the one it writes.
-inline constexpr int kModelFileVersion = 1;
+inline constexpr int kModelFileVersion = 2;
 
 /// How a GLB is written. Defaults: plain accessors, no compression.
+/// How a model's morph targets are stored (GlbWriteOptions::targets).
+enum class TargetStorage {
+  kFloat32,       ///< plain FLOAT VEC3 accessors (12 bytes per vertex and target)
+  kInt16,         ///< shape and expression targets as normalized SHORT (KHR_mesh_quantization), 8 bytes
+  kInt16Meshopt,  ///< kInt16, and every target's bufferView compressed (EXT_meshopt_compression)
+  kCompact,       ///< kInt16Meshopt where this build encodes meshopt (native), else kInt16 (default)
+};
+
 struct GlbWriteOptions {
+  /// Morph target storage (default kCompact). Quantized: target j holds the integers round(c_ij / δ_j),
+  /// stored as normalized SHORT with `target_scale` s_j = 32767 δ_j in the header, so a reader takes
+  /// c_j = s_j · decoded. The step δ_j = min(max(quantization_step, m_j / 32767), m_j / (2^b − 1)) with
+  /// m_j = max_i |c_ij| and b = quantization_min_bits: an absolute step where it leaves the column b bits
+  /// or more, else b bits of its range (small components keep their direction, so the basis' span
+  /// survives: principal angles ≈ 2^-b). A coordinate of an instance moves by at most Σ_j |α_j| δ_j / 2.
+  /// Texture targets (COLOR_0 deltas) likewise, with color_quantization_step.
+  TargetStorage targets = TargetStorage::kCompact;
+  /// δ of the quantized targets, metres (default 2.5e-7: a quarter micrometre, so that an instance
+  /// with α ~ N(0, I) over 199 components moves by a few micrometres at most — measured in
+  /// tests/io/test_model_file.cpp — against the 10 µm a face model may lose; coarser steps leave
+  /// fewer significant bits for meshopt to code).
+  double quantization_step = 2.5e-7;
+  int quantization_min_bits = 13;  ///< b above, 8..15 (default 13)
+  /// δ of quantized texture targets (linear RGB in [0, 1]; default 2^-14 ≈ 6e-5, a sixtieth of an 8-bit
+  /// sRGB step at mid-grey).
+  double color_quantization_step = 1.0 / 16384.0;
   /// Compress the base attributes and indices with KHR_draco_mesh_compression (natively only: the
   /// Emscripten build returns kUnsupported). Morph targets stay plain accessors (the extension covers
   /// none) and a model is always sequentially encoded so its vertex order, which the targets index, is

@@ -24,9 +24,23 @@ struct TrainingExamples {
   [[nodiscard]] bool empty() const { return names.empty(); }
 };
 
+/// A named point on the model's mean face (statismo's `metadata/landmarks`), model unit and frame.
+struct Landmark {
+  std::string name;
+  Vector3d point;
+};
+
 struct MorphableModel {
   LinearModel shape;    ///< d = 3n positions, unit `unit`
   LinearModel texture;  ///< d = 3n linear RGB in [0, 1]; 0 components (and an empty mean) when untextured
+  /// Expression deformations (Basel Face Model 2017/2019's `expression` group): d = 3n, unit `unit`,
+  /// coefficients γ ~ N(0, I) added to the shape, x = s̄ + C_s α + C_e γ; 0 components and an empty mean
+  /// when the model has none. Its mean ē (the mean expression) is already part of `shape.mean`, which is
+  /// the mean face every user of the model sees; `expression.mean` keeps ē apart so that an export writes
+  /// the statismo groups as they came (neutral shape mean = shape.mean − expression.mean). `sigma2` is
+  /// the expression group's noise variance, kept for the export; fits regularise with the shape's σ².
+  LinearModel expression;
+  std::vector<Landmark> landmarks;  ///< named points on the mean face (may be empty)
   Matrix3Xi triangles;  ///< 3×f, the reference topology K
   std::string unit = "m";  ///< length unit of `shape` ("m", "cm", "mm"); σ²_shape is in unit²
   int num_examples = 0;     ///< m, examples the model was learnt from
@@ -35,6 +49,7 @@ struct MorphableModel {
 
   [[nodiscard]] Eigen::Index num_vertices() const { return shape.dim() / 3; }
   [[nodiscard]] bool has_texture() const { return texture.dim() != 0; }
+  [[nodiscard]] bool has_expression() const { return expression.dim() != 0; }
   /// Checks that shape and texture agree with each other and with the triangles.
   [[nodiscard]] Status check() const;
 };
@@ -52,7 +67,11 @@ StatusOr<MorphableModel> build_model(const std::vector<mesh::Mesh>& examples, co
 /// The mesh of eq. 10 for coefficients α (shape) and β (texture); shorter vectors are zero-padded.
 mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const VectorXd& beta);
 
-/// The mean face (α = β = 0).
+/// The same with expression coefficients γ (k_e at most; shorter is zero-padded; ignored without an
+/// expression model): positions s̄ + C_s α + C_e γ.
+mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const VectorXd& beta, const VectorXd& gamma);
+
+/// The mean face (α = β = 0; with an expression model, the mean expression, which shape.mean includes).
 mesh::Mesh mean_mesh(const MorphableModel& model);
 
 /// Regularized reconstruction of an example in model topology (eq. 6 when every vertex is observed,
@@ -79,8 +98,11 @@ class Reconstructor {
   /// The reconstruction at σ²_shape, σ²_texture (each ≥ 0), every vertex valid (mean texture when the
   /// example has no colour).
   [[nodiscard]] mesh::Mesh at(double sigma2_shape, double sigma2_texture) const;
-  /// Shape coefficients α̂(σ²) of eq. 8.
-  [[nodiscard]] VectorXd shape_coefficients(double sigma2) const { return shape_.coefficients(sigma2); }
+  /// Shape coefficients α̂(σ²) of eq. 8. With an expression part, eq. 8 is solved over [C_s | C_e] (both
+  /// priors N(0, I), the shape's σ²) and α̂ is the first k_s of the solution.
+  [[nodiscard]] VectorXd shape_coefficients(double sigma2) const;
+  /// Expression coefficients γ̂(σ²) of that joint solution (empty without an expression part).
+  [[nodiscard]] VectorXd expression_coefficients(double sigma2) const;
   /// RMS distance between the example and its reconstruction over the observed vertices, model unit.
   [[nodiscard]] double observed_rms(double sigma2_shape) const;
   /// Texture coefficients β̂(σ²) (empty when the example or the model has no colour).
@@ -95,7 +117,8 @@ class Reconstructor {
 
  private:
   const MorphableModel* model_ = nullptr;
-  std::shared_ptr<const Synthesizer> shape_synth_;
+  std::shared_ptr<const Synthesizer> shape_synth_;  // not used with an expression part
+  std::shared_ptr<const LinearModel> combined_;      // [C_s | C_e] with the shape mean, when expression
   PartialInference shape_;
   std::optional<PartialInference> texture_;
 };
