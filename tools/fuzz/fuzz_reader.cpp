@@ -60,10 +60,16 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const auto m = rmorph::io::model_from_glb(bytes, "f.glb");
   if (!m.ok()) check(m.status(), "f.glb");
 #elif RMORPH_FUZZ_READER == 6
+  // libhdf5 reads in a child process (statismo_hdf5.cpp): its crashes on corrupt files are one message;
+  // a child that failed otherwise (rmorph's own code under the sanitizers) is kInternal, a finding.
   const auto m = rmorph::io::statismo_from_bytes(bytes, "f.h5");
   if (m.ok()) {
     if (!m->check().ok()) std::abort();
   } else {
+    if (m.status().code() == rmorph::StatusCode::kInternal) {
+      std::fprintf(stderr, "internal error: %s\n", m.status().message().c_str());
+      std::abort();
+    }
     check(m.status(), "f.h5");
   }
 #else

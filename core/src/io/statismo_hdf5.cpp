@@ -4,7 +4,12 @@
 // message naming the dataset.
 #include <hdf5.h>
 
+#include <sys/types.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <cerrno>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -448,8 +453,9 @@ StatusOr<std::vector<std::uint8_t>> write_image(const model::MorphableModel& mod
 
 }  // namespace
 
-StatusOr<StatismoContent> read_statismo_content(const std::string& path) {
-  const std::lock_guard<std::mutex> lock(hdf5_mutex());
+namespace {
+
+StatusOr<StatismoContent> read_content_from_path(const std::string& path) {
   const QuietErrors quiet;
   // The signature first, for a clear message on anything that is not HDF5 (libhdf5 would only say that
   // it cannot open the file), and the size for the allocation bound.
@@ -473,9 +479,7 @@ StatusOr<StatismoContent> read_statismo_content(const std::string& path) {
   return read_content(file.get(), static_cast<std::uint64_t>(size));
 }
 
-StatusOr<StatismoContent> statismo_content_from_bytes(std::span<const std::uint8_t> bytes, const std::string& name) {
-  (void)name;
-  const std::lock_guard<std::mutex> lock(hdf5_mutex());
+StatusOr<StatismoContent> read_content_from_bytes(std::span<const std::uint8_t> bytes) {
   const QuietErrors quiet;
   if (bytes.empty()) return invalid_data("empty file");
   if (!looks_like_hdf5(bytes)) return invalid_data("not an HDF5 file (no HDF5 signature)");
@@ -495,6 +499,183 @@ StatusOr<StatismoContent> statismo_content_from_bytes(std::span<const std::uint8
   Handle file(H5Fopen("rmorph-image.h5", H5F_ACC_RDONLY, fapl.get()), H5Fclose);
   if (!file.valid()) return invalid_data("not a readable HDF5 file (truncated or corrupt?)");
   return read_content(file.get(), bytes.size());
+}
+
+// ------------------------------------------------------------------------------------------------
+// Isolation: libhdf5 1.10 crashes on some corrupt files (the statismo fuzzer found a NULL read in
+// H5F__accum_read under H5G__stab_lookup within a minute). So natively the library reads in a forked
+// child, which sends the content (or its Status) back through a pipe; a child that dies is one message.
+
+class FdWriter {
+ public:
+  explicit FdWriter(int fd) : fd_(fd) {}
+  void bytes(const void* p, std::size_t n) {
+    const auto* c = static_cast<const std::uint8_t*>(p);
+    while (n > 0 && ok_) {
+      const ssize_t w = ::write(fd_, c, std::min<std::size_t>(n, 1 << 20));
+      if (w < 0 && errno == EINTR) continue;
+      if (w <= 0) { ok_ = false; return; }
+      c += w, n -= static_cast<std::size_t>(w);
+    }
+  }
+  template <typename T> void pod(T v) { bytes(&v, sizeof v); }
+  void string(const std::string& s) { pod<std::uint64_t>(s.size()), bytes(s.data(), s.size()); }
+  void array(const StatismoArray& a) {
+    pod<std::uint64_t>(a.dims.size());
+    for (const auto d : a.dims) pod<std::uint64_t>(d);
+    pod<std::uint64_t>(a.values.size());
+    bytes(a.values.data(), a.values.size() * sizeof(float));
+  }
+ private:
+  int fd_;
+  bool ok_ = true;
+};
+
+class FdReader {
+ public:
+  explicit FdReader(int fd) : fd_(fd) {}
+  bool bytes(void* p, std::size_t n) {
+    auto* c = static_cast<std::uint8_t*>(p);
+    while (n > 0) {
+      const ssize_t r = ::read(fd_, c, std::min<std::size_t>(n, 1 << 20));
+      if (r < 0 && errno == EINTR) continue;
+      if (r <= 0) return false;
+      c += r, n -= static_cast<std::size_t>(r);
+    }
+    return true;
+  }
+  template <typename T> bool pod(T* v) { return bytes(v, sizeof *v); }
+  bool count(std::uint64_t* n, std::uint64_t limit) { return pod(n) && *n <= limit; }
+  bool string(std::string* s) {
+    std::uint64_t n = 0;
+    if (!count(&n, std::uint64_t{1} << 32)) return false;
+    s->resize(static_cast<std::size_t>(n));
+    return bytes(s->data(), s->size());
+  }
+  bool array(StatismoArray* a) {
+    std::uint64_t rank = 0, n = 0;
+    if (!count(&rank, 2)) return false;
+    a->dims.resize(static_cast<std::size_t>(rank));
+    for (auto& d : a->dims) {
+      if (!pod(&d)) return false;
+    }
+    if (!count(&n, std::uint64_t{1} << 31)) return false;
+    a->values.resize(static_cast<std::size_t>(n));
+    return bytes(a->values.data(), a->values.size() * sizeof(float));
+  }
+ private:
+  int fd_;
+};
+
+void send(FdWriter& w, const StatusOr<StatismoContent>& r) {
+  w.pod<std::uint8_t>(r.ok() ? 1 : 0);
+  if (!r.ok()) {
+    w.pod<std::int32_t>(static_cast<std::int32_t>(r.status().code()));
+    w.string(r.status().message());
+    return;
+  }
+  const StatismoContent& c = *r;
+  w.pod<std::int32_t>(c.major_version), w.pod<std::int32_t>(c.minor_version);
+  for (const auto* g : {&c.shape, &c.color, &c.expression}) {
+    w.pod<std::uint8_t>(g->has_value() ? 1 : 0);
+    if (!g->has_value()) continue;
+    const StatismoGroup& x = **g;
+    w.array(x.mean), w.array(x.basis), w.array(x.variance), w.pod<double>(x.noise_variance), w.array(x.points);
+    w.pod<std::uint64_t>(x.cell_dims.size());
+    for (const auto d : x.cell_dims) w.pod<std::uint64_t>(d);
+    w.pod<std::uint64_t>(x.cells.size());
+    w.bytes(x.cells.data(), x.cells.size() * sizeof(std::int64_t));
+    w.pod<std::int32_t>(x.major_version), w.pod<std::int32_t>(x.minor_version);
+  }
+  w.string(c.landmarks_json), w.string(c.landmarks_text), w.string(c.unit);
+}
+
+StatusOr<StatismoContent> receive(FdReader& r) {
+  const Status broken = internal_error("the HDF5 reader process sent an incomplete answer");
+  std::uint8_t ok = 0;
+  if (!r.pod(&ok)) return broken;
+  if (ok == 0) {
+    std::int32_t code = 0;
+    std::string message;
+    if (!r.pod(&code) || !r.string(&message)) return broken;
+    return Status(static_cast<StatusCode>(code), message);
+  }
+  StatismoContent c;
+  if (!r.pod(&c.major_version) || !r.pod(&c.minor_version)) return broken;
+  for (auto* g : {&c.shape, &c.color, &c.expression}) {
+    std::uint8_t present = 0;
+    if (!r.pod(&present)) return broken;
+    if (present == 0) continue;
+    StatismoGroup x;
+    std::uint64_t rank = 0, n = 0;
+    if (!r.array(&x.mean) || !r.array(&x.basis) || !r.array(&x.variance) || !r.pod(&x.noise_variance) ||
+        !r.array(&x.points) || !r.count(&rank, 2)) {
+      return broken;
+    }
+    x.cell_dims.resize(static_cast<std::size_t>(rank));
+    for (auto& d : x.cell_dims) {
+      if (!r.pod(&d)) return broken;
+    }
+    if (!r.count(&n, std::uint64_t{1} << 31)) return broken;
+    x.cells.resize(static_cast<std::size_t>(n));
+    if (!r.bytes(x.cells.data(), x.cells.size() * sizeof(std::int64_t)) || !r.pod(&x.major_version) ||
+        !r.pod(&x.minor_version)) {
+      return broken;
+    }
+    *g = std::move(x);
+  }
+  if (!r.string(&c.landmarks_json) || !r.string(&c.landmarks_text) || !r.string(&c.unit)) return broken;
+  return c;
+}
+
+/// `read` run in a forked child (see above); the parent returns what it sent, or a message when it died.
+template <typename Read>
+StatusOr<StatismoContent> isolated(Read read) {
+  const std::lock_guard<std::mutex> lock(hdf5_mutex());
+  int fds[2];
+  if (::pipe(fds) != 0) return io_error(std::string("cannot start the HDF5 reader (pipe: ") + std::strerror(errno) + ")");
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fds[0]), ::close(fds[1]);
+    return io_error(std::string("cannot start the HDF5 reader (fork: ") + std::strerror(errno) + ")");
+  }
+  if (pid == 0) {  // the child: read, send, and leave without running the parent's exit handlers
+    // A fault in the library kills the child by its signal (not a sanitizer's report): the parent tells
+    // it from the child's own failures, which exit with a code (a sanitizer's error, for instance).
+    for (const int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL}) std::signal(sig, SIG_DFL);
+    ::close(fds[0]);
+    FdWriter w(fds[1]);
+    send(w, read());
+    ::close(fds[1]);
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  FdReader r(fds[0]);
+  StatusOr<StatismoContent> got = receive(r);
+  ::close(fds[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFSIGNALED(status)) {
+    return invalid_data(std::string("the HDF5 library crashed reading this file (") + strsignal(WTERMSIG(status)) +
+                        "): it is corrupt");
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    return internal_error("the HDF5 reader process failed (exit " + std::to_string(WEXITSTATUS(status)) + ")");
+  }
+  return got;
+}
+
+}  // namespace
+
+StatusOr<StatismoContent> read_statismo_content(const std::string& path) {
+  return isolated([&] { return read_content_from_path(path); });
+}
+
+StatusOr<StatismoContent> statismo_content_from_bytes(std::span<const std::uint8_t> bytes, const std::string& name) {
+  (void)name;
+  return isolated([&] { return read_content_from_bytes(bytes); });
 }
 
 StatusOr<model::MorphableModel> read_statismo(const std::string& path, const StatismoOptions& options) {

@@ -76,8 +76,9 @@ StatusOr<model::MorphableModel> model_from_statismo(const StatismoContent& conte
 // Native only (the rmorph_statismo library, libhdf5):
 
 /// The file's content. `name` is used in messages. Errors: kInvalidData for a file that is not HDF5, a
-/// missing or malformed dataset, sizes that would need far more memory than the file holds; kNotFound.
-/// Never throws; HDF5's own error stack is not printed.
+/// missing or malformed dataset, sizes that would need far more memory than the file holds, and a file
+/// that crashes libhdf5 (1.10 does on some corrupt files: the library reads in a forked child process,
+/// whose death is this one message); kNotFound. Never throws; HDF5's own error stack is not printed.
 StatusOr<StatismoContent> read_statismo_content(const std::string& path);
 StatusOr<StatismoContent> statismo_content_from_bytes(std::span<const std::uint8_t> bytes, const std::string& name);
 
