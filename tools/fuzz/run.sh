@@ -101,7 +101,12 @@ for r in "${readers[@]}"; do
     if [ -f "$f" ] && [ "$(stat -c %s "$f")" -le 65536 ]; then cp "$f" "$corpus/"; fi
   done
   [ -n "$(ls -A "$corpus")" ] || printf 'x' >"$corpus/empty-seed"
-  if ! (cd "$out" && ASAN_OPTIONS=allocator_may_return_null=0:detect_leaks=1 ./"$r" -max_total_time="$seconds" \
+  # libhdf5 sizes some allocations from the file without bound (a corrupt size asks malloc for terabytes):
+  # under the statismo harness a refused allocation returns NULL, as it does outside the sanitizers, and
+  # the library reports an error; every other harness treats such a request as a finding.
+  may_return_null=0
+  [ "$r" = statismo ] && may_return_null=1
+  if ! (cd "$out" && ASAN_OPTIONS=allocator_may_return_null=$may_return_null:detect_leaks=1 ./"$r" -max_total_time="$seconds" \
           -rss_limit_mb=2048 -timeout=25 -max_len=65536 -print_final_stats=1 "corpus-$r" >"$r.log" 2>&1); then
     failed+=("$r")
     echo "fuzz $r: FINDING, see $out/$r.log and $out/crash-* / leak-* / timeout-*"
