@@ -957,7 +957,7 @@ TEST_CASE("a learnt model's training coefficients round-trip; malformed ones are
                  StatusCode::kInvalidData, "training.beta[0][1]");
 }
 
-TEST_CASE("compact targets: quantized shape and expression targets within their bound, texture exact", "[model_file][compact]") {
+TEST_CASE("compact targets: quantized shape, expression and texture targets within their bound", "[model_file][compact]") {
   model::MorphableModel m = make_model(40, 5, 3, true, "mm", 31);  // 1,600 vertices: meshopt pays off
   m.expression.mean = rmorph::VectorXf::Constant(m.shape.dim(), 0.25f);
   m.expression.basis = m.shape.basis.leftCols(2) * 0.5f;
