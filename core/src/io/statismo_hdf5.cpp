@@ -412,7 +412,6 @@ StatusOr<std::vector<std::uint8_t>> write_image(const model::MorphableModel& mod
   if (!file.valid()) return io_error("cannot create an HDF5 file in memory");
   Writer w(file.get());
   RMORPH_RETURN_IF_ERROR(write_version(w, ""));
-  const Eigen::Index n = model.num_vertices();
   const VectorXf neutral = model.has_expression() ? VectorXf(model.shape.mean - model.expression.mean) : model.shape.mean;
   const Matrix3Xf points = model::unflatten(neutral);
   RMORPH_RETURN_IF_ERROR(write_group(w, "shape", model.shape, neutral, points, model.triangles,
@@ -442,7 +441,6 @@ StatusOr<std::vector<std::uint8_t>> write_image(const model::MorphableModel& mod
     RMORPH_RETURN_IF_ERROR(w.group("metadata/landmarks"));
     RMORPH_RETURN_IF_ERROR(w.string("metadata/landmarks/json", lm.dump()));
   }
-  (void)n;
   if (H5Fflush(file.get(), H5F_SCOPE_GLOBAL) < 0) return io_error("cannot flush the HDF5 file in memory");
   const ssize_t size = H5Fget_file_image(file.get(), nullptr, 0);
   if (size <= 0) return io_error("cannot take the HDF5 file's image");
