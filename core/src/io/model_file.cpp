@@ -28,6 +28,7 @@
 #include <ostream>
 #include <streambuf>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -907,19 +908,24 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   const bool quantized = options.targets != TargetStorage::kFloat32;
   std::vector<double> shape_scale, expression_scale, texture_scale;
   std::vector<int> target_views, target_strides;  // for EXT_meshopt_compression
-  // A POSITION target: quantized (scale recorded) or float.
-  const auto position_target = [&](const float* column, std::vector<double>* scales) {
-    if (!quantized) {
-      const int acc = w.add_vec3(column, n, mpu, true);
-      target_views.push_back(w.view_of(acc));
-      target_strides.push_back(12);
-      return acc;
+  // One target's accessor: quantized (its scale recorded in `scales`) or float; `scale` takes the column
+  // to the file's unit, `step` is the quantization step there, POSITION targets need bounds.
+  const auto target_accessor = [&](const float* column, double scale, double step, bool bounds,
+                                   std::vector<double>* scales) {
+    int acc = -1;
+    if (quantized) {
+      double s = 0.0;
+      std::tie(acc, s) = w.add_int16_vec3(column, n, scale, step, options.quantization_min_bits);
+      scales->push_back(s);
+    } else {
+      acc = w.add_vec3(column, n, scale, bounds);
     }
-    const auto [acc, s] = w.add_int16_vec3(column, n, mpu, options.quantization_step, options.quantization_min_bits);
-    scales->push_back(s);
     target_views.push_back(w.view_of(acc));
-    target_strides.push_back(8);
+    target_strides.push_back(quantized ? 8 : 12);
     return acc;
+  };
+  const auto position_target = [&](const float* column, std::vector<double>* scales) {
+    return target_accessor(column, mpu, options.quantization_step, true, scales);
   };
   for (Eigen::Index j = 0; j < ks; ++j) {
     std::map<std::string, int> target;
@@ -941,17 +947,8 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   for (Eigen::Index j = 0; j < kt; ++j) {
     std::map<std::string, int> target;
     target["POSITION"] = zero_position;
-    if (quantized) {
-      const auto [acc, s] = w.add_int16_vec3(model.texture.basis.col(j).data(), n, 1.0, options.color_quantization_step,
-                                             options.quantization_min_bits);
-      target["COLOR_0"] = acc;
-      texture_scale.push_back(s);
-      target_strides.push_back(8);
-    } else {
-      target["COLOR_0"] = w.add_vec3(model.texture.basis.col(j).data(), n, 1.0, false);
-      target_strides.push_back(12);
-    }
-    target_views.push_back(w.view_of(target["COLOR_0"]));
+    target["COLOR_0"] = target_accessor(model.texture.basis.col(j).data(), 1.0, options.color_quantization_step,
+                                        false, &texture_scale);
     prim.targets.push_back(std::move(target));
     names.push_back(target_name(Part::kTexture, j));
   }
@@ -961,8 +958,8 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
 
   json rm = json::object();
   rm["format"] = kFormatName;
-  // Version 2 adds the expression part; a model without one is written as version 1, which older
-  // readers open (landmarks are an optional member they ignore).
+  // Version 2 adds the expression part; a model without one is written as version 1 (landmarks are an
+  // optional member older readers ignore; quantized targets they refuse by the required extension).
   rm["version"] = model.has_expression() ? kModelFileVersion : 1;
   rm["unit"] = model.unit;
   rm["vertices"] = static_cast<std::int64_t>(n);

@@ -69,7 +69,8 @@ StatusOr<GroupSize> check_group(const StatismoGroup& g, const std::string& name)
 }
 
 /// C (d × k, from U·√λ or the 0.8 basis) re-expressed with orthogonal columns sorted by norm: the Gram
-/// CᵀC = VΛVᵀ (double), C' = CV, w = √Λ. Keeps CCᵀ, hence the model's Gaussian, exactly (up to rounding).
+/// CᵀC (a float product) = VΛVᵀ (solved in double), C' = CV, w = √Λ. Keeps CCᵀ, hence the model's
+/// Gaussian, up to float rounding.
 model::LinearModel to_linear_model(const StatismoGroup& g, const GroupSize& s, bool basis_is_orthonormal) {
   const auto d = static_cast<Eigen::Index>(s.d);
   const auto k = static_cast<Eigen::Index>(s.k);

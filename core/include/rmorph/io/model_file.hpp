@@ -73,9 +73,9 @@ struct GlbWriteOptions {
   /// Texture targets (COLOR_0 deltas) likewise, with color_quantization_step.
   TargetStorage targets = TargetStorage::kCompact;
   /// δ of the quantized targets, metres (default 2.5e-7: a quarter micrometre, so that an instance
-  /// with α ~ N(0, I) over 199 components moves by a few micrometres at most — measured in
-  /// tests/io/test_model_file.cpp — against the 10 µm a face model may lose; coarser steps leave
-  /// fewer significant bits for meshopt to code).
+  /// with α ~ N(0, I) over 199 components moves well under the 10 µm a face model may lose — the
+  /// README's table, from tools/bench/bench_model_file.cpp; coarser steps leave fewer significant bits
+  /// for meshopt to code).
   double quantization_step = 2.5e-7;
   int quantization_min_bits = 13;  ///< b above, 8..15 (default 13)
   /// δ of quantized texture targets (linear RGB in [0, 1]; default 2^-14 ≈ 6e-5, a sixtieth of an 8-bit
