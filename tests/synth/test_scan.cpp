@@ -253,3 +253,18 @@ TEST_CASE("the ict source reads the shared ICT identity model", "[synth][ict]") 
   CHECK(head > 0.10);
   CHECK(head < 0.25);
 }
+
+TEST_CASE("exaggerate scales the true shape coefficients, nothing else", "[synth]") {
+  synth::ScanOptions o = small();
+  const auto plain = synth::make_scan(procedural(), o, 11);
+  o.exaggerate = 2.0;
+  const auto caricature = synth::make_scan(procedural(), o, 11);
+  REQUIRE(plain.ok());
+  REQUIRE(caricature.ok());
+  CHECK((caricature->shape_coefficients - 2.0 * plain->shape_coefficients).norm() < 1e-12);
+  CHECK((caricature->color_coefficients - plain->color_coefficients).norm() == 0.0);
+  o.exaggerate = 6.0;
+  const auto bad = synth::make_scan(procedural(), o, 11);
+  CHECK(bad.status().code() == StatusCode::kInvalidArgument);
+  CHECK_THAT(bad.status().message(), Catch::Matchers::Contains("exaggerate"));
+}

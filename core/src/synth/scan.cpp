@@ -315,6 +315,7 @@ Status validate(const ScanOptions& o) {
   if (!(o.outlier_fraction >= 0.0 && o.outlier_fraction <= 0.1)) return invalid_argument("outliers: must be in [0, 0.1]");
   if (!(o.outlier_mm >= 0.0 && std::isfinite(o.outlier_mm))) return invalid_argument("outlier size: must be >= 0 mm");
   if (!(o.color_noise >= 0.0 && o.color_noise <= 1.0)) return invalid_argument("colour noise: must be in [0, 1]");
+  if (!(o.exaggerate >= 0.0 && o.exaggerate <= 5.0)) return invalid_argument("exaggerate: must be in [0, 5]");
   return ok_status();
 }
 
@@ -390,7 +391,7 @@ StatusOr<Scan> make_scan(const FaceClass& fc, const ScanOptions& o, std::uint64_
   Scan scan;
   scan.shape_coefficients.resize(fc.shape_components());
   scan.color_coefficients.resize(fc.color_components());
-  for (auto& a : scan.shape_coefficients) a = rng.gaussian();
+  for (auto& a : scan.shape_coefficients) a = o.exaggerate * rng.gaussian();
   for (auto& b : scan.color_coefficients) b = rng.gaussian();
   scan.face = fc.instance(scan.shape_coefficients, scan.color_coefficients);
   const Matrix3Xi& rt = fc.reference.triangles;

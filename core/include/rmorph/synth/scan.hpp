@@ -31,6 +31,10 @@ struct ScanOptions {
   double outlier_fraction = 0.001;  ///< fraction of vertices moved by an outlier spike, [0, 0.1]
   double outlier_mm = 5.0;     ///< spike length scale (mm): ±U(0.5, 1.5)·outlier_mm along the normal
   double color_noise = 0.01;   ///< Gaussian noise on each linear RGB channel, [0, 1]
+  /// The true shape coefficients are drawn N(0, 1) and multiplied by this (default 1; [0, 5]): 2 gives a
+  /// caricature of a face of the class, twice as far from its mean, which a model learnt from the
+  /// class's ordinary faces represents less well.
+  double exaggerate = 1.0;
 };
 
 /// Checks ranges; kInvalidArgument naming the option otherwise.
