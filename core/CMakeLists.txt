@@ -3,9 +3,11 @@ add_library(rmorph_core STATIC
   src/common/status.cpp
   src/mesh/mesh.cpp
   src/mesh/surface_index.cpp
+  src/mesh/scan_matcher.cpp
   src/fit/fit.cpp
   src/fit/completion.cpp
   src/fit/correspond.cpp
+  src/fit/refine.cpp
   src/model/linear_model.cpp
   src/model/morphable_model.cpp
   src/model/ppca.cpp

@@ -25,6 +25,7 @@ set(RMORPH_TEST_SOURCES
   eval/test_surface_distance.cpp
   fit/test_fit.cpp
   fit/test_correspond.cpp
+  fit/test_refine.cpp
   param/test_cylinder.cpp
   align/test_align.cpp
   flow/test_pyramid.cpp

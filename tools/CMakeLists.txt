@@ -110,3 +110,7 @@ target_link_libraries(rmorph_bench_correspond PRIVATE rmorph::io rmorph::core rm
 target_compile_definitions(rmorph_bench_correspond PRIVATE
   RMORPH_DEFAULT_ICT="${PROJECT_SOURCE_DIR}/../shared/data/ict-face/ict_face_identity.bin")
 set_target_properties(rmorph_bench_correspond PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# The shape-only refinement after the fit (issue 18): its time at 50,000 vertices against the fit's.
+add_executable(rmorph_bench_refine bench/bench_refine.cpp)
+target_link_libraries(rmorph_bench_refine PRIVATE rmorph::core rmorph_options)
+set_target_properties(rmorph_bench_refine PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")

@@ -35,6 +35,7 @@ struct CorrespondArgs {
 const std::vector<std::pair<std::string, fit::CorrespondMethod>>& methods() {
   static const std::vector<std::pair<std::string, fit::CorrespondMethod>> m = {
       {"fit+flow", fit::CorrespondMethod::kFitFlow},       {"fit-only", fit::CorrespondMethod::kFitOnly},
+      {"fit+refine", fit::CorrespondMethod::kFitRefine},
       {"zero-flow", fit::CorrespondMethod::kZeroFlow},     {"closest-mean", fit::CorrespondMethod::kClosestMean},
       {"reference-flow", fit::CorrespondMethod::kReferenceFlow}};
   return m;
@@ -51,7 +52,7 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
         known = true;
       }
     }
-    if (!known) return usage_error(command, "--method must be fit+flow, fit-only, zero-flow, closest-mean or reference-flow");
+    if (!known) return usage_error(command, "--method must be fit+flow, fit-only, fit+refine, zero-flow, closest-mean or reference-flow");
   } else if (!args.reference.empty()) {
     options.method = fit::CorrespondMethod::kReferenceFlow;
   }
@@ -70,7 +71,7 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
     if (model_fit == fit::CorrespondMethod::kFitFlow || model_fit == fit::CorrespondMethod::kFitOnly ||
         model_fit == fit::CorrespondMethod::kZeroFlow) {
       return usage_error(command, "--method " + args.method + " needs a model (--model); with --reference use "
-                                  "closest-mean or reference-flow");
+                                  "closest-mean, reference-flow or fit+refine (the reference deformed onto the scan)");
     }
   }
   auto scan = io::read_mesh(args.scan);
@@ -103,6 +104,16 @@ int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
     }
     j["flow_levels"] = levels;
     j["flow_seconds"] = c->flow_seconds;
+    if (options.method == fit::CorrespondMethod::kFitRefine) {
+      nlohmann::json steps = nlohmann::json::array();
+      for (const auto& st : c->refine) {
+        steps.push_back({{"stage", st.stage}, {"iteration", st.iteration}, {"smoothing_mm", st.smoothing_mm},
+                         {"gate_mm", st.gate_mm}, {"matched", st.matched}, {"rms_mm", st.rms_mm},
+                         {"cg_iterations", st.cg_iterations}});
+      }
+      j["refine_steps"] = steps;
+      j["refine_seconds"] = c->refine_seconds;
+    }
     if (const Status st = io::write_file_atomic(args.report, j.dump(2) + "\n"); !st.ok()) return fail(st);
   }
   std::fprintf(stderr, "rmorph: wrote %s (%s, %.0f %% of the reference vertices found)\n", args.out.c_str(),
@@ -120,7 +131,8 @@ void add_correspond(CLI::App& app, Commands& commands) {
   sub->add_option("SCAN", args->scan, "scan (.ply, .obj, .stl, .gltf, .glb)")->required();
   sub->add_option("--out", args->out, "registered example (.ply, model topology, valid = found)")->required();
   sub->add_option("--method", args->method,
-                  "fit+flow, fit-only (default with a model), zero-flow, closest-mean, reference-flow (default with --reference)");
+                  "fit+flow, fit-only (default with a model), fit+refine (non-rigid ICP after the fit; with --reference the "
+                  "reference deformed onto the scan), zero-flow, closest-mean, reference-flow (default with --reference)");
   sub->add_option("--report", args->report, "write a JSON report (alignment, fit, flow per level, fraction found)");
   commands.push_back({sub, [args, sub] { return run_correspond(*args, *sub); }});
 }

@@ -31,6 +31,7 @@ const char* method_name(CorrespondMethod method) {
   switch (method) {
     case CorrespondMethod::kFitFlow: return "fit+flow";
     case CorrespondMethod::kFitOnly: return "fit-only";
+    case CorrespondMethod::kFitRefine: return "fit+refine";
     case CorrespondMethod::kZeroFlow: return "zero-flow";
     case CorrespondMethod::kClosestMean: return "closest-mean";
     case CorrespondMethod::kReferenceFlow: return "reference-flow";
@@ -59,9 +60,11 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
   const model::MorphableModel& model = prepared->model();
   const CorrespondMethod method = options.method;
   const bool model_fit = method == CorrespondMethod::kFitFlow || method == CorrespondMethod::kFitOnly ||
-                         method == CorrespondMethod::kZeroFlow;
+                         method == CorrespondMethod::kFitRefine || method == CorrespondMethod::kZeroFlow;
   FitOptions fo = options.fit;
-  if (!model_fit) fo.max_components = 0;  // the pose alone: rigid alignment refined on the mean
+  // The pose alone (rigid alignment refined on the mean) for the alignment-only methods, and for the
+  // refinement of a reference without components (ReferenceModel): the reference deformed onto the scan.
+  if (!model_fit || (method == CorrespondMethod::kFitRefine && model.shape.components() == 0)) fo.max_components = 0;
   const double mpu = meters_per_unit(model.unit);
   if (mpu == 0.0) return invalid_argument("correspond: the model's unit \"" + model.unit + "\" is not m, cm or mm");
   Correspondence out;
@@ -74,6 +77,21 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
     return out;
   }
   if (is_cancelled(cancel)) return cancelled("correspond cancelled");
+  if (method == CorrespondMethod::kFitRefine) {
+    RefineOptions ro = options.refine;
+    ro.scan_inside_out = out.fit.scan_inside_out;
+    const mesh::Mesh scan_m = out.pose.inverse().apply(scan);  // the scan in the model's frame and unit
+    // Pulled by the scan: the vertices the fit matched (its overlap). The refinement moves correspondences
+    // along the scan; it does not widen the overlap, where a loose gate would catch other parts of the face.
+    mesh::Mesh approximation = out.fit.approximation;
+    approximation.valid = out.fit.warped.valid;
+    RMORPH_ASSIGN_OR_RETURN(Refinement r, refine(approximation, scan_m, mpu, ro, scan_name, progress, cancel));
+    out.warped = std::move(r.warped);
+    out.found_fraction = r.found_fraction;
+    out.refine = std::move(r.steps);
+    out.refine_seconds = r.seconds;
+    return out;
+  }
   const auto t0 = std::chrono::steady_clock::now();
 
   // Images in the frame of the model's mean (shared by every scan of this model).

@@ -14,7 +14,6 @@
 #include <numeric>
 #include <string>
 #include <vector>
-#include <unordered_map>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
@@ -148,42 +147,9 @@ StatusOr<Fitter> Fitter::create(std::shared_ptr<const PreparedModel> prepared, c
   f.scan_ = &scan;
   f.scan_name_ = scan_name;
   f.options_ = options;
-  auto index = mesh::SurfaceIndex::build(scan);
-  if (!index.ok()) return invalid_argument(scan_name + ": " + index.status().message());
-  f.index_.emplace(std::move(*index));
-  f.scan_normals_ = mesh::vertex_normals(scan);
-
-  // The scan's boundary: edges of exactly one drawable triangle (three valid vertices).
-  const Eigen::Index nv = scan.num_vertices();
-  std::unordered_map<std::uint64_t, int> edge_count;
-  edge_count.reserve(static_cast<std::size_t>(scan.num_triangles()) * 3);
-  const auto key = [nv](Eigen::Index a, Eigen::Index b) {
-    return static_cast<std::uint64_t>(std::min(a, b)) * static_cast<std::uint64_t>(nv) +
-           static_cast<std::uint64_t>(std::max(a, b));
-  };
-  const auto drawable = [&scan](Eigen::Index t) {
-    const auto c = scan.triangles.col(t);
-    return scan.is_valid(c[0]) && scan.is_valid(c[1]) && scan.is_valid(c[2]);
-  };
-  for (Eigen::Index t = 0; t < scan.num_triangles(); ++t) {
-    if (!drawable(t)) continue;
-    const auto c = scan.triangles.col(t);
-    for (int j = 0; j < 3; ++j) ++edge_count[key(c[(j + 1) % 3], c[(j + 2) % 3])];
-  }
-  f.boundary_edges_.assign(static_cast<std::size_t>(scan.num_triangles()), 0);
-  f.boundary_vertex_.assign(static_cast<std::size_t>(nv), 0);
-  for (Eigen::Index t = 0; t < scan.num_triangles(); ++t) {
-    if (!drawable(t)) continue;
-    const auto c = scan.triangles.col(t);
-    for (int j = 0; j < 3; ++j) {
-      const Eigen::Index a = c[(j + 1) % 3], b = c[(j + 2) % 3];
-      if (edge_count[key(a, b)] == 1) {
-        f.boundary_edges_[static_cast<std::size_t>(t)] |= static_cast<std::uint8_t>(1u << j);
-        f.boundary_vertex_[static_cast<std::size_t>(a)] = 1;
-        f.boundary_vertex_[static_cast<std::size_t>(b)] = 1;
-      }
-    }
-  }
+  auto matcher = mesh::ScanMatcher::build(scan);
+  if (!matcher.ok()) return invalid_argument(scan_name + ": " + matcher.status().message());
+  f.matcher_.emplace(std::move(*matcher));
 
   f.sigma2_floor_ = options.sigma2_data > 0 ? options.sigma2_data : model.shape.sigma2;
   if (!(f.sigma2_floor_ > 0)) f.sigma2_floor_ = 1e-8 * std::max(model::variance_sum(model.shape), 1e-30);
@@ -201,7 +167,7 @@ StatusOr<Fitter> Fitter::create(std::shared_ptr<const PreparedModel> prepared, c
     f.alignment_ = std::move(*aligned);
   }
   f.pose_ = f.initial_pose_;
-  f.normal_sign_ = f.winding_sign();
+  f.matcher_->set_normal_sign(f.winding_sign());
   const int k_all = static_cast<int>(prepared->basis_rows_.cols());
   const int k_max = options.max_components < 0 ? k_all : std::min(k_all, options.max_components);
   f.alpha_ = VectorXd::Zero(k_max);
@@ -221,10 +187,9 @@ double Fitter::winding_sign() const {
   Eigen::Index agree = 0, oppose = 0;
   for (Eigen::Index v = 0; v < n; v += step) {
     const Vector3d y = pose_.apply(Vector3d(model_->shape.mean.segment<3>(3 * v).cast<double>()));
-    const mesh::ClosestPoint cp = index_->closest(y, gate);
+    const mesh::ClosestPoint cp = matcher_->index().closest(y, gate);
     if (cp.triangle < 0) continue;
-    Vector3d sn = Vector3d::Zero();
-    for (int j = 0; j < 3; ++j) sn += cp.barycentric[j] * scan_normals_.col(scan_->triangles(j, cp.triangle)).cast<double>();
+    const Vector3d sn = matcher_->normal_at(cp);
     if (sn.squaredNorm() < 1e-24) continue;
     const double c = sn.normalized().dot(pose_.rotation * prepared_->mean_normals_.col(v).cast<double>());
     agree += c > 0.5 ? 1 : 0;
@@ -248,35 +213,8 @@ Vector3d Fitter::model_point(Eigen::Index vertex, int components) const {
   return x;
 }
 
-Fitter::Match Fitter::match(const Vector3d& y, const Vector3d& model_normal, double gate) const {
-  Match m;
-  const mesh::ClosestPoint cp = index_->closest(y, gate);
-  if (cp.triangle < 0) return m;
-  const auto corners = scan_->triangles.col(cp.triangle);
-  const std::uint8_t edges = boundary_edges_[static_cast<std::size_t>(cp.triangle)];
-  constexpr double kOnEdge = 1e-6;
-  for (int j = 0; j < 3; ++j) {
-    if (cp.barycentric[j] < kOnEdge && ((edges >> j) & 1u)) return m;
-    if (cp.barycentric[j] > 1.0 - kOnEdge && boundary_vertex_[static_cast<std::size_t>(corners[j])]) return m;
-  }
-  Vector3d n = Vector3d::Zero();
-  for (int j = 0; j < 3; ++j) n += cp.barycentric[j] * scan_normals_.col(corners[j]).cast<double>();
-  if (n.squaredNorm() < 1e-24) {
-    const Vector3d a = scan_->positions.col(corners[0]).cast<double>();
-    n = (scan_->positions.col(corners[1]).cast<double>() - a).cross(scan_->positions.col(corners[2]).cast<double>() - a);
-    if (n.squaredNorm() < 1e-300) return m;
-  }
-  n *= normal_sign_;
-  n.normalize();
-  if (n.dot(model_normal) < std::cos(options_.max_normal_angle_deg * kPi / 180.0)) return m;
-  m.ok = true;
-  m.point = cp.point;
-  m.normal = n;
-  m.distance = cp.distance;
-  if (scan_->has_colors()) {
-    for (int j = 0; j < 3; ++j) m.color += cp.barycentric[j] * scan_->colors.col(corners[j]).cast<double>();
-  }
-  return m;
+mesh::ScanMatch Fitter::match(const Vector3d& y, const Vector3d& model_normal, double gate) const {
+  return matcher_->match(y, model_normal, gate, std::cos(options_.max_normal_angle_deg * kPi / 180.0));
 }
 
 StatusOr<FitStepReport> Fitter::step() {
@@ -324,7 +262,7 @@ StatusOr<FitStepReport> Fitter::step() {
     const Vector3d x = model_point(v, c);
     const Vector3d y = pose_.apply(x);
     const Vector3d nm = pose_.rotation * prepared_->mean_normals_.col(v).cast<double>();
-    const Match mt = match(y, nm, gate);
+    const mesh::ScanMatch mt = match(y, nm, gate);
     if (!mt.ok) continue;
     const Vector3d& nrm = mt.normal;
     res[m] = nrm.dot(y - mt.point);
@@ -472,7 +410,7 @@ StatusOr<FitResult> Fitter::finish() const {
   for (Eigen::Index v = 0; v < n; ++v) {
     const Vector3d x = model_point(v, c);
     const Vector3d y = pose_.apply(x);
-    const Match mt = match(y, pose_.rotation * prepared_->mean_normals_.col(v).cast<double>(), gate);
+    const mesh::ScanMatch mt = match(y, pose_.rotation * prepared_->mean_normals_.col(v).cast<double>(), gate);
     if (!mt.ok) {
       r.warped.positions.col(v) = x.cast<float>();  // placeholder; the vertex is marked missing
       continue;
@@ -514,7 +452,7 @@ StatusOr<FitResult> Fitter::finish() const {
     return invalid_data(line);
   }
   r.warnings = quality_warnings(r, prepared_->model_diagonal_, options_);
-  r.scan_inside_out = normal_sign_ < 0;
+  r.scan_inside_out = matcher_->normal_sign() < 0;
   return r;
 }
 

@@ -138,6 +138,11 @@ expect 0 - "wrote" -- "$rmorph" correspond --model "$work/built.glb" "$work/ds/s
 grep -q '"found_fraction"' "$work/corr.json" || fail "correspond --report lacks the fraction found"
 expect 0 - "observed" -- "$rmorph" info "$work/warped.ply"
 expect 0 - "wrote" -- "$rmorph" correspond --reference "$work/ds/reference.ply" "$work/ds/scan_0002.ply" --out "$work/w2.ply"
+expect 0 - "fit+refine" -- "$rmorph" correspond --model "$work/built.glb" "$work/ds/scan_0002.ply" --out "$work/wr.ply" \
+  --method fit+refine --report "$work/corr_refine.json"
+grep -q '"refine_steps"' "$work/corr_refine.json" || fail "correspond --method fit+refine: the report lacks the refinement"
+expect 0 - "fit+refine" -- "$rmorph" correspond --reference "$work/ds/reference.ply" "$work/ds/scan_0002.ply" \
+  --out "$work/wr2.ply" --method fit+refine
 expect 2 - "Usage" -- "$rmorph" correspond "$work/ds/scan_0002.ply" --out "$work/w3.ply"
 expect 2 - "Usage" -- "$rmorph" correspond --model "$work/built.glb" "$work/ds/scan_0002.ply" --out "$work/w3.ply" --method bogus
 expect 1 1 "cut.ply: truncated" -- "$rmorph" correspond --model "$work/built.glb" "$work/cut.ply" --out "$work/w3.ply"

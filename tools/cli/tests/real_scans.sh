@@ -36,6 +36,15 @@ for f in "${files[@]}"; do
     || fail "fit --complete $f exited $?: $(tail -1 "$work/$stem.done.err")"
   "$rmorph" correspond --model "$model" "$path" --out "$work/$stem.warped.ply" --report "$work/$stem.corr.json" \
     2>"$work/$stem.corr.err" || fail "correspond $f exited $?: $(tail -1 "$work/$stem.corr.err")"
+  # The shape-only refinement: on the fit's overlap it brings the surface at least 2x closer to the scan
+  # (measured: RMS 0.75-1.28 mm before, 0.28-0.39 mm after).
+  "$rmorph" correspond --model "$model" "$path" --out "$work/$stem.refined.ply" --method fit+refine \
+    --report "$work/$stem.refine.json" 2>"$work/$stem.refine.err" \
+    || fail "correspond --method fit+refine $f exited $?: $(tail -1 "$work/$stem.refine.err")"
+  node -e 'const s = JSON.parse(require("fs").readFileSync(process.argv[1])).refine_steps;
+    const a = s[0].rms_mm, b = s[s.length - 1].rms_mm;
+    if (!(b < 0.5 * a)) { console.error(`RMS ${a} mm -> ${b} mm`); process.exit(1); }' "$work/$stem.refine.json" \
+    || fail "fit+refine $f: the refinement did not bring the surface closer to the scan"
   # The warnings: a good fit of a real face has none (stderr and the report agree).
   if grep -q "warning" "$work/$stem.fit.err"; then fail "fit $f warned: $(grep warning "$work/$stem.fit.err")"; fi
   grep -q '"warnings": \[\]' "$work/$stem.fit.json" || fail "fit $f report has warnings"

@@ -7,6 +7,9 @@
 // hidden in the approximation's image (another layer in front), the flow there does not rest on data, or
 // p + v(p) falls outside the scan's data.
 //
+// For scans without useful texture the flow has nothing to follow but depth; kFitRefine instead deforms
+// the approximation onto the scan by non-rigid ICP (refine.hpp) and takes closest points from that.
+//
 // The other methods the issue compares are options of the same function: closest points from the mean
 // after the same rigid alignment, the image correspondence of the fit with zero flow, closest points from
 // the fitted approximation, and the classic pipeline's flow against the reference (the mean) alone.
@@ -19,6 +22,7 @@
 #include "rmorph/common/progress.hpp"
 #include "rmorph/common/status.hpp"
 #include "rmorph/fit/fit.hpp"
+#include "rmorph/fit/refine.hpp"
 #include "rmorph/flow/flow.hpp"
 #include "rmorph/mesh/mesh.hpp"
 #include "rmorph/model/morphable_model.hpp"
@@ -29,12 +33,13 @@ namespace rmorph::fit {
 enum class CorrespondMethod {
   kFitFlow,        ///< fit, then flow from the scan to the approximation (the paper's way)
   kFitOnly,        ///< default: fit, then the closest scan point to every approximation vertex
+  kFitRefine,      ///< fit, then non-rigid ICP of the approximation onto the scan (refine.hpp), closest points
   kZeroFlow,       ///< fit, then ψ⁻¹(p): the scan point at the approximation vertex's image position
   kClosestMean,    ///< rigid alignment only, then the closest scan point to every vertex of the mean
   kReferenceFlow,  ///< rigid alignment only, then flow from the scan to the mean's image (classic, no model fit)
 };
 
-/// "fit+flow", "fit-only", "zero-flow", "closest-mean", "reference-flow".
+/// "fit+flow", "fit-only", "fit+refine", "zero-flow", "closest-mean", "reference-flow".
 const char* method_name(CorrespondMethod method);
 
 struct CorrespondOptions {
@@ -47,6 +52,7 @@ struct CorrespondOptions {
   /// find the truth.
   CorrespondMethod method = CorrespondMethod::kFitOnly;
   FitOptions fit;             ///< the fit (step 4)
+  RefineOptions refine;       ///< the refinement of kFitRefine (its scan_inside_out is taken from the fit)
   param::FrameOptions frame;  ///< the image frame, fixed by the model's mean (default 256 × 256)
   flow::FlowOptions flow;     ///< channel weights: empty (default) = `color_weight` below
   /// Weight of a colour channel against r (default 1): a colour difference of 0.05 counts as much as an r
@@ -71,6 +77,8 @@ struct Correspondence {
   flow::FlowReport flow;       ///< per level, for the flow methods
   double found_fraction = 0;   ///< valid vertices / reference vertices
   double flow_seconds = 0;     ///< time in rasterisation, flow and warping
+  std::vector<RefineStepReport> refine;  ///< per ICP iteration, for kFitRefine
+  double refine_seconds = 0;   ///< time in the refinement, for kFitRefine
 };
 
 /// Puts `scan` (any tessellation, pose and unit; holes allowed) into the model's topology.

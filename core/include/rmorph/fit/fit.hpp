@@ -39,6 +39,7 @@
 #include "rmorph/common/progress.hpp"
 #include "rmorph/common/status.hpp"
 #include "rmorph/mesh/mesh.hpp"
+#include "rmorph/mesh/scan_matcher.hpp"
 #include "rmorph/mesh/surface_index.hpp"
 #include "rmorph/model/morphable_model.hpp"
 
@@ -199,15 +200,8 @@ class Fitter {
 
  private:
   Fitter() = default;
-  struct Match {
-    bool ok = false;
-    Vector3d point = Vector3d::Zero();   // scan point, scan units
-    Vector3d normal = Vector3d::Zero();  // scan normal there (unit)
-    Vector3d color = Vector3d::Zero();
-    double distance = 0;
-  };
   [[nodiscard]] Vector3d model_point(Eigen::Index vertex, int components) const;  // model frame
-  [[nodiscard]] Match match(const Vector3d& y, const Vector3d& model_normal, double gate) const;
+  [[nodiscard]] mesh::ScanMatch match(const Vector3d& y, const Vector3d& model_normal, double gate) const;
   /// +1, or −1 when the scan's normals point inwards (see FitResult::scan_inside_out).
   [[nodiscard]] double winding_sign() const;
 
@@ -215,10 +209,7 @@ class Fitter {
   const mesh::Mesh* scan_ = nullptr;
   FitOptions options_;
   std::string scan_name_;  // for messages
-  std::optional<mesh::SurfaceIndex> index_;
-  Matrix3Xf scan_normals_;
-  std::vector<std::uint8_t> boundary_edges_;   // per scan triangle, bit j: edge opposite corner j is on the boundary
-  std::vector<std::uint8_t> boundary_vertex_;  // per scan vertex
+  std::optional<mesh::ScanMatcher> matcher_;  // the scan's index, normals, boundary and normal sign
   std::shared_ptr<const PreparedModel> prepared_;
   double sigma2_floor_ = 0.0;
   Pose pose_;
@@ -227,7 +218,6 @@ class Fitter {
   int components_ = 0;
   int iteration_ = 0;
   double robust_scale_ = -1.0;  // scan units; < 0 before the first step
-  double normal_sign_ = 1.0;     // −1: the scan's normals are reversed before the normal test
   std::uint64_t rng_state_ = 0;
   std::vector<FitStepReport> steps_;
   std::optional<align::AlignReport> alignment_;
