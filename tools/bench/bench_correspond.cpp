@@ -6,8 +6,9 @@
 // correspondence with 0.2 mm of isotropic noise per coordinate, σ² by eq. 9 on 6 more; the scans are
 // unseen faces, 5,000–7,000 vertices, 30 % missing, ±15°, 0.2 mm normal noise (the test's setting,
 // tests/fit/test_correspond.cpp, without its bumps); `exaggerate` multiplies their true shape
-// coefficients (synth::ScanOptions::exaggerate: 2 is a caricature, further outside a small model's span). The procedural class has 12 true modes, so a model
-// of 60 faces spans it; the ICT class (../shared/data, optional) has 100, so such a model does not.
+// coefficients (synth::ScanOptions::exaggerate: 2 is a caricature, further outside a small model's
+// span). The procedural class has 12 true modes, so a model of 60 faces spans it; the ICT class
+// (../shared/data, optional) has 100, so such a model does not.
 //
 // Per method: the correspondence error over the claimed vertices (mean / 95 % / max, millimetres) and the
 // fraction found. For zero-flow and fit+flow also, in pixels of the 256² image and averaged over the
