@@ -3,7 +3,7 @@
 // (the flow of core/flow needs texture; a geometry-only scan gives it none). It is non-rigid ICP with the
 // stiffness annealed (Amberg, Romdhani & Vetter, "Optimal step nonrigid ICP algorithms for surface
 // registration", CVPR 2007; the registration LSFM uses), in its displacement-field form: the unknowns
-// are one displacement d_i per approximation vertex v_i (n × 3, the model's unit), and each iteration,
+// are one displacement d_i per approximation vertex v_i (D: 3 × n, the meshes' unit), and each iteration,
 // with the closest scan points c_i fixed, minimises
 //
 //   E(d) = Σ_i w_i e_iᵀ B_i e_i  +  α Σ_{(i,j) ∈ edges} ‖d_i − d_j‖²  +  μ Σ_i ‖d_i‖²,
@@ -19,9 +19,10 @@
 // leaves the tangential motion to the membrane, which carries the feature's pull to its neighbours.
 // Setting ∂E/∂d = 0 gives the sparse SPD system (WB + αL + μI) D = WB (C − V), L the mesh's graph
 // Laplacian, coupled only within each vertex's 3 × 3 block, solved by conjugate gradients with that
-// block as the preconditioner, warm-started from the previous D. Stiffness is given as a smoothing length ℓ: α = (ℓ / h̄)², h̄ the approximation's mean edge
-// length, since the field's response to one vertex's pull decays over about √α edges; ℓ is annealed from
-// large (the whole face moves together) to small (local detail).
+// block as the preconditioner, warm-started from the previous D. Stiffness is given as a smoothing
+// length ℓ: α = (ℓ / h̄)², h̄ the approximation's mean edge length, since the field's response to one
+// vertex's pull decays over about √α edges; ℓ is annealed from large (the whole face moves together) to
+// small (local detail).
 //
 // The output keeps the overlap-only rule: a vertex is in the correspondence only when its final position
 // matches the scan (the same tests, the last stage's gate); where the scan has no data it stays missing.
