@@ -96,8 +96,8 @@ TEST_CASE("refine: a bump the approximation lacks is followed, a hole stays miss
   REQUIRE(index.ok());
   const auto r = fit::refine(approx, scan, kMm);
   REQUIRE(r.ok());
-  // Before: the flat approximation is up to 4 mm from the bump, 1.0 mm RMS. After: 0.24 mm RMS, at worst
-  // 1.2 mm (the top of the bump, where the membrane's last 2.5 mm stage still holds it back).
+  // Before: the flat approximation is up to 4 mm from the bump, 1.0 mm RMS. After (measured): 0.24 mm
+  // RMS, at worst 1.2 mm.
   double worst_on = 0.0;
   int in_hole = 0, in_hole_claimed = 0;
   for (Eigen::Index i = 0; i < approx.num_vertices(); ++i) {
