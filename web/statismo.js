@@ -68,7 +68,12 @@ function contentOf(h5, file, name, fileBytes) {
     return d;
   };
   const shapeOf = (d, p) => {
-    const dims = d.shape ?? [];
+    let dims;
+    try {
+      dims = d.shape ?? [];  // h5wasm opens the dataset here: a corrupt header (type, layout) throws
+    } catch (error) {
+      throw new Error(`${name}: ${p}: cannot be read (corrupt file?)`);
+    }
     const count = dims.reduce((a, b) => a * b, 1);
     if (count > limit) {
       throw new Error(`${name}: ${p} claims ${count} values, far more than the file's ${fileBytes} bytes hold`);

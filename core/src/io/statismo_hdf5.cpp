@@ -192,6 +192,12 @@ class Reader {
     const H5T_class_t cls = H5Tget_class(type.get());
     if (numeric && cls != H5T_FLOAT && cls != H5T_INTEGER) return invalid_data(path + " is not numeric");
     if (!numeric && cls != H5T_STRING) return invalid_data(path + " is not a string");
+    // A number is 1 to 16 bytes (long double at most); a corrupt type claiming more makes libhdf5 size its
+    // conversion buffer from it (the fuzzer found 4 GB asked for one scalar).
+    const std::size_t type_bytes = H5Tget_size(type.get());
+    if (numeric && (type_bytes == 0 || type_bytes > 16)) {
+      return invalid_data(path + ": a number of " + std::to_string(type_bytes) + " bytes (corrupt type?)");
+    }
     Handle space(H5Dget_space(d.set.get()), H5Sclose);
     if (!space.valid()) return invalid_data(path + ": cannot read its dataspace");
     const int rank = H5Sget_simple_extent_ndims(space.get());
