@@ -151,6 +151,24 @@ TEST_CASE("refine: a feature that moved sideways is tracked better than by close
   CHECK(refined_err < 0.6 * closest_err);
 }
 
+TEST_CASE("refine: the same result on any thread count", "[fit][refine]") {
+  // 6,561 vertices: two chunks of the solver's passes, so that the threads share the work.
+  const mesh::Mesh approx = grid(81, 81, 1.0, [](double, double) { return 0.0; });
+  const mesh::Mesh scan = grid(101, 101, 0.8, [](double x, double y) { return bump(x, y, 3.0); }, 0.2);
+  fit::RefineOptions one, three;
+  one.threads = 1;
+  three.threads = 3;
+  const auto a = fit::refine(approx, scan, kMm, one);
+  const auto b = fit::refine(approx, scan, kMm, three);
+  REQUIRE(a.ok());
+  REQUIRE(b.ok());
+  CHECK(a->deformed.positions == b->deformed.positions);  // bitwise
+  CHECK(a->warped.positions == b->warped.positions);
+  CHECK(a->warped.valid == b->warped.valid);
+  REQUIRE(a->steps.size() == b->steps.size());
+  for (std::size_t i = 0; i < a->steps.size(); ++i) CHECK(a->steps[i].cg_iterations == b->steps[i].cg_iterations);
+}
+
 TEST_CASE("refine: bad input, progress and cancel", "[fit][refine]") {
   const mesh::Mesh approx = grid(11, 11, 1.0, [](double, double) { return 0.0; });
   const mesh::Mesh scan = grid(15, 15, 1.0, [](double, double) { return 0.5; });

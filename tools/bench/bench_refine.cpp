@@ -87,7 +87,12 @@ int main(int argc, char** argv) {
     found_refine.push_back(er->claimed_fraction);
     if (r == 0) {
       int cg = 0;
-      for (const auto& st : rf->steps) cg += st.cg_iterations;
+      std::printf("per ICP iteration (stiffness mm: matches, RMS mm, CG iterations):");
+      for (const auto& st : rf->steps) {
+        cg += st.cg_iterations;
+        std::printf(" %.3g: %d, %.3f, %d;", st.smoothing_mm, st.matched, st.rms_mm, st.cg_iterations);
+      }
+      std::printf("\n");
       std::printf("refine: %zu ICP iterations, %d CG iterations in all, final RMS %.3f mm\n", rf->steps.size(), cg,
                   rf->rms_mm);
     }

@@ -38,9 +38,10 @@ std::vector<std::pair<int, int>> unique_edges(const Matrix3Xi& triangles) {
   return edges;
 }
 
-/// Matches of every vertex of `deformed` (its own vertex normals) on the scan, in parallel.
-std::vector<mesh::ScanMatch> match_all(const mesh::ScanMatcher& matcher, const mesh::Mesh& deformed, double gate,
-                                       double min_cos, int threads) {
+/// Matches of the vertices of `deformed` (its own vertex normals) on the scan, in parallel; only those
+/// `pulled` marks valid are queried (the others stay unmatched: they have no data term).
+std::vector<mesh::ScanMatch> match_all(const mesh::ScanMatcher& matcher, const mesh::Mesh& deformed,
+                                       const mesh::Mesh& pulled, double gate, double min_cos, int threads) {
   const Matrix3Xf normals = mesh::vertex_normals(deformed);
   const Eigen::Index n = deformed.num_vertices();
   std::vector<mesh::ScanMatch> out(static_cast<std::size_t>(n));
@@ -49,6 +50,7 @@ std::vector<mesh::ScanMatch> match_all(const mesh::ScanMatcher& matcher, const m
   parallel_for(chunks, thread_count(threads), [&](int c) {
     const Eigen::Index end = std::min(n, (c + 1) * kChunk);
     for (Eigen::Index i = c * kChunk; i < end; ++i) {
+      if (!pulled.is_valid(i)) continue;
       const Vector3d nrm = normals.col(i).cast<double>();
       if (nrm.squaredNorm() < 0.5) continue;  // a vertex of no triangle: no normal, no match
       out[static_cast<std::size_t>(i)] = matcher.match(deformed.positions.col(i).cast<double>(), nrm, gate, min_cos);
@@ -82,24 +84,47 @@ Adjacency adjacency(Eigen::Index n, const std::vector<std::pair<int, int>>& edge
 /// Preconditioned conjugate gradients for (B + αL + μI) D = R, D and R 3 × n (a column per vertex), B one
 /// symmetric 3 × 3 block per vertex, L the graph Laplacian of `g`; the preconditioner is the inverse of
 /// each vertex's 3 × 3 diagonal block B_i + (α deg_i + μ) I. Warm-started from *d. Returns the iterations.
+/// Each pass runs over fixed chunks of vertices on `threads` workers and sums the chunks' partial dot
+/// products in chunk order, so the result does not depend on the thread count.
 StatusOr<int> solve_blocks(const std::vector<Eigen::Matrix3d>& blocks, const Adjacency& g, double alpha, double tie,
                            const Eigen::Matrix3Xd& rhs, const RefineOptions& options, Eigen::Matrix3Xd* d) {
   const Eigen::Index n = rhs.cols();
+  constexpr Eigen::Index kChunk = 4096;
+  const int chunks = static_cast<int>((n + kChunk - 1) / kChunk);
+  const int workers = thread_count(options.threads);
+  std::vector<double> part(static_cast<std::size_t>(chunks)), part2(static_cast<std::size_t>(chunks));
+  // fn(begin, end, chunk) over every chunk; then the sum of part (and part2) in chunk order.
+  const auto over_chunks = [&](const auto& fn) {
+    parallel_for(chunks, workers, [&](int c) {
+      const Eigen::Index begin = c * kChunk, end = std::min(n, begin + kChunk);
+      fn(begin, end, static_cast<std::size_t>(c));
+    });
+  };
+  const auto sum = [&](const std::vector<double>& v) {
+    double total = 0.0;
+    for (const double x : v) total += x;
+    return total;
+  };
   std::vector<Eigen::Matrix3d> inv(static_cast<std::size_t>(n));
   std::vector<double> diag(static_cast<std::size_t>(n));
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const std::size_t k = static_cast<std::size_t>(i);
-    diag[k] = alpha * (g.start[k + 1] - g.start[k]) + tie;
-    inv[k] = (blocks[k] + diag[k] * Eigen::Matrix3d::Identity()).inverse();
-  }
-  // y = A x, one pass over the vertices.
-  const auto apply = [&](const Eigen::Matrix3Xd& x, Eigen::Matrix3Xd& y) {
-    for (Eigen::Index i = 0; i < n; ++i) {
+  over_chunks([&](Eigen::Index begin, Eigen::Index end, std::size_t) {
+    for (Eigen::Index i = begin; i < end; ++i) {
       const std::size_t k = static_cast<std::size_t>(i);
-      Vector3d sum = Vector3d::Zero();
-      for (int e = g.start[k]; e < g.start[k + 1]; ++e) sum += x.col(g.nbr[static_cast<std::size_t>(e)]);
-      y.col(i) = blocks[k] * x.col(i) + diag[k] * x.col(i) - alpha * sum;
+      diag[k] = alpha * (g.start[k + 1] - g.start[k]) + tie;
+      inv[k] = (blocks[k] + diag[k] * Eigen::Matrix3d::Identity()).inverse();
     }
+  });
+  // y = A x on [begin, end); returns Σ xᵢ·yᵢ there.
+  const auto apply = [&](const Eigen::Matrix3Xd& x, Eigen::Matrix3Xd& y, Eigen::Index begin, Eigen::Index end) {
+    double dot = 0.0;
+    for (Eigen::Index i = begin; i < end; ++i) {
+      const std::size_t k = static_cast<std::size_t>(i);
+      Vector3d nb = Vector3d::Zero();
+      for (int e = g.start[k]; e < g.start[k + 1]; ++e) nb += x.col(g.nbr[static_cast<std::size_t>(e)]);
+      y.col(i) = blocks[k] * x.col(i) + diag[k] * x.col(i) - alpha * nb;
+      dot += x.col(i).dot(y.col(i));
+    }
+    return dot;
   };
   const double rhs_norm2 = rhs.squaredNorm();
   if (rhs_norm2 == 0.0) {
@@ -108,28 +133,45 @@ StatusOr<int> solve_blocks(const std::vector<Eigen::Matrix3d>& blocks, const Adj
   }
   const double stop2 = options.cg_tolerance * options.cg_tolerance * rhs_norm2;
   Eigen::Matrix3Xd r(3, n), z(3, n), p(3, n), ap(3, n);
-  apply(*d, ap);
-  r = rhs - ap;
-  double rz = 0.0;
-  for (Eigen::Index i = 0; i < n; ++i) {
-    z.col(i) = inv[static_cast<std::size_t>(i)] * r.col(i);
-    rz += r.col(i).dot(z.col(i));
-  }
-  p = z;
+  // r = R − A d, z = P r, p = z; part = r·z, part2 = r·r.
+  over_chunks([&](Eigen::Index begin, Eigen::Index end, std::size_t c) {
+    apply(*d, ap, begin, end);
+    double rz = 0.0, rr = 0.0;
+    for (Eigen::Index i = begin; i < end; ++i) {
+      r.col(i) = rhs.col(i) - ap.col(i);
+      z.col(i) = inv[static_cast<std::size_t>(i)] * r.col(i);
+      p.col(i) = z.col(i);
+      rz += r.col(i).dot(z.col(i));
+      rr += r.col(i).squaredNorm();
+    }
+    part[c] = rz;
+    part2[c] = rr;
+  });
+  double rz = sum(part), rr = sum(part2);
   int it = 0;
-  for (; it < options.cg_max_iterations && r.squaredNorm() > stop2; ++it) {
-    apply(p, ap);
-    const double pap = (p.array() * ap.array()).sum();
+  for (; it < options.cg_max_iterations && rr > stop2; ++it) {
+    over_chunks([&](Eigen::Index begin, Eigen::Index end, std::size_t c) { part[c] = apply(p, ap, begin, end); });
+    const double pap = sum(part);
     if (!(pap > 0)) return internal_error("refine: the linear system is not positive definite");
     const double step = rz / pap;
-    *d += step * p;
-    r -= step * ap;
-    double rz_next = 0.0;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      z.col(i) = inv[static_cast<std::size_t>(i)] * r.col(i);
-      rz_next += r.col(i).dot(z.col(i));
-    }
-    p = z + (rz_next / rz) * p;
+    over_chunks([&](Eigen::Index begin, Eigen::Index end, std::size_t c) {
+      double rz_c = 0.0, rr_c = 0.0;
+      for (Eigen::Index i = begin; i < end; ++i) {
+        d->col(i) += step * p.col(i);
+        r.col(i) -= step * ap.col(i);
+        z.col(i) = inv[static_cast<std::size_t>(i)] * r.col(i);
+        rz_c += r.col(i).dot(z.col(i));
+        rr_c += r.col(i).squaredNorm();
+      }
+      part[c] = rz_c;
+      part2[c] = rr_c;
+    });
+    const double rz_next = sum(part);
+    rr = sum(part2);
+    const double beta = rz_next / rz;
+    over_chunks([&](Eigen::Index begin, Eigen::Index end, std::size_t) {
+      for (Eigen::Index i = begin; i < end; ++i) p.col(i) = z.col(i) + beta * p.col(i);
+    });
     rz = rz_next;
   }
   if (!d->allFinite()) return internal_error("refine: the linear solve diverged");
@@ -210,7 +252,7 @@ StatusOr<Refinement> refine(const mesh::Mesh& approximation, const mesh::Mesh& s
       const double gate = gate_of_stage(s);
       rep.gate_mm = gate / mm;
       out.deformed.positions = (v + d).cast<float>();
-      const std::vector<mesh::ScanMatch> matches = match_all(matcher, out.deformed, gate, min_cos, options.threads);
+      const std::vector<mesh::ScanMatch> matches = match_all(matcher, out.deformed, approximation, gate, min_cos, options.threads);
 
       // The system (WB + αL + μI) D = WB (C − V), B_i the 3 × 3 block of refine.hpp (zero where w_i = 0).
       std::vector<Eigen::Matrix3d> blocks(static_cast<std::size_t>(n), Eigen::Matrix3d::Zero());
@@ -245,7 +287,7 @@ StatusOr<Refinement> refine(const mesh::Mesh& approximation, const mesh::Mesh& s
   // The correspondence: the final deformed vertices matched on the scan with the last gate.
   out.deformed.positions = (v + d).cast<float>();
   const double gate = options.gate_last_mm * mm;
-  const std::vector<mesh::ScanMatch> matches = match_all(matcher, out.deformed, gate, min_cos, options.threads);
+  const std::vector<mesh::ScanMatch> matches = match_all(matcher, out.deformed, approximation, gate, min_cos, options.threads);
   out.warped.positions = out.deformed.positions;  // placeholders where missing
   out.warped.triangles = approximation.triangles;
   out.warped.valid = MaskX::Zero(n);

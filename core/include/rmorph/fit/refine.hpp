@@ -57,11 +57,13 @@ struct RefineOptions {
   /// The scan's triangles wind clockwise seen from outside (fit::FitResult::scan_inside_out): its
   /// normals are taken reversed.
   bool scan_inside_out = false;
-  int cg_max_iterations = 400;        ///< per solve (default 400)
-  /// Relative residual of a solve (default 1e-2: each solve is warm-started and followed by new closest
-  /// points, so an exact one buys nothing; on rmorph_bench_refine 1e-5 took 2.5× the time for the same error).
+  /// CG iterations per solve at most (default 100), and the relative residual that ends a solve sooner
+  /// (default 1e-2). Each solve is warm-started from the last and followed by new closest points, so the
+  /// ICP loop finishes what one solve leaves: a tighter residual or a higher cap bought no accuracy on the
+  /// benchmarks, only time (README, "Correspondence").
+  int cg_max_iterations = 100;
   double cg_tolerance = 1e-2;
-  int threads = 0;                    ///< for the closest-point queries; 0 = all cores (1 in wasm)
+  int threads = 0;                    ///< for the closest-point queries and the CG passes; 0 = all cores (1 in wasm)
 };
 
 /// Checks ranges; kInvalidArgument naming the option.
