@@ -199,7 +199,7 @@ TEST_CASE("learn: the loop lowers the correspondence error of the reference-flow
   CHECK(l->reference() == 0);
   const auto r1 = l->step();
   REQUIRE(r1.ok());
-  CHECK(r1->method == "closest-mean");
+  CHECK(r1->method == "fit+refine");
   CHECK(r1->processed.size() == kScans);
   for (int i = 0; i < kScans; ++i) {
     const auto& e = l->examples()[i];
@@ -228,7 +228,7 @@ TEST_CASE("learn: the loop lowers the correspondence error of the reference-flow
   REQUIRE(r2.ok());
   CHECK(l->done());
   CHECK(r2->final);
-  CHECK(r2->method == "fit-only");
+  CHECK(r2->method == "fit+refine");
   CHECK(r2->sigma2_source == "cv");
   double sum_before = 0, sum_after = 0;
   int count = 0;
@@ -253,10 +253,67 @@ TEST_CASE("learn: the loop lowers the correspondence error of the reference-flow
   CHECK(l->step().status().code() == StatusCode::kInvalidArgument);  // done
 }
 
+TEST_CASE("learn: on ICT-class faces fit+refine grows the training set where closest points fold", "[learn][ict]") {
+  // tools/default-model/ict_face.bin (ICT-FaceKit's face part, packed): in every clone. Real faces' shape
+  // variation (100 modes), scans of 2,500–3,500 vertices, 20 % missing, ±10°, mm.
+  const auto bytes = io::read_file(RMORPH_DEFAULT_ASSET);
+  REQUIRE(bytes.ok());
+  const auto fc = synth::ict_face_class(*bytes, "ict_face.bin");
+  REQUIRE(fc.ok());
+  constexpr int n = 8;
+  std::vector<synth::Scan> scans;
+  for (int i = 0; i < n; ++i) {
+    auto s = synth::make_scan(*fc, scan_options(2500, 3500, 0.2), 700 + static_cast<std::uint64_t>(i));
+    REQUIRE(s.ok());
+    scans.push_back(std::move(*s));
+  }
+  learn::LearnOptions o = small_options();
+  // The baseline: closest points from the reference scan in its true pose (10 mm gate), per example.
+  double baseline = 0;
+  for (int i = 1; i < n; ++i) {
+    const auto c = synth::closest_in_true_pose(scans[0].mesh, scans[0].transform(), scans[i].mesh, scans[i].transform(), 10.0);
+    REQUIRE(c.ok());
+    const Matrix3Xf truth = synth::true_positions_in_scan(scans[i].face, scans[i].transform(), scans[0].ref_triangle,
+                                                          scans[0].barycentric);
+    const auto err = eval::correspondence_error(*c, truth);
+    REQUIRE(err.ok());
+    baseline += err->mean / (n - 1);
+  }
+  const auto run = [&](fit::CorrespondMethod first, fit::CorrespondMethod later) {
+    learn::LearnOptions lo = o;
+    lo.first_method = first;
+    lo.method = later;
+    auto r = learn::learn(meshes(scans), {}, lo);
+    REQUIRE(r.ok());
+    double err = 0;
+    for (int i = 1; i < n; ++i) err += mean_error(r->examples[i], scans[i], scans[0]) / (n - 1);
+    return std::make_pair(std::move(*r), err);
+  };
+  const auto [closest, closest_err] = run(fit::CorrespondMethod::kClosestMean, fit::CorrespondMethod::kFitOnly);
+  const auto [refined, refined_err] = run(o.first_method, o.method);
+  const auto& rc = closest.reports.back();
+  const auto& rr = refined.reports.back();
+  std::printf("learn, ICT class: closest points %zu of %d in, df %.2f, %.2f mm; fit+refine %zu in, df %.2f of %lld "
+              "components, %.2f mm; closest points in the true pose %.2f mm\n", rc.accepted.size(), n, rc.df_shape,
+              closest_err, rr.accepted.size(), rr.df_shape, static_cast<long long>(refined.model.shape.components()),
+              refined_err, baseline);
+  for (int i = 0; i < n; ++i)
+    std::printf("  example %d: closest-point score %.2f (%s), fit+refine score %.2f (%s)\n", i,
+                closest.examples[i].score.score, closest.examples[i].reason.c_str(), refined.examples[i].score.score,
+                refined.examples[i].reason.c_str());
+  // Closest points fold the caricature, so nearly every example is refused; a smooth deformation does not.
+  CHECK(rr.accepted.size() >= rc.accepted.size() + 2);
+  CHECK(rr.df_shape > 1.5);
+  CHECK(rr.df_shape < static_cast<double>(refined.model.shape.components()));
+  CHECK(refined_err < closest_err);
+  CHECK(refined_err < 0.9 * baseline);
+}
+
 TEST_CASE("learn: a broken example is rejected with a reason; accept and reject lists override", "[learn]") {
   std::vector<mesh::Mesh> ms = meshes(learn_scans());
-  // Scan 3 broken: every 7th vertex thrown 20 mm along z (a scanner gone wrong).
-  for (Eigen::Index v = 0; v < ms[3].num_vertices(); v += 7) ms[3].positions(2, v) += 20.0f;
+  // Scan 3 broken: every 3rd vertex thrown 20 mm along z (a scanner gone wrong). Sparser spikes (every
+  // 7th) are no longer an artefact: fit+refine's gates refuse them and its membrane bridges them.
+  for (Eigen::Index v = 0; v < ms[3].num_vertices(); v += 3) ms[3].positions(2, v) += 20.0f;
   learn::LearnOptions o = small_options();
   o.iterations = 1;
   o.reject = {5};

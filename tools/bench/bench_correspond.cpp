@@ -10,8 +10,10 @@
 // span). The procedural class has 12 true modes, so a model of 60 faces spans it; the ICT class
 // (../shared/data, optional) has 100, so such a model does not.
 //
-// Per method: the correspondence error over the claimed vertices (mean / 95 % / max, millimetres) and the
-// fraction found. For zero-flow and fit+flow also, in pixels of the 256² image and averaged over the
+// Per method: the correspondence error over the claimed vertices (mean / 95 % / max, millimetres), the
+// fraction found and the seconds per scan; and the baseline the issue measures against, closest points
+// from the model's mean placed by the generator's true pose (closest-true-pose, 10 mm gate), with every
+// method's mean error as a ratio of it. For zero-flow and fit+flow also, in pixels of the 256² image and averaged over the
 // claimed vertices: |t|, the true image displacement from the approximation vertex p to its true scan
 // point; |e|, the displacement the method chose (ψ⁻¹(p + v) projected back, minus p); |e − t|. Then
 // fit+flow's data term (eq. 3, correspond's default weights) at those vertices, for r and for the colours:
@@ -114,9 +116,20 @@ int main(int argc, char** argv) {
   const std::vector<fit::CorrespondMethod> methods = {
       fit::CorrespondMethod::kClosestMean, fit::CorrespondMethod::kReferenceFlow, fit::CorrespondMethod::kZeroFlow,
       fit::CorrespondMethod::kFitOnly, fit::CorrespondMethod::kFitRefine, fit::CorrespondMethod::kFitFlow};
-  std::vector<std::vector<double>> mean(methods.size()), p95(methods.size()), worst(methods.size()),
-      found(methods.size());
-  std::vector<std::vector<double>> true_px(methods.size()), chosen_px(methods.size()), error_px(methods.size());
+  // Row methods.size(): the baseline, closest points from the model's mean placed in the scan by the
+  // generator's true pose (no alignment, no fit; 10 mm gate).
+  const std::size_t rows = methods.size() + 1;
+  std::vector<std::vector<double>> mean(rows), p95(rows), worst(rows), found(rows), seconds(rows);
+  // Per method and scan: the ratio of its mean error to the baseline's on the vertices both claim (the
+  // baseline claims more, near the edges, where errors are larger).
+  std::vector<std::vector<double>> common_ratio(methods.size());
+  const auto vertex_errors = [](const mesh::Mesh& warped, const Matrix3Xf& truth) {
+    std::vector<double> e(static_cast<std::size_t>(warped.num_vertices()), -1.0);
+    for (Eigen::Index i = 0; i < warped.num_vertices(); ++i)
+      if (warped.is_valid(i)) e[static_cast<std::size_t>(i)] = (warped.positions.col(i) - truth.col(i)).norm();
+    return e;
+  };
+  std::vector<std::vector<double>> true_px(rows), chosen_px(rows), error_px(rows);
   // fit+flow's data term (eq. 3) per vertex: [r, colour] × [zero flow, true displacement, the flow's choice].
   std::vector<std::vector<double>> data_term(6);
   synth::ScanOptions so;
@@ -128,16 +141,48 @@ int main(int argc, char** argv) {
   for (int s = 0; s < scans; ++s) {
     const auto scan = synth::make_scan(*fc, so, 71 + static_cast<std::uint64_t>(s));
     if (!scan.ok()) return fail(scan.status());
+    std::vector<double> base_err;
+    {
+      const Eigen::Matrix4d t = scan->transform();
+      const auto c = synth::closest_in_true_pose(model::mean_mesh(*model), Eigen::Matrix4d::Identity(), scan->mesh, t,
+                                                 0.010 * so.unit_factor);
+      if (!c.ok()) return fail(c.status());
+      mesh::Mesh in_model = *c;  // back into the model's (the class's) frame
+      const Eigen::Matrix4d inv = t.inverse();
+      for (Eigen::Index i = 0; i < in_model.num_vertices(); ++i)
+        in_model.positions.col(i) = (inv * c->positions.col(i).cast<double>().homogeneous()).head<3>().cast<float>();
+      const auto e = eval::correspondence_error(in_model, scan->face.positions);
+      if (!e.ok()) return fail(e.status());
+      base_err = vertex_errors(in_model, scan->face.positions);
+      const std::size_t b = methods.size();
+      mean[b].push_back(e->mean * 1e3);
+      p95[b].push_back(e->p95 * 1e3);
+      worst[b].push_back(e->max * 1e3);
+      found[b].push_back(e->claimed_fraction);
+      seconds[b].push_back(0.0);
+    }
     for (std::size_t m = 0; m < methods.size(); ++m) {
       fit::CorrespondOptions o;
       o.method = methods[m];
       o.flow.window_sigma = window;
       o.flow.regularization = regularization;
       o.flow.levels = levels;
+      const auto t0 = bench::Clock::now();
       const auto c = fit::correspond(*model, scan->mesh, o);
       if (!c.ok()) return fail(c.status());
+      seconds[m].push_back(bench::since(t0));
       const auto e = eval::correspondence_error(c->warped, scan->face.positions);
       if (!e.ok()) return fail(e.status());
+      {
+        const std::vector<double> me = vertex_errors(c->warped, scan->face.positions);
+        double sm = 0, sb = 0;
+        for (std::size_t i = 0; i < me.size(); ++i) {
+          if (me[i] < 0 || base_err[i] < 0) continue;
+          sm += me[i];
+          sb += base_err[i];
+        }
+        common_ratio[m].push_back(sb > 0 ? sm / sb : 0.0);
+      }
       mean[m].push_back(e->mean * 1e3);
       p95[m].push_back(e->p95 * 1e3);
       worst[m].push_back(e->max * 1e3);
@@ -190,17 +235,26 @@ int main(int argc, char** argv) {
       }
     }
   }
-  std::printf("%-15s %9s %9s %9s %7s %8s %8s %8s   (medians over %d scans)\n", "method", "mean mm", "p95 mm", "max mm",
-              "found", "|t| px", "|e| px", "|e-t| px", scans);
-  for (std::size_t m = 0; m < methods.size(); ++m) {
-    std::printf("%-15s %9.3f %9.3f %9.3f %7.3f", fit::method_name(methods[m]), bench::median(mean[m]),
-                bench::median(p95[m]), bench::median(worst[m]), bench::median(found[m]));
+  std::printf("%-17s %9s %9s %9s %7s %7s %8s %8s %8s   (medians over %d scans)\n", "method", "mean mm", "p95 mm",
+              "max mm", "found", "s/scan", "|t| px", "|e| px", "|e-t| px", scans);
+  for (std::size_t m = 0; m < rows; ++m) {
+    std::printf("%-17s %9.3f %9.3f %9.3f %7.3f %7.2f", m < methods.size() ? fit::method_name(methods[m]) : "closest-true-pose",
+                bench::median(mean[m]), bench::median(p95[m]), bench::median(worst[m]), bench::median(found[m]),
+                bench::median(seconds[m]));
     if (!true_px[m].empty()) {
       std::printf(" %8.3f %8.3f %8.3f", bench::median(true_px[m]), bench::median(chosen_px[m]),
                   bench::median(error_px[m]));
     }
     std::printf("\n");
   }
+  const double base = bench::median(mean[methods.size()]);
+  std::printf("ratio of mean errors to closest-true-pose:");
+  for (std::size_t m = 0; m < methods.size(); ++m)
+    std::printf(" %s %.2f", fit::method_name(methods[m]), bench::median(mean[m]) / base);
+  std::printf("\non the vertices both claim (median over the scans):");
+  for (std::size_t m = 0; m < methods.size(); ++m)
+    std::printf(" %s %.2f", fit::method_name(methods[m]), bench::median(common_ratio[m]));
+  std::printf("\n");
   std::printf("fit+flow's data term (eq. 3) per vertex, r weighted 1 / mm^2 and colour 1 / 0.05^2 (medians):\n");
   std::printf("%-8s %12s %12s %12s\n", "channel", "zero flow", "true flow", "its flow");
   for (int ch = 0; ch < 2; ++ch) {

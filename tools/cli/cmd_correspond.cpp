@@ -29,33 +29,14 @@ struct CorrespondArgs {
   std::string scan;
   std::string out;
   std::string report;
-  std::string method;
+  std::string method = "fit+refine";
 };
-
-const std::vector<std::pair<std::string, fit::CorrespondMethod>>& methods() {
-  static const std::vector<std::pair<std::string, fit::CorrespondMethod>> m = {
-      {"fit+flow", fit::CorrespondMethod::kFitFlow},       {"fit-only", fit::CorrespondMethod::kFitOnly},
-      {"fit+refine", fit::CorrespondMethod::kFitRefine},
-      {"zero-flow", fit::CorrespondMethod::kZeroFlow},     {"closest-mean", fit::CorrespondMethod::kClosestMean},
-      {"reference-flow", fit::CorrespondMethod::kReferenceFlow}};
-  return m;
-}
 
 int run_correspond(const CorrespondArgs& args, const CLI::App& command) {
   if (args.model.empty() == args.reference.empty()) return usage_error(command, "give exactly one of --model and --reference");
   fit::CorrespondOptions options;
-  if (!args.method.empty()) {
-    bool known = false;
-    for (const auto& [name, m] : methods()) {
-      if (name == args.method) {
-        options.method = m;
-        known = true;
-      }
-    }
-    if (!known) return usage_error(command, "--method must be fit+flow, fit-only, fit+refine, zero-flow, closest-mean or reference-flow");
-  } else if (!args.reference.empty()) {
-    options.method = fit::CorrespondMethod::kReferenceFlow;
-  }
+  if (!fit::parse_method(args.method, options.method))
+    return usage_error(command, "--method must be fit+refine, fit-only, fit+flow, zero-flow, closest-mean or reference-flow");
   model::MorphableModel mm;
   if (!args.model.empty()) {
     auto m = io::read_model(args.model);
@@ -131,8 +112,9 @@ void add_correspond(CLI::App& app, Commands& commands) {
   sub->add_option("SCAN", args->scan, "scan (.ply, .obj, .stl, .gltf, .glb)")->required();
   sub->add_option("--out", args->out, "registered example (.ply, model topology, valid = found)")->required();
   sub->add_option("--method", args->method,
-                  "fit+flow, fit-only (default with a model), fit+refine (non-rigid ICP after the fit; with --reference the "
-                  "reference deformed onto the scan), zero-flow, closest-mean, reference-flow (default with --reference)");
+                  "fit+refine (default: non-rigid ICP after the fit; with --reference the reference aligned and "
+                  "deformed onto the scan), fit-only, fit+flow, zero-flow, closest-mean, reference-flow")
+      ->capture_default_str();
   sub->add_option("--report", args->report, "write a JSON report (alignment, fit, flow per level, fraction found)");
   commands.push_back({sub, [args, sub] { return run_correspond(*args, *sub); }});
 }

@@ -1,11 +1,13 @@
 // rmorph train SCAN... --out MODEL.glb [--reference SCAN] [--iterations N] [--plain] [--accept LIST]
 //              [--reject LIST] [--resume] [--checkpoint PATH] [--report R.json] [--warped DIR] [--truth]
-//              [--test SCAN...]
+//              [--method M] [--first-method M] [--test SCAN...]
 // The paper's learning algorithm (sec. 4, core/learn): correspondence and model learnt together from raw
 // scans. After every iteration the whole state is checkpointed atomically (default MODEL.glb.ckpt), so
 // Ctrl-C (which stops at the next clean point) or a kill loses at most the iteration in progress, and
 // --resume continues. With --truth, every scan's `rmorph synth` sidecars (STEM.truth.bin, STEM.face.ply,
-// STEM.truth.json beside STEM.ply) give the correspondence error per example in the report.
+// STEM.truth.json beside STEM.ply) give the correspondence error per example in the report, and the
+// baseline it is measured against: closest points from the reference scan in its true pose
+// (`baseline_closest_true_pose`).
 // --test scans (not trained on) measure generalization: each is put into the final model's topology (fit-only
 // correspondence), and the report gives the mean distance of its found vertices to their eq. 8
 // reconstruction at the model's σ²; with --truth also that of its true shape (the synth face at the
@@ -52,8 +54,8 @@ struct TrainArgs {
   std::string report;
   std::string warped;
   bool truth = false;
-  std::string method = "fit-only";
-  std::string first_method = "closest-mean";
+  std::string method = "fit+refine";
+  std::string first_method = "fit+refine";
   int components = -1;
   int threads = 0;
   double threshold = 1.0;
@@ -93,6 +95,16 @@ StatusOr<Truth> read_truth(const std::string& scan_path) {
   return t;
 }
 
+/// Millimetre figures of an error measured in scan units (`unit_factor` scan units per metre).
+eval::CorrespondenceError in_mm(eval::CorrespondenceError err, double unit_factor) {
+  const double mm = 1000.0 / unit_factor;
+  err.mean *= mm;
+  err.median *= mm;
+  err.p95 *= mm;
+  err.max *= mm;
+  return err;
+}
+
 /// Example `e` (warp of scan j) against the truth: the true position of reference vertex i is the point
 /// of face j at the class-reference point the reference scan's vertex i samples, in scan j's frame.
 /// Errors in millimetres.
@@ -101,17 +113,24 @@ StatusOr<eval::CorrespondenceError> truth_error(const learn::ExampleState& e, co
     return invalid_data("the reference's truth has " + std::to_string(ref.points.ref_triangle.size()) +
                         " vertices, the model " + std::to_string(e.warped.num_vertices()));
   }
-  const Matrix3Xf face_pts = synth::truth_points(scan.face, ref.points.ref_triangle, ref.points.barycentric);
   const Matrix3Xf truth =
-      ((scan.transform.topLeftCorner<3, 3>() * face_pts.cast<double>()).colwise() + scan.transform.topRightCorner<3, 1>())
-          .cast<float>();
-  RMORPH_ASSIGN_OR_RETURN(eval::CorrespondenceError err, eval::correspondence_error(e.pose.apply(e.warped), truth));
-  const double mm = 1000.0 / scan.unit_factor;
-  err.mean *= mm;
-  err.median *= mm;
-  err.p95 *= mm;
-  err.max *= mm;
-  return err;
+      synth::true_positions_in_scan(scan.face, scan.transform, ref.points.ref_triangle, ref.points.barycentric);
+  RMORPH_ASSIGN_OR_RETURN(const eval::CorrespondenceError err, eval::correspondence_error(e.pose.apply(e.warped), truth));
+  return in_mm(err, scan.unit_factor);
+}
+
+/// The baseline the loop is measured against (issue 18): closest points from the reference scan in its
+/// true pose (synth::closest_in_true_pose, 10 mm gate), against the same truth as truth_error, in mm.
+StatusOr<eval::CorrespondenceError> closest_true_pose_error(const mesh::Mesh& scan, const Truth& truth,
+                                                            const mesh::Mesh& reference, const Truth& ref) {
+  if (ref.points.ref_triangle.size() != static_cast<std::size_t>(reference.num_vertices()))
+    return invalid_data("the reference's truth does not match its scan's vertex count");
+  RMORPH_ASSIGN_OR_RETURN(const mesh::Mesh warped, synth::closest_in_true_pose(reference, ref.transform, scan,
+                                                                               truth.transform, 0.010 * truth.unit_factor));
+  const Matrix3Xf true_pts =
+      synth::true_positions_in_scan(truth.face, truth.transform, ref.points.ref_triangle, ref.points.barycentric);
+  RMORPH_ASSIGN_OR_RETURN(const eval::CorrespondenceError err, eval::correspondence_error(warped, true_pts));
+  return in_mm(err, truth.unit_factor);
 }
 
 /// The index of the scan that `item` names: the same file (a path in any spelling: relative, absolute,
@@ -275,20 +294,14 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
   o.threads = a.threads;
   o.seed = a.seed;
   o.selection.threshold = a.threshold;
-  if (a.method == "fit-only") {
-    o.method = fit::CorrespondMethod::kFitOnly;
-  } else if (a.method == "fit+flow") {
-    o.method = fit::CorrespondMethod::kFitFlow;
-  } else {
-    return usage_error(command, "--method must be fit-only or fit+flow");
-  }
-  if (a.first_method == "closest-mean") {
-    o.first_method = fit::CorrespondMethod::kClosestMean;
-  } else if (a.first_method == "reference-flow") {
-    o.first_method = fit::CorrespondMethod::kReferenceFlow;
-  } else {
-    return usage_error(command, "--first-method must be closest-mean or reference-flow");
-  }
+  if (!fit::parse_method(a.method, o.method) ||
+      (o.method != fit::CorrespondMethod::kFitOnly && o.method != fit::CorrespondMethod::kFitFlow &&
+       o.method != fit::CorrespondMethod::kFitRefine))
+    return usage_error(command, "--method must be fit-only, fit+flow or fit+refine");
+  if (!fit::parse_method(a.first_method, o.first_method) ||
+      (o.first_method != fit::CorrespondMethod::kClosestMean && o.first_method != fit::CorrespondMethod::kReferenceFlow &&
+       o.first_method != fit::CorrespondMethod::kFitRefine))
+    return usage_error(command, "--first-method must be closest-mean, reference-flow or fit+refine");
   if (a.iterations < 1) return usage_error(command, "--iterations must be at least 1");
   if (a.components == 0 || a.components < -1) return usage_error(command, "--components must be >= 1");
   if (!(a.threshold > 0)) return usage_error(command, "--threshold must be > 0");
@@ -360,6 +373,25 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
     }
   }
   nlohmann::json test_json;
+  // With --truth: closest points from the reference scan in its true pose, per scan and their mean.
+  nlohmann::json baseline_json;
+  if (a.truth) {
+    const std::size_t ref = static_cast<std::size_t>(learner->reference());
+    nlohmann::json per = nlohmann::json::array();
+    double sum = 0;
+    int count = 0;
+    for (std::size_t i = 0; i < a.scans.size(); ++i) {
+      if (i == ref) continue;
+      const auto err = closest_true_pose_error(learner->scans()[i], *truths[i], learner->scans()[ref], *truths[ref]);
+      if (!err.ok()) return fail(err.status());
+      per.push_back({{"scan", a.scans[i]}, {"mean", err->mean}, {"p95", err->p95}, {"max", err->max},
+                     {"claimed_fraction", err->claimed_fraction}});
+      sum += err->mean;
+      ++count;
+    }
+    baseline_json["examples"] = per;
+    if (count > 0) baseline_json["mean_error_mm"] = sum / count;
+  }
   const auto write_report = [&]() -> Status {
     if (a.report.empty()) return ok_status();
     const learn::Learner& l = *learner;
@@ -405,6 +437,7 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
       j["final"] = f;
     }
     if (!test_json.is_null()) j["test"] = test_json;
+    if (!baseline_json.is_null()) j["baseline_closest_true_pose"] = baseline_json;
     return io::write_file_atomic(a.report, j.dump(2) + "\n");
   };
   while (!learner->done()) {
@@ -466,12 +499,11 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
         auto err = truth_error(e, *truth, ref);
         if (!err.ok()) return fail(err.status());
         err_sum += err->mean;
-        const Matrix3Xf face_pts = synth::truth_points(truth->face, ref.points.ref_triangle, ref.points.barycentric);
-        const Eigen::Matrix3Xd in_scan = (truth->transform.topLeftCorner<3, 3>() * face_pts.cast<double>()).colwise() +
-                                  truth->transform.topRightCorner<3, 1>();
+        const Matrix3Xf in_scan =
+            synth::true_positions_in_scan(truth->face, truth->transform, ref.points.ref_triangle, ref.points.barycentric);
         const fit::Pose inv = c->pose.inverse();
         Matrix3Xf in_model(3, in_scan.cols());
-        for (Eigen::Index v = 0; v < in_scan.cols(); ++v) in_model.col(v) = inv.apply(Vector3d(in_scan.col(v))).cast<float>();
+        for (Eigen::Index v = 0; v < in_scan.cols(); ++v) in_model.col(v) = inv.apply(Vector3d(in_scan.col(v).cast<double>())).cast<float>();
         true_shapes.col(static_cast<Eigen::Index>(t)) = model::flatten(in_model);
       }
       observed.push_back(std::move(c->warped));
@@ -519,9 +551,11 @@ void add_train(CLI::App& app, Commands& commands) {
   sub->add_option("--report", a->report, "write a JSON report (per iteration sigma2, df, variances, accepted, errors)");
   sub->add_option("--warped", a->warped, "write every registered example as DIR/<scan name>.ply (valid = found)");
   sub->add_flag("--truth", a->truth, "read rmorph synth ground truth beside each scan; errors in the report");
-  sub->add_option("--method", a->method, "correspondence after the first iteration: fit-only or fit+flow")->capture_default_str();
+  sub->add_option("--method", a->method, "correspondence after the first iteration: fit+refine, fit-only or fit+flow")
+      ->capture_default_str();
   sub->add_option("--first-method", a->first_method,
-                  "correspondence of the first iteration (no model yet): closest-mean or reference-flow (the paper's)")
+                  "correspondence of the first iteration (no model yet): fit+refine (the reference deformed onto "
+                  "the scan), closest-mean or reference-flow (the paper's)")
       ->capture_default_str();
   sub->add_option("--components", a->components, "components of the model (default: examples - 1)");
   sub->add_option("--threads", a->threads, "worker threads (default: all cores)");

@@ -39,6 +39,18 @@ const char* method_name(CorrespondMethod method) {
   return "?";
 }
 
+bool parse_method(const std::string& name, CorrespondMethod& method) {
+  for (const CorrespondMethod m : {CorrespondMethod::kFitFlow, CorrespondMethod::kFitOnly, CorrespondMethod::kFitRefine,
+                                   CorrespondMethod::kZeroFlow, CorrespondMethod::kClosestMean,
+                                   CorrespondMethod::kReferenceFlow}) {
+    if (name == method_name(m)) {
+      method = m;
+      return true;
+    }
+  }
+  return false;
+}
+
 std::vector<double> flow_channel_weights(const CorrespondOptions& options, double meters_per_unit) {
   if (!options.flow.channel_weights.empty()) return options.flow.channel_weights;
   const double mm = 0.001 / meters_per_unit;  // 1 mm in model units

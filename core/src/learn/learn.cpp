@@ -62,6 +62,10 @@ MatrixXf mean_filled(const model::ExampleData& data, const VectorXf& fallback) {
 fit::CorrespondOptions LearnOptions::default_correspond_options() {
   fit::CorrespondOptions o;
   o.fit.iterations = 20;
+  // The loop's early models are built from a few examples, so a real face can lie many standard
+  // deviations out in them; the "not a face" refusal is for a user's fit with a finished model. Here
+  // step 7 judges the correspondence instead.
+  o.fit.refuse_mean_alpha2 = 0.0;
   return o;
 }
 
@@ -77,8 +81,10 @@ Status validate(const LearnOptions& o) {
   if (o.components < -1 || o.components == 0) return bad("components must be -1 (all) or >= 1");
   if (o.cv_folds < 2) return bad("cv_folds must be at least 2");
   if (!(o.sigma2_fixed >= 0) || !(o.sigma2_texture_fixed >= 0)) return bad("the fixed sigma2 must be >= 0");
-  if (o.first_method != fit::CorrespondMethod::kClosestMean && o.first_method != fit::CorrespondMethod::kReferenceFlow)
-    return bad("first_method must be closest-mean or reference-flow (the first model has no components to fit)");
+  if (o.first_method != fit::CorrespondMethod::kClosestMean && o.first_method != fit::CorrespondMethod::kReferenceFlow &&
+      o.first_method != fit::CorrespondMethod::kFitRefine)
+    return bad("first_method must be closest-mean, reference-flow or fit+refine (the first model has no components to "
+               "fit: fit+refine aligns the reference rigidly and deforms it onto the scan)");
   if (o.max_new_per_iteration < -1) return bad("max_new_per_iteration must be -1, 0 or positive");
   const SelectionOptions& s = o.selection;
   if (!(s.threshold > 0) || !(s.max_flipped > 0) || !(s.max_edge_rms > 0) || !(s.max_rough_rms > 0) ||
@@ -244,7 +250,10 @@ StatusOr<IterationReport> Learner::step(ProgressSink* progress, const CancelToke
       fit::CorrespondOptions co = options_.correspond;
       co.method = method;
       co.fit.seed = example_seed(options_.seed, j, i);
-      if (thread_count(options_.threads) > 1) co.fit.align.threads = 1;  // the examples run in parallel
+      if (thread_count(options_.threads) > 1) {  // the examples run in parallel
+        co.fit.align.threads = 1;
+        co.refine.threads = 1;
+      }
       auto c = fit::correspond(model_, scans_[static_cast<std::size_t>(i)], co, names_[static_cast<std::size_t>(i)],
                                nullptr, cancel);
       if (!c.ok()) {

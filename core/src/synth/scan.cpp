@@ -16,6 +16,7 @@
 #include <numbers>
 #include <numeric>
 
+#include "rmorph/mesh/surface_index.hpp"
 #include "rmorph/synth/simple_face.hpp"
 
 namespace rmorph::synth {
@@ -504,6 +505,31 @@ Matrix3Xf truth_points(const mesh::Mesh& face, const std::vector<std::int32_t>& 
     out.col(static_cast<Eigen::Index>(i)) =
         surface_point(face.triangles, face.positions, ref_triangle[i],
                       barycentric.col(static_cast<Eigen::Index>(i)).cast<double>()).cast<float>();
+  }
+  return out;
+}
+
+Matrix3Xf true_positions_in_scan(const mesh::Mesh& face, const Eigen::Matrix4d& transform,
+                                 const std::vector<std::int32_t>& ref_triangle, const Matrix3Xf& barycentric) {
+  const Matrix3Xf on_face = truth_points(face, ref_triangle, barycentric);
+  return ((transform.topLeftCorner<3, 3>() * on_face.cast<double>()).colwise() + transform.topRightCorner<3, 1>())
+      .cast<float>();
+}
+
+StatusOr<mesh::Mesh> closest_in_true_pose(const mesh::Mesh& reference, const Eigen::Matrix4d& reference_transform,
+                                          const mesh::Mesh& scan, const Eigen::Matrix4d& scan_transform, double gate) {
+  RMORPH_ASSIGN_OR_RETURN(const mesh::SurfaceIndex index, mesh::SurfaceIndex::build(scan));
+  const Eigen::Matrix4d to_scan = scan_transform * reference_transform.inverse();
+  mesh::Mesh out = reference;
+  out.colors.resize(3, 0);
+  out.valid = MaskX::Zero(reference.num_vertices());
+  for (Eigen::Index i = 0; i < reference.num_vertices(); ++i) {
+    if (reference.has_mask() && !reference.valid(i)) continue;
+    const Vector3d p = (to_scan * reference.positions.col(i).cast<double>().homogeneous()).head<3>();
+    const mesh::ClosestPoint cp = index.closest(p, gate);
+    if (cp.triangle < 0) continue;
+    out.positions.col(i) = cp.point.cast<float>();
+    out.valid(i) = 1;
   }
   return out;
 }

@@ -35,12 +35,13 @@ for f in "${files[@]}"; do
   "$rmorph" fit --model "$model" "$path" --out "$work/$stem.done.glb" --complete 2>"$work/$stem.done.err" \
     || fail "fit --complete $f exited $?: $(tail -1 "$work/$stem.done.err")"
   "$rmorph" correspond --model "$model" "$path" --out "$work/$stem.warped.ply" --report "$work/$stem.corr.json" \
-    2>"$work/$stem.corr.err" || fail "correspond $f exited $?: $(tail -1 "$work/$stem.corr.err")"
-  # The shape-only refinement: on the fit's overlap it brings the surface at least 2x closer to the scan
-  # (measured: RMS 0.75-1.28 mm before, 0.28-0.39 mm after).
-  "$rmorph" correspond --model "$model" "$path" --out "$work/$stem.refined.ply" --method fit+refine \
+    --method fit-only 2>"$work/$stem.corr.err" || fail "correspond --method fit-only $f exited $?: $(tail -1 "$work/$stem.corr.err")"
+  # The default, the shape-only refinement (fit+refine): on the fit's overlap it brings the surface at
+  # least 2x closer to the scan (measured: RMS 0.75-1.28 mm before, 0.28-0.39 mm after).
+  "$rmorph" correspond --model "$model" "$path" --out "$work/$stem.refined.ply" \
     --report "$work/$stem.refine.json" 2>"$work/$stem.refine.err" \
-    || fail "correspond --method fit+refine $f exited $?: $(tail -1 "$work/$stem.refine.err")"
+    || fail "correspond $f exited $?: $(tail -1 "$work/$stem.refine.err")"
+  grep -q "fit+refine" "$work/$stem.refine.err" || fail "correspond $f: the default method is not fit+refine"
   node -e 'const s = JSON.parse(require("fs").readFileSync(process.argv[1])).refine_steps;
     const a = s[0].rms_mm, b = s[s.length - 1].rms_mm;
     if (!(b < 0.5 * a)) { console.error(`RMS ${a} mm -> ${b} mm`); process.exit(1); }' "$work/$stem.refine.json" \

@@ -32,8 +32,8 @@ namespace rmorph::fit {
 
 enum class CorrespondMethod {
   kFitFlow,        ///< fit, then flow from the scan to the approximation (the paper's way)
-  kFitOnly,        ///< default: fit, then the closest scan point to every approximation vertex
-  kFitRefine,      ///< fit, then non-rigid ICP of the approximation onto the scan (refine.hpp), closest points
+  kFitOnly,        ///< fit, then the closest scan point to every approximation vertex
+  kFitRefine,      ///< default: fit, then non-rigid ICP of the approximation onto the scan (refine.hpp), closest points
   kZeroFlow,       ///< fit, then ψ⁻¹(p): the scan point at the approximation vertex's image position
   kClosestMean,    ///< rigid alignment only, then the closest scan point to every vertex of the mean
   kReferenceFlow,  ///< rigid alignment only, then flow from the scan to the mean's image (classic, no model fit)
@@ -41,16 +41,16 @@ enum class CorrespondMethod {
 
 /// "fit+flow", "fit-only", "fit+refine", "zero-flow", "closest-mean", "reference-flow".
 const char* method_name(CorrespondMethod method);
+/// The method of a method_name() string; false (method unchanged) for any other string.
+bool parse_method(const std::string& name, CorrespondMethod& method);
 
 struct CorrespondOptions {
-  /// Default fit-only: on `rmorph synth` scans (tests/fit/test_correspond.cpp) the flow has not yet been
-  /// measured to improve on the fit (mean error 0.74 mm with the flow against 0.34 mm without, the latter at
-  /// the scans' noise), so the default is the better of the two until it is. Why (rmorph_bench_correspond):
-  /// on the procedural class the fit leaves 0.1 px of true displacement; on the ICT class it leaves 0.9 px,
-  /// but there eq. 3's data term is higher at the true displacement than at zero flow (r 2.2×, colour
-  /// 1.4×: the fit's depth residual and its texture, fitted at the closest points), so no solver of it can
+  /// Default fit+refine: the best of the methods measured on the ICT class, its caricatures and the real
+  /// scans, and the one that keeps the learning loop learning (README, "Correspondence" and "Learning";
+  /// rmorph_bench_correspond). The flow (fit+flow) has not been measured to improve on the fit: on the ICT
+  /// class eq. 3's data term is lower at zero flow than at the true displacement, so no solver of it can
   /// find the truth.
-  CorrespondMethod method = CorrespondMethod::kFitOnly;
+  CorrespondMethod method = CorrespondMethod::kFitRefine;
   FitOptions fit;             ///< the fit (step 4)
   RefineOptions refine;       ///< the refinement of kFitRefine (its scan_inside_out is taken from the fit)
   param::FrameOptions frame;  ///< the image frame, fixed by the model's mean (default 256 × 256)

@@ -5,13 +5,15 @@
 //      model's frame and unit are the reference's), A₁ = ∅
 //   2  while A_j ≠ {1..m} (and at most `iterations` times):
 //   3    for every example i ∉ A_j, in parallel:
-//   4–6    correspond it to the current model (core/fit: fit, flow on the overlap, warp, missing vertices
-//          marked). At the first iteration the model is the reference alone (no components), so step 4 is
-//          skipped; the paper then flows against the reference (method reference-flow). rmorph's default
-//          there is closest-mean (rigid alignment, then the closest scan point to each reference vertex):
-//          on `rmorph synth` scans with holes the flow against a raw reference scan is 2–4× less accurate
-//          (tests/learn: 6.9–9.4 mm against 1.6–3.7 mm on the same three scans), and a first model built
-//          from such warps misleads every later fit. `first_method` = reference-flow gives the paper's.
+//   4–6    correspond it to the current model (core/fit: fit, then the correspondence method, missing
+//          vertices marked). At the first iteration the model is the reference alone (no components), so
+//          step 4 is only a rigid alignment; the paper then flows against the reference (method
+//          reference-flow). rmorph's default for every iteration is fit+refine: the fit (rigid only at
+//          the first iteration), then the reference's or the approximation's surface deformed onto the scan
+//          by non-rigid ICP (fit/refine.hpp). Closest points (closest-mean, fit-only) fold the caricature
+//          where a vertex jumps to the other side of a crease, so step 7 rejects nearly every example and
+//          the loop never grows past the two it must take; a smooth deformation does not fold. The
+//          README's learning table has the figures. Every method stays selectable.
 //   7    select A_{j+1} ⊇ A_j: every new candidate's caricature (factor 2) and anti-face (factor −1) are
 //        scored for correspondence artefacts (selection.hpp); those at or below the threshold are accepted,
 //        at most `max_new_per_iteration` of them (lowest scores first) except at the last iteration; the
@@ -65,16 +67,16 @@ struct LearnOptions {
   int iterations = 3;
   /// Reference scan index; -1 (default) chooses automatically (`choose_reference`).
   int reference = -1;
-  /// Correspondence from the second iteration on (the first is always reference-flow). Default fit-only:
-  /// on `rmorph synth` scans the fit's closest points are the most accurate of core/fit's methods so far
-  /// (correspond.hpp); fit+flow is the paper's literal step 5.
-  fit::CorrespondMethod method = fit::CorrespondMethod::kFitOnly;
-  /// Correspondence while the model has no components (the first iteration): closest-mean (default) or
-  /// reference-flow (the paper's); a model-fit method is an error. Plain mode always uses reference-flow.
-  fit::CorrespondMethod first_method = fit::CorrespondMethod::kClosestMean;
+  /// Correspondence from the second iteration on: fit+refine (default), fit-only or fit+flow (the paper's
+  /// literal step 5). See the file comment for why.
+  fit::CorrespondMethod method = fit::CorrespondMethod::kFitRefine;
+  /// Correspondence while the model has no components (the first iteration): fit+refine (default: rigid
+  /// alignment, then the reference deformed onto the scan), closest-mean or reference-flow (the paper's);
+  /// another model-fit method is an error. Plain mode always uses reference-flow.
+  fit::CorrespondMethod first_method = fit::CorrespondMethod::kFitRefine;
   /// Options of every correspondence (method overridden per iteration; fit.seed derived per (iteration,
   /// example)). Default: core/fit's defaults with 20 fit iterations (the learning loop refits every
-  /// iteration).
+  /// iteration) and no "not a face" refusal (a few examples' model is no measure of a face; step 7 judges).
   fit::CorrespondOptions correspond = default_correspond_options();
   /// Shape and texture components of the rebuilt model; -1 (default) = |A| − 1, else min(this, |A| − 1).
   int components = -1;

@@ -91,6 +91,21 @@ std::uint64_t scan_seed(std::uint64_t seed, std::uint64_t index);
 Matrix3Xf truth_points(const mesh::Mesh& face, const std::vector<std::int32_t>& ref_triangle,
                        const Matrix3Xf& barycentric);
 
+/// The true positions in a scan's frame of the points a reference scan's vertices sample: face (the scan's
+/// true face, class reference topology, metres) at (ref_triangle, barycentric) of the reference's truth,
+/// mapped by `transform` (the scan's Scan::transform(): metres → scan units). 3 × m, scan units.
+Matrix3Xf true_positions_in_scan(const mesh::Mesh& face, const Eigen::Matrix4d& transform,
+                                 const std::vector<std::int32_t>& ref_triangle, const Matrix3Xf& barycentric);
+
+/// The baseline correspondence a learnt one is measured against: every vertex of `reference` (a scan in
+/// its own frame, whose true transform is `reference_transform`) put into `scan`'s frame by the true
+/// poses (scan_transform · reference_transform⁻¹: rigid, with the scale of both) and sent to its closest
+/// point on `scan` — no model, no fit. Returns the reference's topology in the scan's frame and unit;
+/// `valid` 0 where no scan point lies within `gate` (scan units: holes, beyond the scan's edge).
+/// Errors: kInvalidArgument when `scan` has no observed triangle.
+StatusOr<mesh::Mesh> closest_in_true_pose(const mesh::Mesh& reference, const Eigen::Matrix4d& reference_transform,
+                                          const mesh::Mesh& scan, const Eigen::Matrix4d& scan_transform, double gate);
+
 /// The per-vertex truth sidecar (`*.truth.bin`), little-endian: magic "RMSYNTH1", uint32 m, then m records
 /// {uint32 reference triangle, float32 b0, b1, b2}, then m uint8 outlier flags.
 std::vector<std::uint8_t> truth_binary(const Scan& scan);
