@@ -10,6 +10,7 @@ add_executable(rmorph
   cli/cmd_correspond.cpp
   cli/cmd_convert.cpp
   cli/cmd_train.cpp
+  cli/cmd_eval.cpp
   cli/cmd_statismo.cpp
 )
 target_link_libraries(rmorph PRIVATE rmorph::statismo rmorph::io rmorph::core CLI11::CLI11 rmorph::json rmorph_options)

@@ -40,5 +40,6 @@ void add_convert(CLI::App& app, Commands& commands);        ///< rmorph convert 
 void add_import(CLI::App& app, Commands& commands);          ///< rmorph import MODEL.h5 --out MODEL.glb (statismo)
 void add_export(CLI::App& app, Commands& commands);          ///< rmorph export --model MODEL.glb --out OUT.h5|.glb
 void add_train(CLI::App& app, Commands& commands);          ///< rmorph train SCAN... --out MODEL.glb (paper sec. 4)
+void add_eval(CLI::App& app, Commands& commands);           ///< rmorph eval --model MODEL.glb [--test SCAN...] [--json]
 
 }  // namespace rmorph::cli

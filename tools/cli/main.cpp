@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
   rmorph::cli::add_correspond(app, commands);
   rmorph::cli::add_convert(app, commands);
   rmorph::cli::add_train(app, commands);
+  rmorph::cli::add_eval(app, commands);
   rmorph::cli::add_import(app, commands);
   rmorph::cli::add_export(app, commands);
   try {

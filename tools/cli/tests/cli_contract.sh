@@ -148,6 +148,31 @@ expect 2 - "Usage" -- "$rmorph" correspond --model "$work/built.glb" "$work/ds/s
 expect 1 1 "cut.ply: truncated" -- "$rmorph" correspond --model "$work/built.glb" "$work/cut.ply" --out "$work/w3.ply"
 [ ! -e "$work/w3.ply" ] || fail "a failed correspond left an output file"
 
+# eval: the measures against the number of components; a mesh in the model's topology is taken as it is.
+expect 0 - "generalization" -- "$rmorph" eval --model "$work/built.glb" --test "$work/ds/scan_0002.ply" "$work/warped.ply" \
+  --samples 20
+"$rmorph" eval --model "$work/built.glb" --test "$work/ds/scan_0002.ply" "$work/warped.ply" --samples 20 --json \
+  --training "$work"/ds/scan_000*.face.ply >"$work/eval.json" 2>"$work/eval.err" || fail "eval --json exited $?: $(cat "$work/eval.err")"
+node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
+  const r = j.by_components, bad = [];
+  if (r.length !== j.shape_components || r[0].components !== 1) bad.push("M is not 1..k");
+  for (let i = 1; i < r.length; i++) if (!(r[i].compactness_mm2 >= r[i - 1].compactness_mm2)) bad.push("compactness decreases");
+  if (Math.abs(r[r.length - 1].compactness_fraction - 1) > 1e-9) bad.push("compactness does not reach 1");
+  if (!(r[r.length - 1].generalization_mm <= r[0].generalization_mm)) bad.push("generalization grows with M");
+  if (!r.every(x => x.specificity_mm > 0)) bad.push("specificity missing");
+  if (j.specificity_against !== "training examples") bad.push("specificity against " + j.specificity_against);
+  if (j.test.length !== 2 || j.test[0].as_given || !j.test[1].as_given) bad.push("test scans: " + JSON.stringify(j.test));
+  if (!(j.test[0].fit_rms_mm > 0 && j.test[0].found_fraction > 0.3)) bad.push("fit of the test scan: " + JSON.stringify(j.test[0]));
+  if (bad.length) { console.error(bad.join("; ")); process.exit(1); }' "$work/eval.json" || fail "eval --json: wrong figures"
+expect 2 - "Usage" -- "$rmorph" eval --model "$work/built.glb" --samples 0
+expect 2 - "Usage" -- "$rmorph" eval --test "$work/ds/scan_0002.ply"
+expect 2 - "Usage" -- "$rmorph" eval --model "$work/built.glb" --method closest-mean
+expect 1 1 "nope.glb: cannot open" -- "$rmorph" eval --model "$work/nope.glb"
+expect 1 1 "scan_0002.ply: .* vertices, the model has" -- "$rmorph" eval --model "$work/built.glb" --training "$work/ds/scan_0002.ply"
+expect 1 1 "cut.ply: truncated" -- "$rmorph" eval --model "$work/built.glb" --test "$work/cut.ply"
+expect 1 1 "nan.ply: vertex 1 has a NaN coordinate" -- "$rmorph" eval --model "$work/built.glb" --test "$work/nan.ply"
+expect 1 1 "scan.ply" -- "$rmorph" eval --model "$work/scan.ply" --test "$work/ds/scan_0002.ply"
+
 # Statismo (issue 19): the mm model of the registered examples exported as statismo 0.9 and imported
 # again is the same model; the imported model fits a scan with --complete; broken .h5 files are named.
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
