@@ -173,6 +173,31 @@ expect 1 1 "cut.ply: truncated" -- "$rmorph" eval --model "$work/built.glb" --te
 expect 1 1 "nan.ply: vertex 1 has a NaN coordinate" -- "$rmorph" eval --model "$work/built.glb" --test "$work/nan.ply"
 expect 1 1 "scan.ply" -- "$rmorph" eval --model "$work/scan.ply" --test "$work/ds/scan_0002.ply"
 
+# export one face: the mean, the fitted face of fit.json, its caricature (mean + 2 (face - mean)).
+expect 0 - "the mean face" -- "$rmorph" export --model "$work/built.glb" --out "$work/mean.obj"
+expect 0 - "the face of fit.json" -- "$rmorph" export --model "$work/built.glb" --coefficients "$work/fit.json" --out "$work/face.obj"
+expect 0 - "x 2" -- "$rmorph" export --model "$work/built.glb" --coefficients "$work/fit.json" --caricature 2 --out "$work/car.obj"
+node -e 'const fs = require("fs");
+  const v = f => fs.readFileSync(f, "utf8").split("\n").filter(l => l.startsWith("v ")).map(l => l.split(/\s+/).slice(1, 4).map(Number));
+  const [m, f, c] = process.argv.slice(1).map(v);
+  if (!(m.length > 1000 && f.length === m.length && c.length === m.length)) { console.error("vertex counts"); process.exit(1); }
+  let worst = 0, moved = 0;
+  for (let i = 0; i < m.length; i++) for (let k = 0; k < 3; k++) {
+    worst = Math.max(worst, Math.abs(c[i][k] - (2 * f[i][k] - m[i][k])));
+    moved = Math.max(moved, Math.abs(f[i][k] - m[i][k]));
+  }
+  if (!(moved > 1e-4 && worst < 1e-5 * Math.max(1, moved) + 1e-6)) { console.error(`moved ${moved}, caricature off by ${worst}`); process.exit(1); }
+  ' "$work/mean.obj" "$work/face.obj" "$work/car.obj" || fail "export: the caricature is not mean + 2 (face - mean)"
+expect 0 - "wrote" -- "$rmorph" export --model "$work/built.glb" --coefficients "$work/fit.json" --out "$work/face.glb" --draco
+expect 0 - "glTF mesh" -- "$rmorph" info "$work/face.glb"
+expect 1 1 "needs --coefficients" -- "$rmorph" export --model "$work/built.glb" --caricature 2 --out "$work/x.ply"
+expect 1 1 "write one face" -- "$rmorph" export --model "$work/built.glb" --coefficients "$work/fit.json" --out "$work/x.h5"
+echo '{"alpha": [1, 2, 3, 4]}' >"$work/bad_coef.json"
+expect 1 1 'bad_coef.json: "alpha" must be an array of' -- "$rmorph" export --model "$work/built.glb" --coefficients "$work/bad_coef.json" --out "$work/x.ply"
+echo 'not json' >"$work/notjson.json"
+expect 1 1 "notjson.json: not JSON" -- "$rmorph" export --model "$work/built.glb" --coefficients "$work/notjson.json" --out "$work/x.ply"
+[ ! -e "$work/x.ply" ] && [ ! -e "$work/x.h5" ] || fail "a failed export left an output file"
+
 # Statismo (issue 19): the mm model of the registered examples exported as statismo 0.9 and imported
 # again is the same model; the imported model fits a scan with --complete; broken .h5 files are named.
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -196,7 +221,7 @@ expect 1 1 "scan.ply: not an HDF5 file" -- "$rmorph" import "$work/scan.ply" --o
 [ ! -e "$work/t.glb" ] || fail "a failed import left an output file"
 expect 1 1 "written as .glb" -- "$rmorph" import "$work/reg.h5" --out "$work/t.ply"
 expect 1 1 "applies to .glb" -- "$rmorph" export --model "$work/reg.glb" --out "$work/t.h5" --draco
-expect 1 1 "exported as .h5" -- "$rmorph" export --model "$work/reg.glb" --out "$work/t.obj"
+expect 1 1 "exported as .h5" -- "$rmorph" export --model "$work/reg.glb" --out "$work/t.stl"
 expect 2 - "Usage" -- "$rmorph" import "$work/reg.h5" --out "$work/t.glb" --unit furlong
 momo="$here/../../../../shared/data/statismo/random-momo.h5"
 if [ -f "$momo" ]; then
