@@ -151,6 +151,7 @@ expect 1 1 "cut.ply: truncated" -- "$rmorph" correspond --model "$work/built.glb
 # eval: the measures against the number of components; a mesh in the model's topology is taken as it is.
 expect 0 - "generalization" -- "$rmorph" eval --model "$work/built.glb" --test "$work/ds/scan_0002.ply" "$work/warped.ply" \
   --samples 20
+"$rmorph" info "$work/built.glb" --json >"$work/built_info.json" || fail "info --json of the built model"
 "$rmorph" eval --model "$work/built.glb" --test "$work/ds/scan_0002.ply" "$work/warped.ply" --samples 20 --json \
   --training "$work"/ds/scan_000*.face.ply >"$work/eval.json" 2>"$work/eval.err" || fail "eval --json exited $?: $(cat "$work/eval.err")"
 node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
@@ -163,7 +164,14 @@ node -e 'const j = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"
   if (j.specificity_against !== "training examples") bad.push("specificity against " + j.specificity_against);
   if (j.test.length !== 2 || j.test[0].as_given || !j.test[1].as_given) bad.push("test scans: " + JSON.stringify(j.test));
   if (!(j.test[0].fit_rms_mm > 0 && j.test[0].found_fraction > 0.3)) bad.push("fit of the test scan: " + JSON.stringify(j.test[0]));
-  if (bad.length) { console.error(bad.join("; ")); process.exit(1); }' "$work/eval.json" || fail "eval --json: wrong figures"
+  // Independent: C(k) is the variance sum that info reports (model unit^2, here m^2); df and sigma2 too.
+  const info = JSON.parse(require("fs").readFileSync(process.argv[2], "utf8"));
+  const mm2 = info.unit === "m" ? 1e6 : info.unit === "mm" ? 1 : NaN;
+  if (!(Math.abs(r[r.length - 1].compactness_mm2 - info.variance_sum_shape * mm2) <= 1e-9 * info.variance_sum_shape * mm2))
+    bad.push(`compactness ${r[r.length - 1].compactness_mm2} mm^2, info variance sum ${info.variance_sum_shape} ${info.unit}^2`);
+  if (!(Math.abs(j.df_shape - info.df_shape) < 1e-9 && Math.abs(j.sigma2_shape_mm2 - info.sigma2_shape * mm2) < 1e-9 * mm2))
+    bad.push("df or sigma2 differ from info");
+  if (bad.length) { console.error(bad.join("; ")); process.exit(1); }' "$work/eval.json" "$work/built_info.json" || fail "eval --json: wrong figures"
 expect 2 - "Usage" -- "$rmorph" eval --model "$work/built.glb" --samples 0
 expect 2 - "Usage" -- "$rmorph" eval --test "$work/ds/scan_0002.ply"
 expect 2 - "Usage" -- "$rmorph" eval --model "$work/built.glb" --method closest-mean
