@@ -1,7 +1,7 @@
 // Node tests of the page's fitting and exploring bindings (wasm/model_handle.cpp through wasm/rmorph.js):
 // fitBegin / fitStep / fitFinish on a generated scan (`rmorph synth`: its own tessellation, holes, mm,
 // turned), the scan mapped into the model frame, the warped example, coefficients, caricature,
-// completion and the slider's fast path.
+// completion and the slider's fast path; and the CLI's `fit --complete` against the page's completion.
 //
 // Needs the native CLI for `rmorph synth` (RMORPH_CLI, default build/native-release/tools/rmorph) and the
 // assets (RMORPH_ASSETS, default build/native-release/assets).
@@ -181,5 +181,40 @@ test('coefficients, caricature and the fast path agree with reconstruct(); compl
     for (let k = 0; k < 3; ++k) assert.equal(c.mesh.positions[3 * i + k], example.positions[3 * i + k]);
   }
   assert.ok(observed > 0 && observed < example.valid.length);
+  model.delete();
+});
+
+test('the CLI and the page complete the same scan the same way (fit --complete, and fit then complete(σ²))', () => {
+  const out = join(dir, 'done.glb'), report = join(dir, 'done.json');
+  execFileSync(cli, ['fit', '--model', join(assets, 'default_model.glb'), join(dir, 'scan_0000.ply'), '--out', out,
+    '--complete', '--report', report], { stdio: 'pipe' });
+  const r = JSON.parse(readFileSync(report, 'utf8'));
+  const model = rm.loadModel(modelBytes, 'default_model.glb');
+  const n = model.info.vertices;
+  const written = rm.readScan(new Uint8Array(readFileSync(out)), 'done.glb');  // the scan's frame, metres
+  assert.equal(written.positions.length, 3 * n);
+  // Back into the model frame: x_scan = (metres / scan_meters_per_unit) = s·R·x_model + t.
+  const { scale, rotation: R, translation: t } = r.pose;
+  const cliModel = new Float64Array(3 * n);
+  for (let i = 0; i < n; ++i) {
+    const d = [0, 1, 2].map((k) => written.positions[3 * i + k] / r.scan_meters_per_unit - t[k]);
+    for (let k = 0; k < 3; ++k) cliModel[3 * i + k] = (R[k] * d[0] + R[3 + k] * d[1] + R[6 + k] * d[2]) / scale;
+  }
+  const { out: fitted } = fitScan(model, rm.readScan(scanBytes, 'scan_0000.ply'));
+  model.setExample(fitted.warped);
+  const page = model.complete(r.sigma2_shape).mesh.positions;
+  let worst = 0, sum = 0;
+  for (let i = 0; i < 3 * n; ++i) {
+    const e = Math.abs(page[i] - cliModel[i]);
+    worst = Math.max(worst, e);
+    sum += e;
+  }
+  let alphaDiff = 0;
+  for (let i = 0; i < r.alpha.length; ++i) alphaDiff = Math.max(alphaDiff, Math.abs(r.alpha[i] - fitted.alpha[i]));
+  console.log(`completion, CLI vs page: worst ${(worst * 1e3).toFixed(6)} mm, mean ${(sum / (3 * n) * 1e3).toFixed(6)} mm; ` +
+              `fitted alpha differs by ${alphaDiff.toExponential(2)}; matched ${r.matched_fraction} vs ${fitted.matchedFraction}`);
+  // Measured: 1.5e-7 m at worst (float32 positions through the scan frame and back), the fits' α within
+  // 1e-13 of each other; before the CLI blended the reconstruction, its completion was the approximation's.
+  assert.ok(worst < 1e-6, `worst coordinate difference ${worst} m`);
   model.delete();
 });

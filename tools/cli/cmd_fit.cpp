@@ -3,7 +3,8 @@
 // Fits the model to one scan (the paper's sec. 4 step 4: MAP by stochastic Newton descent, core/fit) and
 // writes, in the scan's own frame (glTF in metres, DESIGN.md §6):
 //   default     the regularized reconstruction of the scan at σ² (eq. 8 on the matched vertices);
-//   --complete  the completion: the scan's data where it exists, the SND approximation elsewhere, blended.
+//   --complete  the completion: the scan's data where it exists, that reconstruction elsewhere, blended
+//               (as the page does, so that the same scan at the same σ² completes the same way).
 // The report gives coefficients, pose, energies per iteration, residuals, provenance, uncertainty and timings.
 #include <chrono>
 #include <cmath>
@@ -98,7 +99,9 @@ int run_fit(const FitArgs& args) {
   VectorXf geodesic;
   MaskX provenance = result.warped.valid;
   if (args.complete) {
-    auto done = fit::complete(result.warped, result.approximation);
+    // The page's completion (wasm/model_handle.cpp): the scan's data blended into the eq. 8
+    // reconstruction at σ², so that both give the same completion and it follows σ² in both.
+    auto done = fit::complete(result.warped, rec->at(sigma2, model->texture.sigma2));
     if (!done.ok()) return fail(done.status().with_context(args.scan));
     output = std::move(done->mesh);
     provenance = done->observed;
