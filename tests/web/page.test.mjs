@@ -121,6 +121,24 @@ describe('rmorph page', { timeout: 240_000 }, () => {
     }
   });
 
+  it('explains σ², df (eq. 7) and the completion (eq. 8) on demand, one short paragraph each', async () => {
+    for (const [id, must] of [['explain-sigma2', /eq\. 9/], ['explain-df', /eq\. 7/], ['explain-completion', /eq\. 8/]]) {
+      const box = page.locator(T(id));
+      assert.equal(await box.count(), 1, id);
+      assert.equal(await box.evaluate((d) => d.open), false, `${id} is closed until asked for`);
+      const paragraph = box.locator('p');
+      assert.equal(await paragraph.isVisible(), false, `${id}: its text is hidden while closed`);
+      await box.locator('summary').click();
+      assert.equal(await box.evaluate((d) => d.open), true, `${id} opens on a click`);
+      assert.equal(await paragraph.isVisible(), true);
+      const text = (await paragraph.textContent()).replace(/\s+/g, ' ').trim();
+      assert.match(text, must, `${id}: ${text}`);
+      assert.ok(text.length > 150 && text.length < 700, `${id}: ${text.length} characters, a short paragraph`);
+      await box.locator('summary').click();
+      assert.equal(await box.evaluate((d) => d.open), false, `${id} closes again`);
+    }
+  });
+
   it('σ² slider: keyboard and fill change the reconstruction; df falls as σ² grows; 0 gives df = k', async () => {
     const s0 = await state();
     const slider = page.locator(T('sigma2-slider'));
