@@ -60,6 +60,10 @@ cmp -s "$work/full.glb" "$work/killed.glb" || fail "the resumed model differs fr
 # Bad arguments (2) and bad input (1).
 "$rmorph" train "${scans[@]}" --out "$work/x.glb" --reference nope 2>/dev/null; [ $? = 2 ] || fail "--reference nope should exit 2"
 "$rmorph" train "${scans[@]}" --out "$work/x.glb" --reject scan_9999 2>/dev/null; [ $? = 2 ] || fail "--reject of no scan should exit 2"
+"$rmorph" train "${scans[@]}" --out "$work/x.glb" --method closest-mean 2>"$work/m.err"; [ $? = 2 ] || fail "--method closest-mean should exit 2"
+grep -q "\-\-method must be fit-only, fit+flow or fit+refine" "$work/m.err" || fail "--method: $(head -1 "$work/m.err")"
+"$rmorph" train "${scans[@]}" --out "$work/x.glb" --first-method fit-only 2>"$work/fm.err"; [ $? = 2 ] || fail "--first-method fit-only should exit 2"
+grep -q "first-method must be closest-mean, reference-flow or fit+refine" "$work/fm.err" || fail "--first-method: $(head -1 "$work/fm.err")"
 "$rmorph" train "${scans[0]}" --out "$work/x.glb" 2>"$work/one.err"; [ $? = 1 ] || fail "one scan should exit 1"
 grep -q "at least 2 scans" "$work/one.err" || fail "one scan: $(cat "$work/one.err")"
 printf 'garbage' >"$work/bad.ckpt"
