@@ -6,8 +6,8 @@
 //   - generalization G(M): the mean distance of each test scan's found vertices to their eq. 8
 //     reconstruction at the model's σ² from the first M components (mm). The test scans are put into the
 //     model's topology by this model's own correspondence (fit::correspond, default fit+refine), so G
-//     measures model and correspondence together; a PLY in the model's topology (its vertex count, with
-//     a `valid` property or complete) is taken as it is;
+//     measures model and correspondence together; a mesh in the model's topology (its vertex count and
+//     triangles; a `valid` property marks what it lacks) and unit is taken as it is;
 //   - specificity S(M): the mean distance of random faces of the first M components (α ~ N(0, I), seeded)
 //     to the nearest of the training examples (mm): the --training examples (registered PLYs, as `rmorph
 //     build` takes them) when given, else the in-span instances of the coefficients a learnt model carries
