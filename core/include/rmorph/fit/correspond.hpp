@@ -47,9 +47,9 @@ bool parse_method(const std::string& name, CorrespondMethod& method);
 struct CorrespondOptions {
   /// Default fit+refine: the best of the methods measured on the ICT class, its caricatures and the real
   /// scans, and the one that keeps the learning loop learning (README, "Correspondence" and "Learning";
-  /// rmorph_bench_correspond). The flow (fit+flow) has not been measured to improve on the fit: on the ICT
-  /// class eq. 3's data term is lower at zero flow than at the true displacement, so no solver of it can
-  /// find the truth.
+  /// rmorph_bench_correspond). The flow (fit+flow) has not been measured to improve on the fit: it finds
+  /// displacements whose eq. 3 data term is lower than the true displacement's, so that term alone does
+  /// not single out the truth (the benchmark prints both).
   CorrespondMethod method = CorrespondMethod::kFitRefine;
   FitOptions fit;             ///< the fit (step 4)
   RefineOptions refine;       ///< the refinement of kFitRefine (its scan_inside_out is taken from the fit)
