@@ -60,5 +60,8 @@ if(EMSCRIPTEN)
 else()
   # A case whose data is absent (../shared/data) says "skipped: …" in a Catch2 WARN: CTest reports it
   # as Skipped, not Passed.
-  catch_discover_tests(rmorph_tests TEST_PREFIX "native: " PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: ")
+  # --warn NoTests: a name the discovery mangles (CMake splits it at ";") matches no case and fails
+  # instead of passing having run nothing.
+  catch_discover_tests(rmorph_tests TEST_PREFIX "native: " EXTRA_ARGS --warn NoTests
+                       PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: ")
 endif()

@@ -193,7 +193,7 @@ TEST_CASE("flow: multi-channel, a flat channel adds nothing and breaks nothing",
   CHECK(biggest == 0.0);
 }
 
-TEST_CASE("flow: masks with holes and an artificial boundary; garbage outside the masks changes nothing",
+TEST_CASE("flow: masks with holes and an artificial boundary — garbage outside the masks changes nothing",
           "[flow]") {
   const int size = 256;
   const Displacement d = smooth_warp(2.0, 4.3, -2.7);

@@ -92,7 +92,7 @@ TEST_CASE("pyramid: a constant image with holes stays constant with zero gradien
   }
 }
 
-TEST_CASE("pyramid: gradients never span a mask edge; coverage; garbage is never read", "[flow]") {
+TEST_CASE("pyramid: gradients never span a mask edge — coverage — garbage is never read", "[flow]") {
   // A ramp 0.3x − 0.1y: at level 0 every covered pixel with a covered neighbour gets the exact slope,
   // one-sided at mask edges.
   param::Image im = holed(40, 30, 1, [](int, int x, int y) { return 0.3 * x - 0.1 * y; });

@@ -155,7 +155,7 @@ TEST_CASE("OBJ .mtl map_Kd texture colours the vertices (bilinear, linear RGB)",
   CHECK((half->colors.col(0) - Eigen::Vector3f(0.5f, 0.5f, 1.0f)).norm() < 1e-6f);  // mean of blue and white
 }
 
-TEST_CASE("OBJ: a missing .mtl or texture leaves the mesh uncoloured; a broken texture is an error", "[io][obj]") {
+TEST_CASE("OBJ: a missing .mtl or texture leaves the mesh uncoloured — a broken texture is an error", "[io][obj]") {
   MeshReadOptions options;
   options.open_related = [](const std::string& name) -> StatusOr<std::vector<std::uint8_t>> {
     if (name == "ok.mtl") return bytes_of("newmtl t\nmap_Kd missing.png\n");

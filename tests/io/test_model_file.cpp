@@ -923,7 +923,7 @@ TEST_CASE("a model and a mesh GLB are left for the glTF validator", "[model_file
   CHECK(std::filesystem::file_size(out_dir() + "/mesh.glb") > 0);
 }
 
-TEST_CASE("a learnt model's training coefficients round-trip; malformed ones are refused", "[model_file]") {
+TEST_CASE("a learnt model's training coefficients round-trip — malformed ones are refused", "[model_file]") {
   model::MorphableModel m = make_model(5, 3, 2, true, "mm", 4);
   m.training.names = {"scan_a.ply", "scan_b.ply"};
   m.training.alpha = {Eigen::Vector3d(0.5, -1.25, 2.0), Eigen::Vector3d(-0.1, 0.0, 3.5)};

@@ -309,13 +309,16 @@ TEST_CASE("learn: on ICT-class faces fit+refine grows the training set where clo
   CHECK(refined_err < 0.9 * baseline);
 }
 
-TEST_CASE("learn: a broken example is rejected with a reason; accept and reject lists override", "[learn]") {
+TEST_CASE("learn: a broken example is rejected with a reason — accept and reject lists override", "[learn]") {
   std::vector<mesh::Mesh> ms = meshes(learn_scans());
   // Scan 3 broken: every 3rd vertex thrown 20 mm along z (a scanner gone wrong). Sparser spikes (every
-  // 7th) are no longer an artefact: fit+refine's gates refuse them and its membrane bridges them.
+  // 7th) no longer score as an artefact after fit+refine (score 0.67 against the threshold 1).
   for (Eigen::Index v = 0; v < ms[3].num_vertices(); v += 3) ms[3].positions(2, v) += 20.0f;
   learn::LearnOptions o = small_options();
   o.iterations = 1;
+  // The fit's default iterations even under sanitizers: with small_options' 8 there the broken scan's
+  // pose settles elsewhere and it scores 0.89, under the threshold.
+  o.correspond.fit.iterations = learn::LearnOptions::default_correspond_options().fit.iterations;
   o.reject = {5};
   auto r = learn::learn(ms, {}, o);
   REQUIRE(r.ok());
@@ -378,7 +381,7 @@ TEST_CASE("learn: a resumed run equals an uninterrupted one, on any thread count
   CHECK(again->serialize() == bytes);
 }
 
-TEST_CASE("choose_reference: the same choice on any thread count; cancellation stops it", "[learn]") {
+TEST_CASE("choose_reference: the same choice on any thread count — cancellation stops it", "[learn]") {
   // Five scans of about the same completeness, so that three are candidates and each is aligned to four
   // others (the threaded part).
   std::vector<mesh::Mesh> scans;

@@ -70,7 +70,7 @@ TEST_CASE("EM without missing data converges to the PCA subspace and variances",
   CHECK((em->model.mean - pca->mean).cwiseAbs().maxCoeff() < 1e-4f);
 }
 
-TEST_CASE("EM recovers a known PPCA with 30 % of vertices missing; held-out and CV σ²", "[model][em][eq9]") {
+TEST_CASE("EM recovers a known PPCA with 30 % of vertices missing — held-out and CV σ²", "[model][em][eq9]") {
   const Truth t = make_truth(60, 4, 0.04, 11, 20.0);
   for (Missing missing : {Missing::kRandom, Missing::kBlocks}) {
     CAPTURE(missing == Missing::kRandom ? "random" : "blocks");

@@ -109,8 +109,9 @@ int run_export(const std::string& in, const std::string& out, bool draco, const 
   if (ends_with(out, ".ply") || ends_with(out, ".obj") || (ends_with(out, ".glb") && one_face)) {
     auto face = export_face(*model, coefficients, caricature.value_or(1.0));
     if (!face.ok()) return fail(face.status());
-    const Status s = ends_with(out, ".glb") ? io::write_mesh_glb(out, *face, io::meters_per_unit(model->unit),
-                                                                 [&] { io::GlbWriteOptions o; o.draco = draco; return o; }())
+    io::GlbWriteOptions glb;
+    glb.draco = draco;
+    const Status s = ends_with(out, ".glb") ? io::write_mesh_glb(out, *face, io::meters_per_unit(model->unit), glb)
                                             : io::write_mesh(out, *face, draco);
     if (!s.ok()) return fail(s);
     char times[48] = "";

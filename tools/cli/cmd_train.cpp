@@ -373,9 +373,10 @@ int run_train(const TrainArgs& a, const CLI::App& command) {
     }
   }
   nlohmann::json test_json;
-  // With --truth: closest points from the reference scan in its true pose, per scan and their mean.
+  // With --truth: closest points from the reference scan in its true pose, per scan and their mean (for
+  // the report only).
   nlohmann::json baseline_json;
-  if (a.truth) {
+  if (a.truth && !a.report.empty()) {
     const std::size_t ref = static_cast<std::size_t>(learner->reference());
     nlohmann::json per = nlohmann::json::array();
     double sum = 0;

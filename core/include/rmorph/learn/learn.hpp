@@ -10,9 +10,9 @@
 //          step 4 is only a rigid alignment; the paper then flows against the reference (method
 //          reference-flow). rmorph's default for every iteration is fit+refine: the fit (rigid only at
 //          the first iteration), then the reference's or the approximation's surface deformed onto the scan
-//          by non-rigid ICP (fit/refine.hpp). Closest points (closest-mean, fit-only) fold the caricature
-//          where a vertex jumps to the other side of a crease, so step 7 rejects nearly every example and
-//          the loop never grows past the two it must take; a smooth deformation does not fold. The
+//          by non-rigid ICP (fit/refine.hpp). With closest points (closest-mean, fit-only) the caricatures
+//          fold, so step 7 rejects nearly every example and the loop never grows past the two it must
+//          take; the refinement's smooth deformation folds far less. The
 //          README's learning table has the figures. Every method stays selectable.
 //   7    select A_{j+1} ⊇ A_j: every new candidate's caricature (factor 2) and anti-face (factor −1) are
 //        scored for correspondence artefacts (selection.hpp); those at or below the threshold are accepted,
