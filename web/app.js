@@ -6,8 +6,9 @@
 //   window.rmorphPage.ready       Promise that resolves when the page first becomes ready (default model
 //                                 loaded, first reconstruction shown) and rejects if that start fails.
 //   window.rmorphPage.whenIdle()  Promise that resolves once the page is ready with no worker request in
-//                                 flight or waiting (e.g. after moving the slider: the reconstruction
-//                                 shown is the one of the slider's σ²).
+//                                 flight or waiting and the slider states (if any) in (e.g. after moving
+//                                 the slider: the reconstruction shown is the one of the slider's σ²).
+//   window.rmorphPage.panelPositions(panel)  A copy of the positions a viewer panel shows, or null.
 //   window.rmorphPage.state()     A snapshot (copies; changing it changes nothing):
 //     phase              'loading' | 'ready' | 'busy' | 'failed'
 //     status, statusKind the status line's text and 'info' | 'warning' (a poor fit) | 'error'
@@ -16,6 +17,11 @@
 //     modelName, vertices, shapeComponents, sigma2Model, unit
 //     sliderPosition, sliderMax, sliderDefault
 //     sigma2, df, observedRms   of the reconstruction shown (σ² in unit², RMS in unit; null without example)
+//     holeError, holeCurve, holeOfMean, holeMinimum   with a brushed region: the mean |reconstruction − scan|
+//                        over it (unit) shown now, at every slider position, of the mean face; the slider
+//                        position of the curve's minimum (all null without a brush)
+//     brushedVertices, brushStrokes   vertices the brush removed; brush requests answered
+//     comparing          the plain (σ² = 0) panel is on (compare-toggle)
 //     exampleName, exampleKind ('registered' | 'fitted' | null), observedVertices
 //     exampleColorMean    mean linear RGB of the scan panel's vertex colours, null when it has none
 //     reconstructionPositions   Float32Array copy of the shown reconstruction's positions (or null)
@@ -71,6 +77,13 @@ const ui = {
   modelMark: $('sigma2-model-mark'),
   df: $('df-value'),
   rms: $('rms-value'),
+  holeError: $('hole-error-value'),
+  brushToggle: $('brush-toggle'),
+  brushMode: $('brush-mode'),
+  brushRadius: $('brush-radius'),
+  brushRadiusText: $('brush-radius-text'),
+  brushReset: $('brush-reset'),
+  compare: $('compare-toggle'),
   view: $('view-select'),
   colours: $('colours'),
   resetView: $('reset-view'),
@@ -123,6 +136,13 @@ const page = {
   // postSliderStates), or null; a σ² move is then shown from it without asking the worker.
   sliderStates: null,
   sliderStateMoves: 0, // σ² moves shown from sliderStates
+  sliderStatesPending: false, // the worker is computing them (whenIdle waits)
+  // The brush: vertices brushed out, strokes waiting to be sent (model-frame points), one request at a time.
+  brush: { brushed: 0, painting: false, points: [], inFlight: false, strokes: 0 },
+  // The hole error (model unit) of the reconstruction shown, at every slider position, and the mean face's.
+  hole: { error: null, curve: null, ofMean: null },
+  comparing: false, // the plain (σ² = 0) panel is shown beside the reconstruction
+  plainInFlight: 0,
   session: 0, // bumped by cancel: replies of an older session are ignored
   idleWaiters: [],
   inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
@@ -156,6 +176,8 @@ function setPhase(phase) {
   ui.scanInput.disabled = !usable;
   ui.modelInput.disabled = !(phase === 'ready' || (phase === 'failed' && page.model !== null));
   ui.exportGlb.disabled = !(usable && page.example !== null);
+  for (const el of [ui.brushToggle, ui.brushMode, ui.brushRadius, ui.compare]) el.disabled = !(usable && page.example !== null);
+  ui.brushReset.disabled = !(usable && page.example !== null && page.brush.brushed > 0);
   ui.exportCompletion.disabled = !(usable && page.example !== null);
   ui.exportExplore.disabled = !usable;
   ui.exportModel.disabled = !usable;
@@ -169,7 +191,9 @@ function setPhase(phase) {
 
 function checkIdle() {
   if (page.phase !== 'ready' || page.inFlight > 0 || page.pendingSigma2 !== null || page.exploreInFlight ||
-      page.explorePending !== null || page.completionTimer !== null || page.review.filling || client.busy) return;
+      page.explorePending !== null || page.completionTimer !== null || page.review.filling || page.sliderStatesPending ||
+      page.brush.inFlight || page.brush.points.length > 0 || page.plainInFlight > 0 ||
+      client.busy) return;
   const waiters = page.idleWaiters.splice(0);
   for (const resolve of waiters) resolve();
 }
@@ -200,6 +224,10 @@ function updateOverlays() {
 }
 
 ui.view.addEventListener('change', () => {
+  if (ui.view.value === 'plain' && !page.comparing) { // that view is the comparison's panel: turn it on
+    ui.compare.checked = true;
+    ui.compare.dispatchEvent(new Event('change'));
+  }
   viewer.setView(ui.view.value);
   viewer.frame('mean');
   updateOverlays();
@@ -228,7 +256,12 @@ function onEvent(event) {
     case EVENT.reconstruction: onReconstruction(event); break;
     case EVENT.completion: onCompletion(event); break;
     case EVENT.curves: onCurves(event); break;
-    case EVENT.sliderStates: page.sliderStates = { ...event, n: event.distance.length / event.sigma2.length }; break;
+    case EVENT.sliderStates:
+      page.sliderStatesPending = event.pending;
+      if (event.distance) page.sliderStates = { ...event, n: event.distance.length / event.sigma2.length };
+      if (!event.pending && event.sigma2) onHoleCurve(event.holeCurve ?? null, event.holeOfMean ?? null);
+      checkIdle();
+      break;
     case EVENT.explore: onExplore(event); break;
     case EVENT.error: showError(new Error(event.message)); break;
     default: break;
@@ -272,14 +305,18 @@ function colorMean(colors) {
   return sum.map((v) => v / (colors.length / 3));
 }
 
-function onExample({ name, kind, partial, observed }) {
+function onExample({ name, kind, partial, observed, brushed = 0 }) {
   page.example = partial ? { name, kind, observed, colorMean: colorMean(partial.colors) } : null;
+  page.brush.brushed = partial ? brushed : 0;
+  onHoleCurve(null, null); // of the example (or brush) before; the new one follows with the slider states
+  ui.brushReset.disabled = !(page.phase === 'ready' && page.brush.brushed > 0);
   page.sliderStates = null; // of the example before
   viewer.setMesh('example', partial);
   page.heat = null;
   page.completion = null;
   viewer.setMesh('completion', null);
   if (!partial) {
+    viewer.setMesh('plain', null);
     viewer.setMesh('distance', null);
     viewer.setMesh('approximation', null);
   }
@@ -297,7 +334,98 @@ function onCurves({ df, rms }) {
   plots.rms.setCurve(page.curves.rms, page.model.scale.refPosition);
   plots.df.setPosition(Number(ui.slider.value));
   plots.rms.setPosition(Number(ui.slider.value));
+  if (page.comparing) showPlain(); // curves come with every new example or brush stroke
 }
+
+/** The U-curve: the hole error at every slider position (model unit; null: none) beside the observed error. */
+function onHoleCurve(curve, ofMean) {
+  const mm = page.model ? mmPerUnit(page.model.info.unit) : 1;
+  page.hole.curve = curve ? Array.from(curve) : null;
+  page.hole.ofMean = ofMean;
+  plots.rms.setSecond(page.hole.curve ? page.hole.curve.map((v) => v * mm) : null);
+}
+
+// --- The brush: paint on a face to hide part of the scan (REQUEST.brush) -----------------------------------
+
+function brushRadiusMm() {
+  return Number(ui.brushRadius.value);
+}
+
+ui.brushRadius.addEventListener('input', () => { ui.brushRadiusText.textContent = `${brushRadiusMm()} mm`; });
+
+ui.brushToggle.addEventListener('change', () => {
+  viewer.setTurning(!ui.brushToggle.checked);
+  ui.viewport.classList.toggle('brushing', ui.brushToggle.checked);
+});
+
+/** Sends the points painted since the last request (one request at a time; the rest wait for it). */
+function flushBrush() {
+  if (page.brush.inFlight || page.brush.points.length === 0 || !page.model) return;
+  const points = Float32Array.from(page.brush.points.flat());
+  page.brush.points = [];
+  page.brush.inFlight = true;
+  const session = page.session;
+  const radius = brushRadiusMm() / mmPerUnit(page.model.info.unit);
+  client.call(REQUEST.brush, { points, radius, restore: ui.brushMode.value === 'restore', sigma2: currentSigma2() })
+    .then(() => { page.brush.strokes += 1; })
+    .catch((e) => { if (!(e instanceof CancelledError) && session === page.session) showError(e); })
+    .finally(() => {
+      page.brush.inFlight = false;
+      if (session === page.session) flushBrush();
+      setPhase(page.phase);
+    });
+}
+
+function paintAt(event) {
+  // Restoring paints over the hole: where the scan panel has none, the reconstruction's surface there.
+  const hit = viewer.pick(event.clientX, event.clientY, { through: ui.brushMode.value === 'restore' ? 'reconstruction' : null });
+  if (!hit) return;
+  page.brush.points.push(hit.point);
+  flushBrush();
+}
+
+ui.viewport.addEventListener('pointerdown', (event) => {
+  if (!ui.brushToggle.checked || event.button !== 0 || page.phase !== 'ready' || !page.example) return;
+  page.brush.painting = true;
+  ui.viewport.setPointerCapture?.(event.pointerId);
+  paintAt(event);
+});
+ui.viewport.addEventListener('pointermove', (event) => { if (page.brush.painting) paintAt(event); });
+for (const type of ['pointerup', 'pointercancel']) {
+  ui.viewport.addEventListener(type, () => { page.brush.painting = false; checkIdle(); });
+}
+
+ui.brushReset.addEventListener('click', () => {
+  const session = page.session;
+  page.brush.inFlight = true;
+  client.call(REQUEST.brushReset, { sigma2: currentSigma2() })
+    .catch((e) => { if (!(e instanceof CancelledError) && session === page.session) showError(e); })
+    .finally(() => { page.brush.inFlight = false; setPhase(page.phase); });
+});
+
+// --- Plain beside the current σ²: the reconstruction at σ² = 0 in its own panel ---------------------------
+
+async function showPlain() {
+  if (!page.comparing || !page.model) return;
+  const session = page.session;
+  page.plainInFlight += 1; // (whenIdle waits for this panel too)
+  try {
+    const r = await client.call(REQUEST.plain, {});
+    if (session !== page.session || !page.comparing) return;
+    viewer.setMesh('plain', r ? { positions: r.positions, colors: r.colors, triangles: page.model.triangles } : null);
+  } catch (e) {
+    if (!(e instanceof CancelledError) && session === page.session) showError(e);
+  } finally {
+    page.plainInFlight -= 1;
+    checkIdle();
+  }
+}
+
+ui.compare.addEventListener('change', () => {
+  page.comparing = ui.compare.checked;
+  if (page.comparing) showPlain();
+  else viewer.setMesh('plain', null);
+});
 
 /** Shows slider position `position` from page.sliderStates; false when there are none (or a request is out). */
 function showSliderState(position) {
@@ -306,13 +434,14 @@ function showSliderState(position) {
   const n3 = 3 * st.n;
   page.sliderStateMoves += 1;
   onReconstruction({ sigma2: st.sigma2[position], df: st.df[position], observedRms: st.rms[position], colors: null,
+                     holeError: page.hole.curve ? page.hole.curve[position] : null,
                      positions: st.positions.subarray(n3 * position, n3 * (position + 1)),
                      normals: st.normals.subarray(n3 * position, n3 * (position + 1)),
                      distance: st.distance.subarray(st.n * position, st.n * (position + 1)), fromStates: true });
   return true;
 }
 
-function onReconstruction({ sigma2, df, observedRms, positions, colors, normals, distance, workerMs, queueMs, postedAt,
+function onReconstruction({ sigma2, df, observedRms, holeError = null, positions, colors, normals, distance, workerMs, queueMs, postedAt,
                            recycledArrays, fromStates = false }) {
   // With slider states, the worker's answer to an older request must not replace what a move showed since.
   if (!fromStates && page.sliderStates && sigma2 !== currentSigma2()) return;
@@ -332,6 +461,8 @@ function onReconstruction({ sigma2, df, observedRms, positions, colors, normals,
   const mm = mmPerUnit(unit);
   ui.df.textContent = `df = ${df.toFixed(2)}`;
   ui.rms.textContent = observedRms === null ? 'no example' : `${(observedRms * mm).toFixed(3)} mm`;
+  page.hole.error = page.brush.brushed > 0 ? holeError : null;
+  ui.holeError.textContent = page.hole.error === null ? 'no region brushed' : `${(page.hole.error * mm).toFixed(3)} mm`;
   const position = page.model.scale.positionOf(sigma2);
   plots.df.setPosition(sigma2 === 0 ? 0 : position);
   plots.rms.setPosition(sigma2 === 0 ? 0 : position);
@@ -902,6 +1033,9 @@ function start() {
   page.pendingSigma2 = null;
   page.exploreInFlight = false;
   page.explorePending = null;
+  page.sliderStatesPending = false;
+  page.brush = { brushed: 0, painting: false, points: [], inFlight: false, strokes: 0 };
+  page.plainInFlight = 0;
   page.fit = null;
   setPhase('loading');
   client.spawn();
@@ -930,6 +1064,11 @@ start().then((ok) => {
 
 window.rmorphPage = Object.freeze({
   ready,
+  /** A copy of the positions a panel shows (Float32Array), or null. */
+  panelPositions(panel) {
+    const p = viewer.positionsOf(panel);
+    return p ? Float32Array.from(p) : null;
+  },
   whenIdle() {
     return new Promise((resolve) => {
       page.idleWaiters.push(resolve);
@@ -955,6 +1094,13 @@ window.rmorphPage = Object.freeze({
       sigma2: page.shown.sigma2,
       df: page.shown.df,
       observedRms: page.shown.observedRms,
+      holeError: page.hole.error,
+      holeCurve: page.hole.curve ? [...page.hole.curve] : null,
+      holeOfMean: page.hole.ofMean,
+      holeMinimum: plots.rms.secondMinimum,
+      brushedVertices: page.brush.brushed,
+      brushStrokes: page.brush.strokes,
+      comparing: page.comparing,
       exampleName: page.example?.name ?? null,
       exampleKind: page.example?.kind ?? null,
       observedVertices: page.example?.observed ?? null,

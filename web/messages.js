@@ -25,6 +25,15 @@
  *   fitted only: why the fit may be poor, fit::FitResult::warnings) }.
  * @typedef {{ type: 'reconstruct', id: number, sigma2: number }} ReconstructRequest
  *   Reconstructs the current example at σ²_shape = sigma2 (≥ 0, model unit²).
+ * @typedef {{ type: 'brush', id: number, points: Float32Array, radius: number, restore: boolean, sigma2: number }} BrushRequest
+ *   Marks the example's observed vertices within `radius` (model unit) of any of `points` (3·m floats, the
+ *   model frame) missing (or, `restore`, observed again) and re-infers eq. 8 from the rest; the hole error
+ *   (mean |reconstruction − example| over the brushed vertices, whose positions stay the truth) joins the
+ *   reconstruction and slider-state events. `done.result` is { brushed: vertices brushed out }.
+ * @typedef {{ type: 'brushReset', id: number, sigma2: number }} BrushResetRequest  undoes every brush stroke.
+ * @typedef {{ type: 'plain', id: number }} PlainRequest
+ *   The reconstruction of the current example at σ² = 0 (plain PCA), for the side-by-side comparison:
+ *   `done.result` is { positions, colors, normals } or null without example.
  * @typedef {{ type: 'complete', id: number, sigma2: number }} CompleteRequest
  *   The completion (core/fit complete) of the current example by its reconstruction at sigma2.
  * @typedef {{ sigma2: number, factor: number, shapeOffsets: number[], textureOffsets: number[],
@@ -46,7 +55,8 @@
  *   back after the page copied them into its meshes, for the worker to fill again on the next σ² move
  *   instead of allocating fresh ones (a new 600 KB array at 50,000 vertices cost ~1.5 ms on the test machine,
  *   refilling an old one 0.008 ms).
- * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | CompleteRequest |
+ * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | BrushRequest |
+ *   BrushResetRequest | PlainRequest | CompleteRequest |
  *   ExploreRequest | ExportGlbRequest | ExportModelRequest | ReviewRequest} Request
  */
 //
@@ -62,15 +72,16 @@
  * @typedef {{ type: 'model', name: string, info: ModelInfo, mean: DisplayMesh, training: { names: string[] } | null }} ModelEvent
  *   training: the names of the training examples when the model file carries their coefficients.
  * @typedef {{ type: 'example', name: string | null, kind: 'registered' | 'fitted' | null, partial: DisplayMesh | null,
- *   observed: number }} ExampleEvent
+ *   observed: number, brushed?: number }} ExampleEvent
  *   The scan panel: for a registered example (kind 'registered') only its observed triangles; for a fitted
  *   scan its own mesh mapped into the model's frame and unit. `observed`: observed vertices in model topology.
  *   (Missing vertices of a registered example take the mean's positions, so they stay finite.) null
- *   when the model has no example.
- * @typedef {{ type: 'reconstruction', sigma2: number, df: number, observedRms: number | null,
+ *   when the model has no example. `brushed`: vertices the brush removed (shown as missing).
+ * @typedef {{ type: 'reconstruction', sigma2: number, df: number, observedRms: number | null, holeError: number | null,
  *   positions: Float32Array | null, colors: Float32Array | null, distance: Float32Array | null }} ReconstructionEvent
  *   positions/colors null when there is no example (df is still the model's df(σ²)); distance: per
- *   vertex |reconstruction − example| on the observed vertices (model unit), −1 on missing ones.
+ *   vertex |reconstruction − example| on the example's observed vertices, brushed ones included (model
+ *   unit), −1 on missing ones; holeError: their mean over the brushed vertices, null without a brush.
  * @typedef {{ type: 'approximation', mesh: DisplayMesh | null, distance: Float32Array | null,
  *   observedRms: number | null, matchedFraction: number | null }} ApproximationEvent
  *   The fit's SND approximation and its closest distance to the scan (model unit, −1 unmatched); null
@@ -78,11 +89,17 @@
  * @typedef {{ type: 'completion', sigma2: number, mesh: DisplayMesh | null, observed: Uint8Array | null }} CompletionEvent
  * @typedef {{ type: 'curves', sigma2: Float64Array, df: Float64Array, rms: Float64Array | null }} CurvesEvent
  *   df and observed RMS (model unit) at every slider position.
- * @typedef {{ type: 'sliderStates', sigma2: Float64Array, df: Float64Array, rms: Float64Array,
- *   positions: Float32Array, normals: Float32Array, distance: Float32Array }} SliderStatesEvent
- *   For small models, after each example: the reconstruction at every slider position p (σ² = sigma2[p]),
- *   positions and normals 3n floats and distance n floats per position, one after the other; the page
- *   shows a σ² move from these without asking (ReconstructionEvent's fields, position by position).
+ * @typedef {{ type: 'sliderStates', pending: boolean, sigma2?: Float64Array, df?: Float64Array, rms?: Float64Array,
+ *   positions?: Float32Array, normals?: Float32Array, distance?: Float32Array, holeCurve?: Float64Array | null,
+ *   holeOfMean?: number | null }} SliderStatesEvent
+ *   With a brushed region, also (for any model size) the hole error at every slider position (holeCurve,
+ *   model unit) and that of the mean face (holeOfMean): the U-curve.
+ *   For models up to about 58,000 vertices, after each example: first { pending: true } (the states are
+ *   being computed, one position per worker task, after the page is interactive) or { pending: false }
+ *   alone (there will be none, or they were cancelled); then, complete, the reconstruction at every
+ *   slider position p (σ² = sigma2[p]), positions and normals 3n floats and distance n floats per
+ *   position, one after the other. The page shows a σ² move from these without asking
+ *   (ReconstructionEvent's fields, position by position); until they arrive, moves ask the worker.
  * @typedef {{ type: 'explore', positions: Float32Array, colors: Float32Array | null, base: string,
  *   pinned: boolean, fitted: boolean }} ExploreEvent
  * @typedef {{ type: 'done', id: number, result?: object }} DoneReply
@@ -95,6 +112,9 @@ export const REQUEST = Object.freeze({
   loadModel: 'loadModel',
   loadScan: 'loadScan',
   reconstruct: 'reconstruct',
+  brush: 'brush',
+  brushReset: 'brushReset',
+  plain: 'plain',
   complete: 'complete',
   explore: 'explore',
   exportGlb: 'exportGlb',

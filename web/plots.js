@@ -1,8 +1,9 @@
 // Two small live plots of the σ² slider (canvas 2D, no library): df(σ²) and the error on the observed
-// part against σ². The x axis is the slider's own scale (position 0 = σ² = 0, then logarithmic), so the
-// marker moves with the slider; a dashed line marks the model's estimated σ².
+// part against σ², with (after the brush hid a region) the error on that region beside it: the U-curve,
+// its minimum marked. The x axis is the slider's own scale (position 0 = σ² = 0, then logarithmic), so
+// the marker moves with the slider; a dashed line marks the model's estimated σ².
 
-const COLORS = { axis: '#5b6472', text: '#a3aab6', line: '#7fb2ff', mark: '#f0c674', dot: '#ffffff' };
+const COLORS = { axis: '#5b6472', text: '#a3aab6', line: '#7fb2ff', second: '#ff9a5c', mark: '#f0c674', dot: '#ffffff' };
 
 export class SliderPlot {
   /**
@@ -14,6 +15,7 @@ export class SliderPlot {
     this.yLabel = yLabel;
     this.format = format;
     this.values = null;
+    this.second = null;
     this.refPosition = null;
     this.current = null;
   }
@@ -23,6 +25,20 @@ export class SliderPlot {
     this.values = values ? Array.from(values) : null;
     this.refPosition = refPosition;
     this.draw();
+  }
+
+  /** A second curve on the same axes (one y per slider position; null: none), its minimum marked. */
+  setSecond(values) {
+    this.second = values ? Array.from(values) : null;
+    this.draw();
+  }
+
+  /** The slider position where the second curve is lowest, or null. */
+  get secondMinimum() {
+    if (!this.second) return null;
+    let best = null;
+    this.second.forEach((v, i) => { if (Number.isFinite(v) && (best === null || v < this.second[best])) best = i; });
+    return best;
   }
 
   /** The slider's position (the marker). */
@@ -51,7 +67,7 @@ export class SliderPlot {
       g.fillText('no data', left + 10, top + h / 2);
       return;
     }
-    const finite = vals.filter((v) => Number.isFinite(v));
+    const finite = vals.concat(this.second ?? []).filter((v) => Number.isFinite(v));
     if (!finite.length) return;
     const ymax = Math.max(...finite) || 1;
     const x = (i) => left + (w * i) / (vals.length - 1);
@@ -73,15 +89,28 @@ export class SliderPlot {
       g.stroke();
       g.setLineDash([]);
     }
-    g.strokeStyle = COLORS.line;
-    g.lineWidth = 3;
-    g.beginPath();
-    let started = false;
-    vals.forEach((v, i) => {
-      if (!Number.isFinite(v)) return;
-      if (!started) { g.moveTo(x(i), y(v)); started = true; } else g.lineTo(x(i), y(v));
-    });
-    g.stroke();
+    const curve = (values, color) => {
+      g.strokeStyle = color;
+      g.lineWidth = 3;
+      g.beginPath();
+      let started = false;
+      values.forEach((v, i) => {
+        if (!Number.isFinite(v)) return;
+        if (!started) { g.moveTo(x(i), y(v)); started = true; } else g.lineTo(x(i), y(v));
+      });
+      g.stroke();
+    };
+    curve(vals, COLORS.line);
+    if (this.second) {
+      curve(this.second, COLORS.second);
+      const m = this.secondMinimum;
+      if (m !== null) { // a downward triangle over the minimum
+        g.fillStyle = COLORS.second;
+        g.beginPath();
+        g.moveTo(x(m) - 7, y(this.second[m]) - 16); g.lineTo(x(m) + 7, y(this.second[m]) - 16); g.lineTo(x(m), y(this.second[m]) - 4);
+        g.fill();
+      }
+    }
     const p = this.current;
     if (p !== null && Number.isFinite(vals[p])) {
       g.fillStyle = COLORS.dot;

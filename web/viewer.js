@@ -6,11 +6,12 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
-export const PANELS = Object.freeze(['mean', 'example', 'approximation', 'reconstruction', 'completion', 'distance', 'explore']);
+export const PANELS = Object.freeze(['mean', 'example', 'approximation', 'plain', 'reconstruction', 'completion', 'distance', 'explore']);
 export const PANEL_TITLES = Object.freeze({
   mean: 'Mean face',
   example: 'Scan',
   approximation: 'Fit (SND approximation)',
+  plain: 'Plain (σ² = 0)',
   reconstruction: 'Reconstruction at σ²',
   completion: 'Completion',
   distance: 'Distance to the scan',
@@ -435,6 +436,47 @@ export class Viewer {
       this.renderPending = false;
       this.render();
     });
+  }
+
+  /**
+   * The point under the pointer on the face drawn there, in the model's frame and unit, or null (no face
+   * there, or the explore / mean panel, which are not the scan's). `clientX`, `clientY`: CSS pixels.
+   * `through`: a panel whose face is tried where the one drawn has a hole (the brush restores what it
+   * removed from the scan panel by painting over the gap, on the reconstruction's surface there).
+   * @returns {{ panel: string, point: [number, number, number] } | null}
+   */
+  pick(clientX, clientY, { through = null } = {}) {
+    if (!this.renderer) return null;
+    const rect = this.renderer.domElement.getBoundingClientRect();
+    const fx = (clientX - rect.left) / rect.width, fy = (clientY - rect.top) / rect.height;
+    if (!(fx >= 0 && fx < 1 && fy >= 0 && fy < 1)) return null;
+    const shown = this.#shownPanels();
+    const { cols, rows } = grid(shown.length);
+    const col = Math.floor(fx * cols), row = Math.floor(fy * rows);
+    const panel = shown[row * cols + col];
+    const mesh = panel ? this.meshes[panel] : null;
+    if (!mesh || panel === 'explore' || panel === 'mean') return null;
+    // NDC inside the cell: the camera's aspect is the cell's (render sets it so for every cell).
+    const ndc = new THREE.Vector2(2 * (fx * cols - col) - 1, 1 - 2 * (fy * rows - row));
+    this.camera.aspect = (rect.width / cols) / Math.max(1, rect.height / rows);
+    this.camera.updateProjectionMatrix();
+    const ray = new THREE.Raycaster();
+    ray.setFromCamera(ndc, this.camera);
+    const hitOn = (m) => {
+      if (!m) return null;
+      const visible = m.visible;
+      m.visible = true;
+      const hit = ray.intersectObject(m, false)[0];
+      m.visible = visible;
+      return hit ?? null;
+    };
+    const hit = hitOn(mesh) ?? (through && through !== panel ? hitOn(this.meshes[through]) : null);
+    return hit ? { panel, point: [hit.point.x, hit.point.y, hit.point.z] } : null;
+  }
+
+  /** Whether a left-drag turns the view (OrbitControls); off while the brush paints. */
+  setTurning(on) {
+    if (this.controls) this.controls.enableRotate = on;
   }
 
   /** Draws now. */

@@ -16,6 +16,9 @@ let model = null;
 let modelName = '';
 /** The current example in model topology as given to setExample (MeshData), its file name, and how it came. */
 let example = null;
+// The brush (REQUEST.brush): 1 where the user removed an observed vertex of `example` (then missing for eq. 8;
+// `example` keeps its position as the truth the hole error is measured against); null when nothing is brushed.
+let brushed = null;
 let exampleName = null;
 let exampleKind = null; // 'registered' (a PLY in the model's topology) | 'fitted' (a scan fitted by core/fit)
 /** Coefficients of the fitted approximation (α, β), for the morph; null without a fit. */
@@ -139,6 +142,32 @@ function countObserved(ex) {
   return k;
 }
 
+/** The example eq. 8 sees: `example` with the brushed vertices missing (itself when nothing is brushed). */
+function effectiveExample() {
+  if (!example || !brushed) return example;
+  const n = brushed.length, valid = new Uint8Array(n);
+  for (let i = 0; i < n; ++i) valid[i] = (example.valid ? example.valid[i] : 1) && !brushed[i] ? 1 : 0;
+  return { ...example, valid };
+}
+
+/**
+ * The hole error: the mean distance |x_i − s_i| over the brushed vertices i between `positions` (3n, a
+ * reconstruction) and the example's own positions there (the truth the brush hid), model unit; null
+ * when nothing is brushed.
+ */
+function holeError(positions) {
+  if (!brushed) return null;
+  const p = example.positions;
+  let sum = 0, count = 0;
+  for (let i = 0; i < brushed.length; ++i) {
+    if (!brushed[i]) continue;
+    const dx = positions[3 * i] - p[3 * i], dy = positions[3 * i + 1] - p[3 * i + 1], dz = positions[3 * i + 2] - p[3 * i + 2];
+    sum += Math.sqrt(dx * dx + dy * dy + dz * dz);
+    count += 1;
+  }
+  return count ? sum / count : null;
+}
+
 function postModel() {
   const mean = model.mean();
   const shown = { positions: ownBuffer(mean.positions), colors: ownBuffer(mean.colors), triangles: ownBuffer(mean.triangles) };
@@ -152,8 +181,10 @@ function postExample(scanShown = null) {
     post({ type: EVENT.example, name: null, kind: null, partial: null, observed: 0 });
     return;
   }
-  const mesh = scanShown ?? partialForDisplay(example, model.mean()).mesh;
-  post({ type: EVENT.example, name: exampleName, kind: exampleKind, partial: mesh, observed: countObserved(example) },
+  const shown = effectiveExample();
+  const mesh = scanShown ?? partialForDisplay(shown, model.mean()).mesh;
+  post({ type: EVENT.example, name: exampleName, kind: exampleKind, partial: mesh, observed: countObserved(shown),
+         brushed: brushed ? countObserved(example) - countObserved(shown) : 0 },
     meshTransfer(mesh));
 }
 
@@ -226,8 +257,9 @@ function postReconstruction(sigma2, { withDistance = true, withColors = true, se
   const normals = ownBuffer(r.normals);
   const observedRms = observedRmsAt(sigma2);
   const distance = withDistance ? distanceToExample(positions) : null;
+  const hole = holeError(positions);
   const workerMs = performance.now() - t0;
-  post({ type: EVENT.reconstruction, sigma2, df, observedRms, positions, colors, normals, distance, workerMs, recycledArrays,
+  post({ type: EVENT.reconstruction, sigma2, df, observedRms, holeError: hole, positions, colors, normals, distance, workerMs, recycledArrays,
          queueMs: sentAt === null ? null : startedAt - sentAt, postedAt: clock() },
     [positions, colors, normals, distance].filter(Boolean).map((a) => a.buffer));
 }
@@ -257,6 +289,7 @@ function setExample(ex, name, kind) {
   example = ex;
   exampleName = name;
   exampleKind = kind;
+  brushed = null;
 }
 
 /** Whether a mesh is in the model's topology: the model's vertex count and the same triangles. */
@@ -279,19 +312,60 @@ function inModelTopology(mesh) {
 const SLIDER_STATES_BYTES = 128 * 1024 * 1024;
 let sliderStatesWanted = true;
 
+let sliderStatesJob = 0; // bumped by every new example or cancel: a job whose number is old stops
+
+/**
+ * Computes the slider states position by position after the page is interactive: each position is its
+ * own task (setTimeout), so the page's requests (a σ² move, a fit) are answered in between, and the
+ * states are posted once complete. Posts { pending: true } first (the page's whenIdle waits for the
+ * states), or { pending: false } when there will be none.
+ */
 function postSliderStates() {
-  if (!example || !sliderStatesWanted || !curves) return;
-  const n = model.info.vertices, count = curves.sigma2.length;
-  if (count * 7 * n * 4 > SLIDER_STATES_BYTES) return;
-  const positions = new Float32Array(count * 3 * n), normals = new Float32Array(count * 3 * n);
-  const distance = new Float32Array(count * n);
-  for (let p = 0; p < count; ++p) {
-    const at = { positions: positions.subarray(3 * n * p, 3 * n * (p + 1)), normals: normals.subarray(3 * n * p, 3 * n * (p + 1)) };
-    const r = model.reconstructArrays(curves.sigma2[p], model.info.sigma2Texture, false, at);
-    distanceToExample(r.positions, distance.subarray(n * p, n * (p + 1)));
+  const job = ++sliderStatesJob;
+  const n = model?.info.vertices ?? 0, count = curves?.sigma2.length ?? 0;
+  const states = Boolean(example && sliderStatesWanted && curves && count * 7 * n * 4 <= SLIDER_STATES_BYTES);
+  const hole = Boolean(example && brushed && curves);
+  if (!states && !hole) {
+    post({ type: EVENT.sliderStates, pending: false });
+    return;
   }
-  post({ type: EVENT.sliderStates, sigma2: curves.sigma2.slice(), df: curves.df.slice(), rms: curves.rms.slice(),
-         positions, normals, distance }, [positions.buffer, normals.buffer, distance.buffer]);
+  post({ type: EVENT.sliderStates, pending: true });
+  // Without states (a big model) the hole curve still needs every position's reconstruction: one scratch.
+  const positions = new Float32Array((states ? count : 1) * 3 * n), normals = new Float32Array((states ? count : 1) * 3 * n);
+  const distance = states ? new Float32Array(count * n) : null;
+  const holeCurve = hole ? new Float64Array(count) : null;
+  const sigma2 = curves.sigma2.slice(), df = curves.df.slice(), rms = curves.rms.slice();
+  const at = model;
+  let p = 0;
+  const next = () => {
+    if (job !== sliderStatesJob || at !== model) return; // superseded: the newer job posts its own
+    try {
+      const q = states ? p : 0;
+      const into = { positions: positions.subarray(3 * n * q, 3 * n * (q + 1)), normals: normals.subarray(3 * n * q, 3 * n * (q + 1)) };
+      const r = model.reconstructArrays(sigma2[p], model.info.sigma2Texture, false, into);
+      if (states) distanceToExample(r.positions, distance.subarray(n * p, n * (p + 1)));
+      if (hole) holeCurve[p] = holeError(r.positions);
+    } catch (e) {
+      post({ type: EVENT.sliderStates, pending: false });
+      post({ type: EVENT.error, id: null, message: `slider states: ${messageOf(e)}` });
+      return;
+    }
+    if (++p < count) {
+      setTimeout(next, 0);
+      return;
+    }
+    const holeOfMean = hole ? holeError(model.mean().positions) : null;
+    post({ type: EVENT.sliderStates, pending: false, sigma2, df, rms, holeCurve, holeOfMean,
+           ...(states ? { positions, normals, distance } : {}) },
+      states ? [positions.buffer, normals.buffer, distance.buffer] : []);
+  };
+  setTimeout(next, 0);
+}
+
+/** Stops slider states in progress (a new scan or model is coming); the page stops waiting for them. */
+function cancelSliderStates() {
+  sliderStatesJob += 1;
+  post({ type: EVENT.sliderStates, pending: false });
 }
 
 /** All shown state after a new example: the scan panel, the fit, the reconstruction, completion, curves. */
@@ -378,6 +452,33 @@ function exploreCoefficients({ sigma2, factor, shapeOffsets, textureOffsets, mor
   return { alpha, beta, factor, base };
 }
 
+/**
+ * Makes `next` (Uint8Array n or null) the brush and eq. 8 follow it; refuses (keeping the brush as it
+ * was) a brush that leaves no observed vertex. Returns { brushed }.
+ */
+function applyBrush(next, sigma2) {
+  const before = brushed;
+  brushed = next && next.some((v) => v) ? next : null;
+  const shown = effectiveExample();
+  if (countObserved(shown) === 0) {
+    brushed = before;
+    throw new Error('the brush would leave no observed vertex: eq. 8 needs some of the scan');
+  }
+  try {
+    model.setExample(shown);
+  } catch (e) {
+    brushed = before;
+    model.setExample(effectiveExample());
+    throw e;
+  }
+  postExample();
+  postCurves();
+  postReconstruction(sigma2 ?? model.info.sigma2Shape);
+  postCompletion(sigma2 ?? model.info.sigma2Shape);
+  postSliderStates();
+  return { brushed: brushed ? countObserved(example) - countObserved(shown) : 0 };
+}
+
 const handlers = {
   async [REQUEST.init]({ modelUrl, exampleUrl, wasmUrl, sliderStates = true }) {
     sliderStatesWanted = sliderStates;
@@ -415,6 +516,7 @@ const handlers = {
 
   async [REQUEST.loadModel]({ bytes, name, sigma2 }) {
     if (!rm) throw new Error('the wasm module is not loaded yet');
+    cancelSliderStates();
     progress('model', 0.1, `Reading ${name}…`);
     const u8 = new Uint8Array(bytes);
     // A statismo / Basel Face Model .h5 (by its HDF5 signature): h5wasm reads the datasets, the core
@@ -430,7 +532,9 @@ const handlers = {
     fitted = null;
     pinned = null;
     exploreBase = { kind: 'current', alpha: null, beta: null };
-    // Keep the example when it is in the new model's topology; otherwise the model has none.
+    // Keep the example when it is in the new model's topology; otherwise the model has none. A brush is
+    // dropped (the new model shows the example whole).
+    brushed = null;
     if (example && example.positions.length === 3 * model.info.vertices) {
       try {
         model.setExample(example);
@@ -448,6 +552,7 @@ const handlers = {
   },
 
   async [REQUEST.loadScan]({ bytes, name: given, sigma2, fit, related: relatedGiven, maxBytes }) {
+    cancelSliderStates();
     if (!model) throw new Error('no model is loaded yet');
     const t0 = performance.now();
     progress('scan', 0.02, `Reading ${given}…`);
@@ -517,6 +622,7 @@ const handlers = {
       distance: ownBuffer(out.distance), observedRms: out.observedRms, matchedFraction: out.matchedFraction,
     };
     example = out.warped;
+    brushed = null;
     exampleName = name;
     exampleKind = 'fitted';
     const scanShown = { positions: ownBuffer(out.scan), colors: mesh.colors ? ownBuffer(mesh.colors) : null,
@@ -527,6 +633,44 @@ const handlers = {
     // Why the fit may be poor (little overlap, a large residual, a scale at its bound): the page shows them.
     return { result: { kind: 'fitted', ms: fitMs, vertices, matchedFraction: out.matchedFraction, name, notes,
                        warnings: Array.from(out.warnings ?? []) } };
+  },
+
+  /**
+   * The brush: marks the example's observed vertices within `radius` (model unit) of any of `points`
+   * (3·m floats, model frame) as missing, or with `restore` observed again; then eq. 8 from what is left,
+   * and everything that depends on it (scan panel, curves, reconstruction at `sigma2`, completion, slider
+   * states and the hole curve). Returns { brushed: vertices brushed out }.
+   */
+  async [REQUEST.brush]({ points, radius, restore, sigma2 }) {
+    if (!model) throw new Error('no model is loaded yet');
+    if (!example) throw new Error('there is no scan to brush: open or fit one first');
+    if (!(radius > 0) || !Number.isFinite(radius)) throw new Error(`the brush radius must be a positive number (got ${radius})`);
+    const n = model.info.vertices;
+    const next = brushed ? brushed.slice() : new Uint8Array(n);
+    const p = example.positions, valid = example.valid, r2 = radius * radius;
+    for (let i = 0; i < n; ++i) {
+      if (valid && !valid[i]) continue;
+      const x = p[3 * i], y = p[3 * i + 1], z = p[3 * i + 2];
+      for (let j = 0; j + 2 < points.length; j += 3) {
+        const dx = x - points[j], dy = y - points[j + 1], dz = z - points[j + 2];
+        if (dx * dx + dy * dy + dz * dz <= r2) { next[i] = restore ? 0 : 1; break; }
+      }
+    }
+    return { result: applyBrush(next, sigma2) };
+  },
+
+  async [REQUEST.brushReset]({ sigma2 }) {
+    if (!model) throw new Error('no model is loaded yet');
+    if (!example) return { result: { brushed: 0 } };
+    return { result: applyBrush(null, sigma2) };
+  },
+
+  async [REQUEST.plain]() {
+    if (!model) throw new Error('no model is loaded yet');
+    if (!example) return { result: null };
+    const r = model.reconstructArrays(0, model.info.sigma2Texture, true);
+    const positions = ownBuffer(r.positions), colors = ownBuffer(r.colors), normals = ownBuffer(r.normals);
+    return { result: { positions, colors, normals }, transfer: [positions, colors, normals].filter(Boolean).map((a) => a.buffer) };
   },
 
   async [REQUEST.reconstruct]({ sigma2, sentAt }) {

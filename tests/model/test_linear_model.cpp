@@ -145,6 +145,80 @@ TEST_CASE("eq. 8: partial inference equals the ridge solve on the observed rows"
   CHECK_FALSE(PartialInference::create(model, MaskX::Ones(7), probe).ok());
 }
 
+namespace {
+/// eq. 8 by brute force on the explicitly gathered observed rows (the pseudo-inverse at σ² = 0, through
+/// an SVD that drops singular values below 1e-6·s₀): checks coefficients and the residual at several σ².
+void check_against_gathered_rows(const LinearModel& model, const MaskX& observed, const VectorXf& x) {
+  auto inf = PartialInference::create(model, observed, x);
+  REQUIRE(inf.ok());
+  std::vector<Eigen::Index> rows;
+  for (Eigen::Index i = 0; i < observed.size(); ++i)
+    if (observed[i]) rows.push_back(i);
+  MatrixXd cp(rows.size(), model.components());
+  VectorXd dp(rows.size());
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    cp.row(static_cast<Eigen::Index>(r)) = model.basis.row(rows[r]).cast<double>();
+    dp[static_cast<Eigen::Index>(r)] = x[rows[r]] - model.mean[rows[r]];
+  }
+  for (double s2 : {0.0, 1e-4, 0.1, 10.0}) {
+    CAPTURE(s2);
+    VectorXd brute;
+    if (s2 > 0) {
+      const MatrixXd a = cp.transpose() * cp + s2 * MatrixXd::Identity(cp.cols(), cp.cols());
+      brute = a.ldlt().solve(cp.transpose() * dp);
+    } else {
+      Eigen::JacobiSVD<MatrixXd> svd(cp, Eigen::ComputeThinU | Eigen::ComputeThinV);
+      svd.setThreshold(1e-6);
+      brute = svd.solve(dp);
+    }
+    CHECK((inf->coefficients(s2) - brute).norm() <= 1e-6 * std::max(1.0, brute.norm()));
+    CHECK(inf->observed_residual2(s2) == Approx((dp - cp * brute).squaredNorm()).epsilon(1e-6).margin(1e-9));
+  }
+}
+}  // namespace
+
+TEST_CASE("eq. 8: the Gram as D minus the missing rows agrees with the direct sum, and is not used where it would mislead", "[model][eq8]") {
+  // PartialInference::create takes C'ᵀC' = diag(‖cⱼ‖²) − C_mᵀC_m when C's columns are orthogonal and
+  // fewer rows are missing than observed; otherwise (or where a column keeps < 1 % of its energy in the
+  // observed rows) the direct sum. Every case must agree with the gathered rows to 1e-6.
+  const Eigen::Index d = 300;
+  const LinearModel pca = *build_pca(gaussian_data(d, 13, 8, 1.5));  // orthogonal columns, k = 12
+  const VectorXf x = gaussian_data(d, 1, 91, 1.5).col(0);
+  auto pattern = [&](double fraction_missing) {
+    MaskX m = MaskX::Ones(d);
+    for (Eigen::Index i = 0; i < d; ++i) m[i] = (static_cast<double>((i * 37) % d) < fraction_missing * d) ? 0 : 1;
+    return m;
+  };
+  for (double f : {0.1, 0.25, 0.49, 0.6}) {  // complement path, then (0.6) the direct one
+    CAPTURE(f);
+    check_against_gathered_rows(pca, pattern(f), x);
+  }
+  SECTION("a basis whose columns are not orthogonal takes the direct sum") {
+    LinearModel skew = pca;
+    synth::Rng rng(3);
+    MatrixXf mix = MatrixXf::Identity(skew.components(), skew.components());
+    for (Eigen::Index j = 1; j < mix.cols(); ++j) mix(j - 1, j) = static_cast<float>(0.3 * rng.gaussian());
+    skew.basis = pca.basis * mix;
+    check_against_gathered_rows(skew, pattern(0.25), x);
+  }
+  SECTION("a column carried only by missing rows: at σ² = 0 it gets the pseudo-inverse's 0") {
+    MaskX observed = pattern(0.25);
+    LinearModel local = pca;
+    // Replace the last column by one supported on missing rows only, orthogonal to the others.
+    VectorXd c = VectorXd::Zero(d);
+    for (Eigen::Index i = 0; i < d; ++i)
+      if (!observed[i]) c[i] = std::sin(0.3 * static_cast<double>(i));
+    // c ⊥ cⱼ needs only c ⊥ (cⱼ on the missing rows): project those out, and c stays zero where observed.
+    MatrixXd others = pca.basis.leftCols(pca.components() - 1).cast<double>();
+    for (Eigen::Index i = 0; i < d; ++i)
+      if (observed[i]) others.row(i).setZero();
+    c -= others * (others.transpose() * others).ldlt().solve(others.transpose() * c);
+    local.basis.col(local.components() - 1) = (0.5 * c / c.norm()).cast<float>();
+    check_against_gathered_rows(local, observed, x);
+    CHECK(std::abs(PartialInference::create(local, observed, x)->coefficients(0.0)[local.components() - 1]) < 1e-9);
+  }
+}
+
 TEST_CASE("eq. 9: held-out σ² recovers the noise of data drawn from the PPCA model", "[model][eq9]") {
   // Data from eq. 5 with a known C (d = 400, k = 4) and σ² = 0.04; the model keeps the true 4 components.
   const Eigen::Index d = 400, k = 4;

@@ -150,7 +150,7 @@ describe('rmorph page: the whole workflow', { timeout: 600_000 }, () => {
 
   it('every view: drawn, centred, and different from the others; legend and key where they belong', async () => {
     const options = await page.$$eval(`${T('view-select')} option`, (os) => os.map((o) => o.value));
-    assert.deepEqual(options, ['all', 'example', 'approximation', 'reconstruction', 'completion', 'distance', 'mean', 'explore']);
+    assert.deepEqual(options, ['all', 'example', 'approximation', 'plain', 'reconstruction', 'completion', 'distance', 'mean', 'explore']);
     const shots = {};
     for (const view of options.filter((v) => v !== 'explore')) {
       await page.selectOption(T('view-select'), view);
@@ -176,6 +176,10 @@ describe('rmorph page: the whole workflow', { timeout: 600_000 }, () => {
         // The fit and the reconstruction at the model's σ² are two estimates of the same face (the fit's
         // data weight is that σ²): alike on purpose; they part as σ² moves (checked below).
         if (names[i] === 'approximation' && names[j] === 'reconstruction') continue;
+        // So are the plain reconstruction (σ² = 0) and these two while σ² is the model's small estimate;
+        // tests/web/brush.test.mjs checks that plain and a large σ² part.
+        const other = names[i] === 'plain' ? names[j] : names[j] === 'plain' ? names[i] : null;
+        if (['approximation', 'reconstruction'].includes(other)) continue;
         const d = imageDifference(shots[names[i]], shots[names[j]]);
         assert.ok(d > 1, `views ${names[i]} and ${names[j]} differ by only ${d.toFixed(2)}`);
       }

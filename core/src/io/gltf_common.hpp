@@ -649,15 +649,22 @@ class AccessorReader {
         return invalid_data(name + " runs past the end of its bufferView");
       }
       const std::uint8_t* base = bytes.data() + a.byteOffset;
-      for (std::size_t i = 0; i < n; ++i) {
-        const std::uint8_t* p = base + i * stride;
-        for (std::size_t c = 0; c < uk; ++c) {
-          out[uk * i + c] = component_value(p + c * static_cast<std::size_t>(csize), a.componentType);
+      if (is_float && stride == elem && comps == k) {
+        std::memcpy(out, base, n * elem);  // tightly packed floats: the layout of `out`
+      } else {
+        switch (a.componentType) {  // the component type as a template argument: no switch per value
+          case TINYGLTF_COMPONENT_TYPE_FLOAT: convert<TINYGLTF_COMPONENT_TYPE_FLOAT>(base, n, stride, uk, out); break;
+          case TINYGLTF_COMPONENT_TYPE_SHORT: convert<TINYGLTF_COMPONENT_TYPE_SHORT>(base, n, stride, uk, out); break;
+          case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT:
+            convert<TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT>(base, n, stride, uk, out);
+            break;
+          case TINYGLTF_COMPONENT_TYPE_BYTE: convert<TINYGLTF_COMPONENT_TYPE_BYTE>(base, n, stride, uk, out); break;
+          default: convert<TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE>(base, n, stride, uk, out); break;
         }
       }
     }
     if (a.sparse.isSparse) RMORPH_RETURN_IF_ERROR(apply_sparse(a, n, k, comps, csize, out, name));
-    for (std::size_t i = 0; i < uk * n; ++i) {
+    for (std::size_t i = 0; is_float && i < uk * n; ++i) {  // normalised integers are always finite
       if (!std::isfinite(out[i])) {
         return invalid_data(name + ": vertex " + num(std::uint64_t{i / uk}) + " has " +
                             (std::isnan(out[i]) ? "a NaN" : "an infinite") + " value");
@@ -734,6 +741,20 @@ class AccessorReader {
   }
 
  private:
+  /// `n` elements of `uk` components of type `kType` (component_value's rules), `stride` bytes apart.
+  template <int kType>
+  static void convert(const std::uint8_t* base, std::size_t n, std::size_t stride, std::size_t uk, float* out) {
+    constexpr std::size_t kSize = kType == TINYGLTF_COMPONENT_TYPE_FLOAT ? 4
+                                  : (kType == TINYGLTF_COMPONENT_TYPE_SHORT ||
+                                     kType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT)
+                                      ? 2
+                                      : 1;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint8_t* p = base + i * stride;
+      for (std::size_t c = 0; c < uk; ++c) out[uk * i + c] = component_value(p + c * kSize, kType);
+    }
+  }
+
   Status apply_sparse(const tinygltf::Accessor& a, std::size_t n, int k, int comps, int csize, float* out,
                       const std::string& name) const {
     const auto& sp = a.sparse;

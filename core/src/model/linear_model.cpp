@@ -9,6 +9,7 @@
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <string>
 #include <thread>
 #include <vector>
@@ -139,6 +140,94 @@ double degrees_of_freedom(const LinearModel& model, double sigma2) {
 
 double variance_sum(const LinearModel& model) { return model.w.squaredNorm(); }
 
+namespace {
+
+/// Whether C's columns are orthogonal to within float32 rounding: with s a ±1 probe, v = D^-½ s and
+/// R = D^-½ CᵀC D^-½ (the columns' cosines; D = diag(‖cⱼ‖²), `norms2`), ‖(R − I)s‖ ≤ 1e-7·‖s‖ for two
+/// probes. An orthogonal basis rounded to float32 gives about 1e-9 here (50,176 vertices × 199); the
+/// 16-bit targets of a compact model GLB give 3e-7 to 5e-5 (growing with k) and take the direct sum: on
+/// that model dropping their cosines would move reconstructions by 0.012 mm, where float32's 1e-9 moves
+/// them by 1.5e-5 mm. A basis that is not orthogonal fails at the first probe with near certainty.
+/// O(d·k) per probe, in double.
+bool orthogonal_columns(const MatrixXf& basis, const VectorXd& norms2) {
+  const Eigen::Index d = basis.rows(), k = basis.cols();
+  constexpr Eigen::Index kBlock = 1024;
+  for (std::uint32_t probe = 0; probe < 2; ++probe) {
+    VectorXd s(k), v(k);
+    std::uint32_t state = 0x9e3779b9u * (probe + 1);
+    for (Eigen::Index j = 0; j < k; ++j) {
+      state = state * 1664525u + 1013904223u;  // LCG: a fixed ±1 pattern, the same on every run
+      s[j] = norms2[j] > 0.0 ? ((state >> 31) != 0 ? 1.0 : -1.0) : 0.0;
+      v[j] = norms2[j] > 0.0 ? s[j] / std::sqrt(norms2[j]) : 0.0;
+    }
+    VectorXd z = VectorXd::Zero(k);  // Cᵀ(C v), by blocks of rows in double
+    for (Eigen::Index r0 = 0; r0 < d; r0 += kBlock) {
+      const Eigen::Index rows = std::min(kBlock, d - r0);
+      const MatrixXd block = basis.middleRows(r0, rows).cast<double>();
+      z.noalias() += block.transpose() * (block * v);
+    }
+    double off2 = 0.0;
+    for (Eigen::Index j = 0; j < k; ++j) {
+      if (norms2[j] == 0.0) continue;
+      const double e = z[j] / std::sqrt(norms2[j]) - s[j];
+      off2 += e * e;
+    }
+      if (!(off2 <= 1e-14 * s.squaredNorm())) return false;
+  }
+  return true;
+}
+
+/// The sums of PartialInference::create over the rows of C: C'ᵀ(x' − x̄') and ‖x' − x̄'‖² over the observed
+/// rows, and the Gram's lower triangle over the observed rows (C'ᵀC') or, with `complement`, over the
+/// missing rows (C_mᵀC_m). Blocks of 1024 rows in double, so C' is never copied whole.
+Status accumulate_observed(const LinearModel& model, const MaskX& observed, const VectorXf& x, bool complement,
+                           MatrixXd& gram, VectorXd& ctd, double& data_norm2, Eigen::Index& observed_count) {
+  const Eigen::Index d = model.dim(), k = model.components();
+  gram = MatrixXd::Zero(k, k);
+  ctd = VectorXd::Zero(k);
+  data_norm2 = 0.0;
+  observed_count = 0;
+  constexpr Eigen::Index kBlock = 1024;
+  MatrixXd rows(kBlock, k), gram_rows(complement ? kBlock : 0, k);
+  VectorXd diff(kBlock);
+  Eigen::Index filled = 0, gram_filled = 0;
+  auto flush = [&]() {
+    if (filled == 0) return;
+    if (k > 0) {  // Eigen's products bind a reference to the data of an empty matrix (UB)
+      if (!complement) gram.selfadjointView<Eigen::Lower>().rankUpdate(rows.topRows(filled).transpose());
+      ctd.noalias() += rows.topRows(filled).transpose() * diff.head(filled);
+    }
+    filled = 0;
+  };
+  auto flush_gram = [&]() {
+    if (gram_filled == 0) return;
+    gram.selfadjointView<Eigen::Lower>().rankUpdate(gram_rows.topRows(gram_filled).transpose());
+    gram_filled = 0;
+  };
+  for (Eigen::Index r = 0; r < d; ++r) {
+    if (observed[r] == 0) {
+      if (complement) {
+        gram_rows.row(gram_filled) = model.basis.row(r).cast<double>();
+        if (++gram_filled == kBlock) flush_gram();
+      }
+      continue;
+    }
+    rows.row(filled) = model.basis.row(r).cast<double>();
+    diff[filled] = static_cast<double>(x[r]) - static_cast<double>(model.mean[r]);
+    if (!std::isfinite(diff[filled])) {
+      return invalid_argument("partial inference: observed coordinate " + std::to_string(r) + " is not finite");
+    }
+    data_norm2 += diff[filled] * diff[filled];
+    ++observed_count;
+    if (++filled == kBlock) flush();
+  }
+  flush();
+  flush_gram();
+  return ok_status();
+}
+
+}  // namespace
+
 StatusOr<PartialInference> PartialInference::create(const LinearModel& model, const MaskX& observed,
                                                     const VectorXf& x) {
   const Eigen::Index d = model.dim();
@@ -147,34 +236,34 @@ StatusOr<PartialInference> PartialInference::create(const LinearModel& model, co
                             std::to_string(x.size()) + " and " + std::to_string(observed.size()));
   }
   const Eigen::Index k = model.components();
-  MatrixXd gram = MatrixXd::Zero(k, k);  // C'ᵀC'
-  VectorXd ctd = VectorXd::Zero(k);      // C'ᵀ(x' − x̄')
-  PartialInference p;
-  // Accumulate over observed rows in blocks, so C' is never copied whole.
-  constexpr Eigen::Index kBlock = 1024;
-  MatrixXd rows(kBlock, k);
-  VectorXd diff(kBlock);
-  Eigen::Index filled = 0;
-  auto flush = [&]() {
-    if (filled == 0) return;
-    if (k > 0) {  // Eigen's products bind a reference to the data of an empty matrix (UB)
-      gram.selfadjointView<Eigen::Lower>().rankUpdate(rows.topRows(filled).transpose());
-      ctd.noalias() += rows.topRows(filled).transpose() * diff.head(filled);
-    }
-    filled = 0;
-  };
-  for (Eigen::Index r = 0; r < d; ++r) {
-    if (observed[r] == 0) continue;
-    rows.row(filled) = model.basis.row(r).cast<double>();
-    diff[filled] = static_cast<double>(x[r]) - static_cast<double>(model.mean[r]);
-    if (!std::isfinite(diff[filled])) {
-      return invalid_argument("partial inference: observed coordinate " + std::to_string(r) + " is not finite");
-    }
-    p.data_norm2_ += diff[filled] * diff[filled];
-    ++p.observed_count_;
-    if (++filled == kBlock) flush();
+  const Eigen::Index missing = d - observed.cast<Eigen::Index>().sum();
+  // C'ᵀC' over the observed rows costs (d − missing)·k²/2. When fewer rows are missing than observed and
+  // C's columns are orthogonal (LinearModel's invariant, checked here by probes since the model may come
+  // from any file), C'ᵀC' = CᵀC − C_mᵀC_m = D − C_mᵀC_m with D = diag(‖cⱼ‖²) and C_m the missing rows, at
+  // missing·k²/2: a third of the cost with a quarter of the face missing. Both sums are in double.
+  VectorXd norms2;
+  bool complement = false;
+  if (k > 0 && missing < d - missing) {
+    norms2.resize(k);
+    for (Eigen::Index j = 0; j < k; ++j) norms2[j] = model.basis.col(j).cast<double>().squaredNorm();
+    complement = orthogonal_columns(model.basis, norms2);
   }
-  flush();
+  MatrixXd gram;  // C'ᵀC' (lower triangle)
+  VectorXd ctd;   // C'ᵀ(x' − x̄')
+  PartialInference p;
+  RMORPH_RETURN_IF_ERROR(accumulate_observed(model, observed, x, complement, gram, ctd, p.data_norm2_, p.observed_count_));
+  if (complement) {
+    // D − C_mᵀC_m. The off-diagonal cosines the probes allow (≲ 1e-6) are relative to ‖cᵢ‖‖cⱼ‖; where a
+    // column keeps under 1 % of its energy in the observed rows they would be large against what is left
+    // of it, so such an example takes the direct sum instead.
+    gram = -gram;
+    gram.diagonal() += norms2;
+    bool kept = true;
+    for (Eigen::Index j = 0; j < k; ++j) kept = kept && gram(j, j) >= 0.01 * norms2[j];
+    if (!kept) {
+      RMORPH_RETURN_IF_ERROR(accumulate_observed(model, observed, x, false, gram, ctd, p.data_norm2_, p.observed_count_));
+    }
+  }
   if (p.observed_count_ == 0) return invalid_argument("partial inference: no coordinate is observed");
   gram = gram.selfadjointView<Eigen::Lower>();
   if (k == 0) {  // a model of the mean alone: nothing to infer (Eigen's solver does not take 0×0)
