@@ -8,6 +8,7 @@
 #   web/*                                              the page (HTML, CSS, ES modules)
 #   node_modules/three/build/three.module.js (+ three.core.js), examples/jsm/controls/OrbitControls.js
 #   node_modules/draco3d/draco_decoder_nodejs.js + draco_decoder.wasm  (Draco scans, loaded on demand)
+#   node_modules/draco3d/draco_encoder_nodejs.js + draco_encoder.wasm  (Draco exports, loaded on demand)
 #   node_modules/h5wasm/dist/esm/hdf5_hl.js + hdf5_util.js  (statismo .h5 models, loaded on demand)
 #   $RMORPH_WASM_BUILD/wasm/rmorph_web.js + .wasm      the page's ES6 wasm module (default build/wasm-release)
 #   wasm/rmorph.js                                     the JS layer over it
@@ -37,6 +38,8 @@ need "$three/build/three.module.js" "run: npm ci"
 need "$three/examples/jsm/controls/OrbitControls.js" "run: npm ci"
 need "node_modules/draco3d/draco_decoder_nodejs.js" "run: npm ci"
 need "node_modules/draco3d/draco_decoder.wasm" "run: npm ci"
+need "node_modules/draco3d/draco_encoder_nodejs.js" "run: npm ci"
+need "node_modules/draco3d/draco_encoder.wasm" "run: npm ci"
 need "node_modules/h5wasm/dist/esm/hdf5_util.js" "run: npm ci"
 need "$wasm_build/wasm/rmorph_web.js" "run: cmake --preset wasm-release && cmake --build --preset wasm-release"
 need "$wasm_build/wasm/rmorph_web.wasm" "run: cmake --build --preset wasm-release"
@@ -69,6 +72,9 @@ cp "$three/LICENSE" "$out/vendor/three/LICENSE" 2>/dev/null || true
 mkdir -p "$out/vendor/draco"
 cp node_modules/draco3d/draco_decoder_nodejs.js "$out/vendor/draco/draco_decoder.js"
 cp node_modules/draco3d/draco_decoder.wasm "$out/vendor/draco/"
+# and its encoder, loaded only when the page exports a Draco GLB
+cp node_modules/draco3d/draco_encoder_nodejs.js "$out/vendor/draco/draco_encoder.js"
+cp node_modules/draco3d/draco_encoder.wasm "$out/vendor/draco/"
 # h5wasm (npm; HDF5 compiled to wasm, its binary inside hdf5_util.js): the worker imports it only when a
 # statismo .h5 model arrives (web/statismo.js).
 mkdir -p "$out/vendor/h5wasm"

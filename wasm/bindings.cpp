@@ -19,6 +19,7 @@ EMSCRIPTEN_BINDINGS(rmorph) {
       .function("reconstructArrays", &ModelHandle::reconstruct_arrays)
       .function("observedRms", &ModelHandle::observed_rms)
       .function("exportGlb", &ModelHandle::export_glb)
+      .function("exportMesh", &ModelHandle::export_mesh)
       .function("modelGlb", &ModelHandle::model_glb)
       .function("fitBegin", &ModelHandle::fit_begin)
       .function("fitStep", &ModelHandle::fit_step)

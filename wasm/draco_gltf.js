@@ -336,3 +336,118 @@ export function decompressDracoGlb(draco, bytes, name = 'scan.glb') {
   if (json.buffers?.[0] !== undefined) json.buffers[0].byteLength = length;
   return writeGlb(json, merged);
 }
+
+// --- Writing: a plain GLB (as rmorph writes one) compressed with KHR_draco_mesh_compression -------------
+
+/** Draco quantization bits per glTF attribute (POSITION 16: 0.3 m / 2¹⁶ ≈ 5 µm on a face). */
+const QUANTIZATION = { POSITION: 16, NORMAL: 12, COLOR_0: 10, TEXCOORD_0: 12 };
+
+/**
+ * `bytes`, a GLB whose triangle primitives have FLOAT attributes and indices (what exportMesh writes),
+ * with every primitive's attributes and indices compressed by the npm draco3d encoder module `encoder`
+ * (sequential encoding, so point order and count stay those of the accessors) and
+ * KHR_draco_mesh_compression declared used and required. Views no compressed accessor uses are kept.
+ * Returns the new GLB (Uint8Array).
+ */
+export function compressDracoGlb(encoder, bytes, name = 'mesh.glb') {
+  const { json, bin } = parseGlb(bytes, name);
+  const accessors = json.accessors ?? [];
+  const views = json.bufferViews ?? [];
+  const compressed = new Set(); // accessor indices whose data moves into a Draco payload
+  const payloads = []; // { primitive, bytes, attributes }
+  const floats = (index, what) => {
+    const a = accessors[index];
+    if (!a || a.componentType !== 5126 || a.bufferView === undefined || a.sparse) fail(name, `${what} is not a plain FLOAT accessor`);
+    const v = views[a.bufferView];
+    const comps = { SCALAR: 1, VEC2: 2, VEC3: 3, VEC4: 4 }[a.type];
+    if (!comps || (v.byteStride && v.byteStride !== 4 * comps)) fail(name, `${what} is not tightly packed`);
+    const start = (v.byteOffset ?? 0) + (a.byteOffset ?? 0);
+    return { array: new Float32Array(bin.slice(start, start + 4 * comps * a.count).buffer), comps, count: a.count };
+  };
+  const indicesOf = (index) => {
+    const a = accessors[index];
+    const type = { 5121: Uint8Array, 5123: Uint16Array, 5125: Uint32Array }[a?.componentType];
+    if (!type || a.bufferView === undefined) fail(name, 'the indices are not a plain unsigned accessor');
+    const v = views[a.bufferView];
+    const start = (v.byteOffset ?? 0) + (a.byteOffset ?? 0);
+    return Uint32Array.from(new type(bin.slice(start, start + type.BYTES_PER_ELEMENT * a.count).buffer));
+  };
+  for (const mesh of json.meshes ?? []) {
+    for (const primitive of mesh.primitives ?? []) {
+      if ((primitive.mode ?? 4) !== 4 || primitive.indices === undefined || primitive.targets) {
+        fail(name, 'only indexed triangle primitives without morph targets can be Draco-compressed');
+      }
+      const indices = indicesOf(primitive.indices);
+      const builder = new encoder.MeshBuilder();
+      const dracoMesh = new encoder.Mesh();
+      const enc = new encoder.Encoder();
+      const out = new encoder.DracoInt8Array();
+      try {
+        builder.AddFacesToMesh(dracoMesh, indices.length / 3, indices);
+        const attributes = {};
+        let count = null;
+        for (const [semantic, index] of Object.entries(primitive.attributes)) {
+          const { array, comps, count: n } = floats(index, semantic);
+          if (count !== null && n !== count) fail(name, `attribute ${semantic} has ${n} elements, not ${count}`);
+          count = n;
+          const kind = semantic === 'POSITION' ? encoder.POSITION : semantic === 'NORMAL' ? encoder.NORMAL
+            : semantic.startsWith('COLOR_') ? encoder.COLOR : semantic.startsWith('TEXCOORD_') ? encoder.TEX_COORD : encoder.GENERIC;
+          attributes[semantic] = builder.AddFloatAttributeToMesh(dracoMesh, kind, n, comps, array);
+          if (QUANTIZATION[semantic]) enc.SetAttributeQuantization(kind, QUANTIZATION[semantic]);
+          compressed.add(index);
+        }
+        enc.SetEncodingMethod(encoder.MESH_SEQUENTIAL_ENCODING);
+        const length = enc.EncodeMeshToDracoBuffer(dracoMesh, out);
+        if (!(length > 0)) fail(name, 'Draco encoding failed');
+        const data = new Uint8Array(length);
+        for (let i = 0; i < length; ++i) data[i] = out.GetValue(i) & 0xff;
+        payloads.push({ primitive, bytes: data, attributes });
+        compressed.add(primitive.indices);
+      } finally {
+        encoder.destroy(out);
+        encoder.destroy(enc);
+        encoder.destroy(dracoMesh);
+        encoder.destroy(builder);
+      }
+    }
+  }
+  // The new binary chunk: kept views first, then one view per Draco payload (4-byte aligned).
+  const keptViews = new Set();
+  accessors.forEach((a, i) => { if (!compressed.has(i) && a.bufferView !== undefined) keptViews.add(a.bufferView); });
+  for (const image of json.images ?? []) if (image.bufferView !== undefined) keptViews.add(image.bufferView);
+  const parts = [];
+  let offset = 0;
+  const newViews = [];
+  const remap = new Map();
+  const append = (data, view) => {
+    const at = offset;
+    parts.push(data);
+    offset += data.length;
+    const pad = (4 - (offset % 4)) % 4;
+    if (pad) { parts.push(new Uint8Array(pad)); offset += pad; }
+    newViews.push({ ...view, buffer: 0, byteOffset: at, byteLength: data.length });
+    return newViews.length - 1;
+  };
+  [...keptViews].sort((a, b) => a - b).forEach((i) => {
+    const v = views[i];
+    const start = v.byteOffset ?? 0;
+    remap.set(i, append(bin.subarray(start, start + v.byteLength), { byteStride: v.byteStride, target: v.target }));
+  });
+  for (const p of payloads) {
+    const view = append(p.bytes, {});
+    p.primitive.extensions = { ...(p.primitive.extensions ?? {}), [DRACO]: { bufferView: view, attributes: p.attributes } };
+  }
+  accessors.forEach((a, i) => {
+    if (compressed.has(i)) { delete a.bufferView; delete a.byteOffset; } else if (a.bufferView !== undefined) a.bufferView = remap.get(a.bufferView);
+  });
+  for (const image of json.images ?? []) if (image.bufferView !== undefined) image.bufferView = remap.get(image.bufferView);
+  for (const v of newViews) for (const k of Object.keys(v)) if (v[k] === undefined) delete v[k];
+  json.bufferViews = newViews;
+  const binary = new Uint8Array(offset);
+  let at = 0;
+  for (const part of parts) { binary.set(part, at); at += part.length; }
+  json.buffers = [{ byteLength: binary.length }];
+  json.extensionsUsed = [...new Set([...(json.extensionsUsed ?? []), DRACO])];
+  json.extensionsRequired = [...new Set([...(json.extensionsRequired ?? []), DRACO])];
+  return writeGlb(json, binary);
+}

@@ -6,6 +6,7 @@
 #include "conversions.hpp"
 #include "rmorph/fit/completion.hpp"
 #include "rmorph/io/model_file.hpp"
+#include "rmorph/io/obj.hpp"
 #include "rmorph/io/ply.hpp"
 #include "rmorph/io/statismo.hpp"
 #include "rmorph/model/linear_model.hpp"
@@ -255,6 +256,13 @@ val ModelHandle::fit_finish() {
   out.set("matchedFraction", fr.matched_fraction);
   out.set("observedRms", fr.observed_rms / s);
   out.set("poseScale", s);
+  // model → scan: x_scan = scale·R·x_model + t (scan units), R row-major; exportMesh takes it back.
+  val pose = val::object();
+  pose.set("scale", s);
+  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rot = fr.pose.rotation;
+  pose.set("rotation", doubles_to_js(Eigen::Map<const VectorXd>(rot.data(), 9)));
+  pose.set("translation", doubles_to_js(fr.pose.translation));
+  out.set("pose", pose);
   out.set("alpha", doubles_to_js(fr.alpha));
   out.set("beta", doubles_to_js(fr.beta));
   out.set("gamma", doubles_to_js(fr.gamma));
@@ -305,6 +313,42 @@ val ModelHandle::complete(double sigma2_shape, double sigma2_texture) const {
   out.set("observed", val(emscripten::typed_memory_view(static_cast<std::size_t>(c->observed.size()), c->observed.data()))
                           .call<val>("slice"));
   return out;
+}
+
+val ModelHandle::export_mesh(const val& mesh, const std::string& format, const val& pose) const {
+  if (!model_) return not_loaded();
+  auto m = mesh_from_js(mesh);
+  if (!m.ok()) return error_to_js(m.status());
+  mesh::Mesh out = std::move(m).value();
+  double mpu = io::meters_per_unit(model_->unit);  // metres per unit of what is written
+  if (present(pose)) {
+    fit::Pose p;
+    p.scale = pose["scale"].as<double>();
+    const VectorXd r = doubles_from_js(pose["rotation"]), t = doubles_from_js(pose["translation"]);
+    if (!(p.scale > 0.0) || !std::isfinite(p.scale) || r.size() != 9 || t.size() != 3 || !r.allFinite() || !t.allFinite()) {
+      return error_to_js(invalid_argument("the scan's pose must be { scale > 0, rotation: 9 numbers (row-major), translation: 3 }"));
+    }
+    p.rotation = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(r.data());
+    p.translation = t;
+    out = fit::to_scan_frame(out, p);
+    mpu = fit::nearest_scan_meters_per_unit(model_->unit, p);
+  }
+  if (format == "glb") {
+    auto glb = io::mesh_to_glb(out, mpu);
+    if (!glb.ok()) return error_to_js(glb.status());
+    return bytes_to_js(*glb);
+  }
+  if (format == "ply") {
+    auto ply = io::write_ply_bytes(out);
+    if (!ply.ok()) return error_to_js(ply.status());
+    return bytes_to_js(*ply);
+  }
+  if (format == "obj") {
+    auto obj = io::write_obj_text(out);
+    if (!obj.ok()) return error_to_js(obj.status());
+    return bytes_to_js(std::vector<std::uint8_t>(obj->begin(), obj->end()));
+  }
+  return error_to_js(invalid_argument("unknown export format '" + format + "' (expected glb, ply or obj)"));
 }
 
 val read_ply(const val& bytes, const std::string& name) {

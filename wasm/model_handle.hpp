@@ -43,6 +43,12 @@ class ModelHandle {
   emscripten::val observed_rms(double sigma2_shape) const;
   /// Uint8Array or { error }.
   emscripten::val export_glb(const emscripten::val& mesh) const;
+  /// `mesh` (MeshData, model frame) as `format` "glb" (metres), "ply" or "obj" (the unit of the frame):
+  /// in the model's frame when `pose` is null, else mapped into a fitted scan's frame by `pose`
+  /// ({ scale, rotation: 9 numbers row-major, translation: 3 }, model → scan as fitFinish gives it; the
+  /// GLB then declares the scan unit the pose implies, fit::nearest_scan_meters_per_unit). Uint8Array or
+  /// { error }.
+  emscripten::val export_mesh(const emscripten::val& mesh, const std::string& format, const emscripten::val& pose) const;
   emscripten::val model_glb() const;
 
   // --- Fitting a scan in any topology (core/fit), stepped so the worker can report progress ------------

@@ -2,6 +2,9 @@
 // user data throws a real `Error` whose message names the file and the problem.
 
 /** A triangle mesh crossing the JS boundary: flat, GL-ready arrays (copies, owned by JS). */
+/** A fitted scan's pose, model → scan: x_scan = scale·R·x_model + translation (scan units; R row-major). */
+export interface ScanPose { scale: number; rotation: Float64Array; translation: Float64Array; }
+
 export interface MeshData {
   /** 3·n positions, x y z per vertex, in the model's unit (see ModelInfo.unit). */
   positions: Float32Array;
@@ -107,6 +110,11 @@ export interface Model {
   observedRms(sigma2Shape: number): number;
   /** The mesh as a GLB (POSITION, NORMAL, COLOR_0; metres), e.g. the current reconstruction. */
   exportGlb(mesh: MeshData): Uint8Array;
+  /**
+   * The mesh as 'glb' (metres), 'ply' or 'obj' (the frame's unit): in the model's frame with `pose` null,
+   * else in a fitted scan's frame (the `pose` fitFinish gave: x_scan = scale·R·x_model + t).
+   */
+  exportMesh(mesh: MeshData, format: 'glb' | 'ply' | 'obj', pose?: ScanPose | null): Uint8Array;
   /** The model itself as an rmorph model GLB. */
   modelGlb(): Uint8Array;
   /**
@@ -171,6 +179,8 @@ export interface FitOutcome {
   observedRms: number;
   /** Scale of the model → scan similarity (scan units per model unit). */
   poseScale: number;
+  /** model → scan, for exportMesh in the scan's frame. */
+  pose: ScanPose;
   /** Why the fit may be poor (little overlap, a large residual, a scale at its bound); empty when none. */
   warnings: string[];
   /** The scan's triangles wind clockwise seen from outside; the fit took its normals reversed. */

@@ -70,6 +70,7 @@ class Model {
     return unwrap(this.#live().observedRms(sigma2Shape));
   }
   exportGlb(mesh) { return unwrap(this.#live().exportGlb(mesh)); }
+  exportMesh(mesh, format, pose = null) { return unwrap(this.#live().exportMesh(mesh, format, pose)); }
   /** Starts fitting a scan in any topology (its own frame and unit); the alignment runs in this call. */
   fitBegin(scan, name = 'scan', options = {}, onProgress = undefined) {
     return unwrap(this.#live().fitBegin(scan, name, options, onProgress));

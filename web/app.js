@@ -60,7 +60,6 @@ const DEFAULTS = Object.freeze({
   sliderStates: query.get('sliderStates') !== '0',
 });
 const SCAN_LIMIT = Math.min(MAX_SCAN_BYTES, Number(query.get('maxScanBytes')) || MAX_SCAN_BYTES);
-const EXPORT_NAME = 'rmorph-reconstruction.glb';
 /** Shape and texture components that get their own slider. */
 const SHAPE_SLIDERS = 3;
 const TEXTURE_SLIDERS = 2;
@@ -87,10 +86,12 @@ const ui = {
   view: $('view-select'),
   colours: $('colours'),
   resetView: $('reset-view'),
-  exportGlb: $('export-glb'),
-  exportCompletion: $('export-completion'),
-  exportExplore: $('export-explore'),
-  exportModel: $('export-model'),
+  exportWhat: $('export-what'),
+  exportFrame: $('export-frame'),
+  exportFormat: $('export-format'),
+  exportDraco: $('export-draco'),
+  exportGo: $('export-go'),
+  exportCoefficients: $('export-coefficients'),
   progress: $('progress'),
   cancel: $('cancel'),
   status: $('status'),
@@ -175,12 +176,9 @@ function setPhase(phase) {
   ui.slider.disabled = !usable;
   ui.scanInput.disabled = !usable;
   ui.modelInput.disabled = !(phase === 'ready' || (phase === 'failed' && page.model !== null));
-  ui.exportGlb.disabled = !(usable && page.example !== null);
+  syncExportControls(usable);
   for (const el of [ui.brushToggle, ui.brushMode, ui.brushRadius, ui.compare]) el.disabled = !(usable && page.example !== null);
   ui.brushReset.disabled = !(usable && page.example !== null && page.brush.brushed > 0);
-  ui.exportCompletion.disabled = !(usable && page.example !== null);
-  ui.exportExplore.disabled = !usable;
-  ui.exportModel.disabled = !usable;
   for (const el of [ui.caricature, ui.randomFace, ui.useCurrent, ui.morphTo, ui.pinFace, ui.morph,
     ...ui.components.querySelectorAll('input')]) el.disabled = !usable;
   // Cancel stops work in progress; after a failed start it retries.
@@ -853,8 +851,10 @@ ui.viewerArea.addEventListener('drop', (e) => {
 
 // --- Export -----------------------------------------------------------------------------------------------
 
-function download(bytes, name) {
-  const url = URL.createObjectURL(new Blob([bytes], { type: 'model/gltf-binary' }));
+const MIME = { glb: 'model/gltf-binary', ply: 'application/octet-stream', obj: 'model/obj', json: 'application/json', txt: 'text/plain' };
+
+function download(bytes, name, type = MIME[name.split('.').pop()] ?? 'application/octet-stream') {
+  const url = URL.createObjectURL(new Blob([bytes], { type }));
   const a = document.createElement('a');
   a.href = url;
   a.download = name;
@@ -865,37 +865,64 @@ function download(bytes, name) {
   setTimeout(() => URL.revokeObjectURL(url), 60_000);
 }
 
-async function exportFile(type, payload, name, describe) {
+
+/**
+ * The export controls: what needs an example (reconstruction, completion, coefficients of the
+ * reconstruction) waits for one; the model is a model GLB (no frame, no format choice); Draco is for GLB.
+ */
+function syncExportControls(usable = page.phase === 'ready' && page.model !== null) {
+  const what = ui.exportWhat.value;
+  const needsExample = what === 'reconstruction' || what === 'completion';
+  ui.exportWhat.disabled = !usable;
+  ui.exportFrame.disabled = !usable || what === 'model';
+  ui.exportFormat.disabled = !usable || what === 'model';
+  ui.exportDraco.disabled = !usable || what === 'model' || ui.exportFormat.value !== 'glb';
+  ui.exportGo.disabled = !usable || (needsExample && page.example === null);
+  ui.exportCoefficients.disabled = !usable || what === 'model' || (needsExample && page.example === null);
+}
+for (const el of [ui.exportWhat, ui.exportFormat]) el.addEventListener('change', () => syncExportControls());
+
+ui.exportGo.addEventListener('click', async () => {
   if (!page.model) return;
+  const what = ui.exportWhat.value;
+  const sigma2 = what === 'explored' ? currentSigma2() : page.shown.sigma2 ?? currentSigma2();
+  const draco = ui.exportDraco.checked && !ui.exportDraco.disabled;
+  const payload = { what, frame: ui.exportFrame.value, format: what === 'model' ? 'glb' : ui.exportFormat.value,
+                    draco, sigma2, explore: what === 'explored' ? exploreParams() : undefined };
   const session = page.session;
   try {
-    const { bytes } = await client.call(type, payload);
+    const { bytes, name, frame } = await client.call(REQUEST.export, payload);
     if (session !== page.session) return;
     download(bytes, name);
-    setStatus(`Exported ${name} (${(bytes.byteLength / 1024).toFixed(0)} kB${describe ? `, ${describe}` : ''}).`);
+    const describe = what === 'model' ? 'the model'
+      : what === 'explored' ? `caricature ×${Number(ui.caricature.value).toFixed(2)}` : formatSigma2(sigma2, page.model.info.unit);
+    const where = what === 'model' ? '' : frame === 'scan' ? ', in the scan\'s frame' :
+      payload.frame === 'scan' ? ', in the model\'s frame (this example was not fitted: its frame is the model\'s)' : ', in the model\'s frame';
+    setStatus(`Exported ${name} (${(bytes.byteLength / 1024).toFixed(0)} kB, ${describe}${where}${draco ? ', Draco' : ''}).`);
   } catch (e) {
     if (!(e instanceof CancelledError) && session === page.session) showError(e);
   } finally {
     checkIdle();
   }
-}
+});
 
-ui.exportGlb.addEventListener('click', () => {
-  if (page.shown.sigma2 === null) return;
-  exportFile(REQUEST.exportGlb, { sigma2: page.shown.sigma2, what: 'reconstruction' }, EXPORT_NAME,
-    formatSigma2(page.shown.sigma2, page.model.info.unit));
-});
-ui.exportCompletion.addEventListener('click', () => {
-  if (page.shown.sigma2 === null) return;
-  exportFile(REQUEST.exportGlb, { sigma2: page.shown.sigma2, what: 'completion' }, 'rmorph-completion.glb',
-    formatSigma2(page.shown.sigma2, page.model.info.unit));
-});
-ui.exportExplore.addEventListener('click', () => {
-  exportFile(REQUEST.exportGlb, { sigma2: currentSigma2(), what: 'explore', explore: exploreParams() }, 'rmorph-face.glb',
-    `caricature ×${Number(ui.caricature.value).toFixed(2)}`);
-});
-ui.exportModel.addEventListener('click', () => {
-  exportFile(REQUEST.exportModel, {}, page.model.name.replace(/\.glb$/i, '') + '-model.glb', 'the model');
+ui.exportCoefficients.addEventListener('click', async () => {
+  if (!page.model) return;
+  const what = ui.exportWhat.value;
+  const session = page.session;
+  try {
+    const { text, name } = await client.call(REQUEST.coefficients,
+      { what, sigma2: what === 'explored' ? currentSigma2() : page.shown.sigma2 ?? currentSigma2(),
+        explore: what === 'explored' ? exploreParams() : undefined });
+    if (session !== page.session) return;
+    const bytes = new TextEncoder().encode(text);
+    download(bytes.buffer, name, 'application/json');
+    setStatus(`Exported ${name} (the coefficients; \`rmorph export --coefficients ${name}\` rebuilds the face).`);
+  } catch (e) {
+    if (!(e instanceof CancelledError) && session === page.session) showError(e);
+  } finally {
+    checkIdle();
+  }
 });
 
 // --- Review (the paper's supervisor) ---------------------------------------------------------------------

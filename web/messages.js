@@ -43,10 +43,13 @@
  * @typedef {{ type: 'explore', id: number, random?: number | null, useCurrent?: boolean, pin?: boolean } & ExploreParams} ExploreRequest
  *   `random`: a seed, the base becomes a random face; `useCurrent`: back to the reconstruction; `pin`:
  *   remember the current base (with offsets) as the morph's second face.
- * @typedef {{ type: 'exportGlb', id: number, sigma2: number, what?: 'reconstruction' | 'completion' | 'explore',
- *   explore?: ExploreParams }} ExportGlbRequest
- *   A face as a GLB; `done.result` is { bytes: ArrayBuffer }.
- * @typedef {{ type: 'exportModel', id: number }} ExportModelRequest  the model GLB, { bytes }.
+ * @typedef {{ type: 'export', id: number, what: 'reconstruction' | 'completion' | 'explored' | 'model',
+ *   frame: 'scan' | 'model', format: 'glb' | 'ply' | 'obj', draco?: boolean, sigma2: number,
+ *   explore?: ExploreParams }} ExportRequest
+ *   A face (or the model, a model GLB) as a file, in a fitted scan's frame or the model's;
+ *   `done.result` is { bytes: ArrayBuffer, frame: the frame written, name: a file name }.
+ * @typedef {{ type: 'coefficients', id: number, what: string, sigma2: number, explore?: ExploreParams }} CoefficientsRequest
+ *   The face's coefficients as the JSON `rmorph export --coefficients` reads; `done.result` is { text, name }.
  * @typedef {{ type: 'review', id: number, index: number, factor: number }} ReviewRequest
  *   Training example `index` with its coefficients scaled by `factor` (eq. 10; 2: caricature, −1: anti-face),
  *   for models that carry their training coefficients; `done.result` is { name, positions, colors }.
@@ -57,7 +60,7 @@
  *   refilling an old one 0.008 ms).
  * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | BrushRequest |
  *   BrushResetRequest | PlainRequest | CompleteRequest |
- *   ExploreRequest | ExportGlbRequest | ExportModelRequest | ReviewRequest} Request
+ *   ExploreRequest | ExportRequest | CoefficientsRequest | ReviewRequest} Request
  */
 //
 // Events and replies, worker → main:
@@ -115,10 +118,10 @@ export const REQUEST = Object.freeze({
   brush: 'brush',
   brushReset: 'brushReset',
   plain: 'plain',
+  export: 'export',
+  coefficients: 'coefficients',
   complete: 'complete',
   explore: 'explore',
-  exportGlb: 'exportGlb',
-  exportModel: 'exportModel',
   review: 'review',
   recycle: 'recycle',
 });

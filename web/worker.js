@@ -8,6 +8,7 @@ import { REQUEST, EVENT, meshTransfer, ownBuffer, MAX_SCAN_BYTES, MAX_SCAN_VERTI
 import { gatherScanParts, isZip } from './parts.js';
 import { Sigma2Scale } from './sigma2-scale.js';
 import { isHdf5, readStatismo } from './statismo.js';
+import { compressDracoGlb } from './draco_gltf.js';
 
 /** @type {import('./rmorph.js').Rmorph | null} */
 let rm = null;
@@ -29,6 +30,7 @@ let curves = null;
 let exploreBase = { kind: 'current', alpha: null, beta: null };
 let pinned = null; // { alpha, beta } of a pinned face, the morph's second face
 let dracoDecoder = null;
+let dracoEncoder = null; // npm draco3d's encoder, loaded on the first Draco export
 
 const post = (message, transfer = []) => self.postMessage(message, transfer);
 const progress = (phase, fraction, message) => post({ type: EVENT.progress, phase, fraction, message });
@@ -380,6 +382,22 @@ function postAllForExample(sigma2, scanShown = null) {
   postSliderStates();
 }
 
+/** The Draco encoder (vendor/draco/draco_encoder.js + .wasm, a classic script like the decoder). */
+async function loadDracoEncoder() {
+  if (dracoEncoder) return dracoEncoder;
+  progress('export', 0.1, 'Loading the Draco encoder…');
+  const response = await fetch('vendor/draco/draco_encoder.js');
+  if (!response.ok) throw new Error(`vendor/draco/draco_encoder.js: could not be downloaded (HTTP ${response.status})`);
+  const source = await response.text();
+  const wasmBinary = await fetchBytes('vendor/draco/draco_encoder.wasm', 'export', 'Loading the Draco encoder…', 0.1, 0.3);
+  // eslint-disable-next-line no-new-func
+  const factory = new Function(`${source}\nreturn DracoEncoderModule;`)();
+  dracoEncoder = await factory({ wasmBinary });
+  return dracoEncoder;
+}
+
+const baseName = (name) => String(name ?? 'model').replace(/\.(glb|h5)$/i, '');
+
 async function loadDraco() {
   if (dracoDecoder) return dracoDecoder;
   progress('scan', 0.05, 'Loading the Draco decoder…');
@@ -616,7 +634,7 @@ const handlers = {
     const out = model.fitFinish();
     const fitMs = performance.now() - t0;
     fitted = {
-      alpha: out.alpha, beta: out.beta,
+      alpha: out.alpha, beta: out.beta, pose: out.pose, // pose: model → scan, for exports in the scan's frame
       mesh: { positions: ownBuffer(out.approximation.positions), colors: ownBuffer(out.approximation.colors),
               triangles: ownBuffer(out.approximation.triangles) },
       distance: ownBuffer(out.distance), observedRms: out.observedRms, matchedFraction: out.matchedFraction,
@@ -701,25 +719,65 @@ const handlers = {
            fitted: fitted !== null }, [positions, colors].filter(Boolean).map((a) => a.buffer));
   },
 
-  async [REQUEST.exportGlb]({ sigma2, what, explore }) {
+  /**
+   * One face or the model as a file: `what` reconstruction | completion | explored (at `sigma2`, with
+   * `explore`'s parameters) | model; `frame` scan (a fitted scan's own frame and unit, overlaying it as
+   * `rmorph fit` writes; a registered example's frame is the model's) | model; `format` glb | ply | obj
+   * (the model: glb only); `draco`: the GLB compressed with KHR_draco_mesh_compression (npm draco3d's
+   * encoder, loaded on first use). `done.result` is { bytes, frame (the one written), name }.
+   */
+  async [REQUEST.export]({ what, frame = 'model', format = 'glb', draco = false, sigma2, explore }) {
     if (!model) throw new Error('no model is loaded yet');
+    if (!['glb', 'ply', 'obj'].includes(format)) throw new Error(`unknown export format ${JSON.stringify(format)}`);
+    if (what === 'model') {
+      if (format !== 'glb') throw new Error('the model is written as an rmorph model GLB only (choose .glb)');
+      const bytes = ownBuffer(model.modelGlb());
+      return { result: { bytes: bytes.buffer, frame: 'model', name: `${baseName(modelName)}-model.glb` }, transfer: [bytes.buffer] };
+    }
     let mesh;
-    if (what === 'explore') {
+    if (what === 'explored') {
       const c = exploreCoefficients(explore);
       mesh = model.caricature(c.alpha, c.beta, c.factor);
-    } else {
-      if (!example) throw new Error('there is no reconstruction to export: open a scan first');
+    } else if (what === 'reconstruction' || what === 'completion') {
+      if (!example) throw new Error(`there is no ${what} to export: open a scan first`);
       mesh = what === 'completion' ? model.complete(sigma2).mesh : model.reconstruct(sigma2);
+    } else {
+      throw new Error(`unknown export ${JSON.stringify(what)}`);
     }
-    const bytes = ownBuffer(model.exportGlb(mesh));
-    return { result: { bytes: bytes.buffer }, transfer: [bytes.buffer] };
+    const pose = frame === 'scan' && fitted?.pose ? fitted.pose : null;
+    let bytes = ownBuffer(model.exportMesh(mesh, format, pose));
+    if (draco) {
+      if (format !== 'glb') throw new Error('Draco compression is for .glb exports');
+      bytes = compressDracoGlb(await loadDracoEncoder(), bytes, `${what}.glb`);
+    }
+    const names = { reconstruction: 'rmorph-reconstruction', completion: 'rmorph-completion', explored: 'rmorph-face' };
+    return { result: { bytes: bytes.buffer, frame: pose ? 'scan' : 'model', name: `${names[what]}.${format}` },
+             transfer: [bytes.buffer] };
   },
 
-  async [REQUEST.exportModel]() {
+  /**
+   * The coefficients of the reconstruction at `sigma2` (what reconstruction | completion) or of the
+   * explored face (factor applied), as the JSON `rmorph export --coefficients` reads: { alpha, beta,
+   * gamma, ... }. `done.result` is { text, name }.
+   */
+  async [REQUEST.coefficients]({ what, sigma2, explore }) {
     if (!model) throw new Error('no model is loaded yet');
-    const bytes = ownBuffer(model.modelGlb());
-    return { result: { bytes: bytes.buffer }, transfer: [bytes.buffer] };
+    const info = model.info;
+    let alpha, beta, gamma = [];
+    if (what === 'explored') {
+      const c = exploreCoefficients(explore);
+      alpha = Array.from(c.alpha, (v) => v * c.factor);
+      beta = Array.from(c.beta, (v) => v * c.factor);
+    } else {
+      if (!example) throw new Error('there are no coefficients to export: open a scan first');
+      const c = model.coefficients(sigma2, info.sigma2Texture);
+      alpha = Array.from(c.alpha); beta = Array.from(c.beta); gamma = Array.from(c.gamma);
+    }
+    const doc = { generator: 'rmorph page', model: modelName, example: exampleName, face: what === 'explored' ? 'explored' : 'reconstruction',
+                  sigma2_shape: sigma2, sigma2_texture: info.sigma2Texture, unit: info.unit, alpha, beta, gamma };
+    return { result: { text: JSON.stringify(doc, null, 1) + '\n', name: `rmorph-${doc.face}-coefficients.json` } };
   },
+
 
   async [REQUEST.review]({ index, factor }) {
     if (!training) throw new Error('this model carries no training coefficients to review');

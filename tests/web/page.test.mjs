@@ -245,7 +245,9 @@ describe('rmorph page', { timeout: 240_000 }, () => {
 
   it('exports a valid GLB of the reconstruction', async () => {
     const s = await state();
-    const [download] = await Promise.all([page.waitForEvent('download'), page.click(T('export-glb'))]);
+    await page.selectOption(T('export-what'), 'reconstruction');
+    await page.selectOption(T('export-format'), 'glb');
+    const [download] = await Promise.all([page.waitForEvent('download'), page.click(T('export-go'))]);
     assert.equal(download.suggestedFilename(), 'rmorph-reconstruction.glb');
     const file = path.join(artifactDir, 'rmorph-reconstruction.glb');
     await download.saveAs(file);

@@ -105,7 +105,8 @@ describe('a statismo .h5 model in the page', { timeout: 240_000 }, () => {
     assert.ok(Array.from(g.reconstructionPositions).some((v, i) => v !== f.reconstructionPositions[i]), 'the reconstruction moved');
 
     // Export.
-    const [download] = await Promise.all([page.waitForEvent('download'), page.click(T('export-glb'))]);
+    await page.selectOption(T('export-what'), 'reconstruction');
+    const [download] = await Promise.all([page.waitForEvent('download'), page.click(T('export-go'))]);
     const file = path.join(artifactDir, 'rmorph-h5-reconstruction.glb');
     await download.saveAs(file);
     const report = await validator.validateBytes(new Uint8Array(fs.readFileSync(file)));

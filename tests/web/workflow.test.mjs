@@ -327,9 +327,13 @@ describe('rmorph page: the whole workflow', { timeout: 600_000 }, () => {
   it('exports the faces and the model as valid GLB, and the exported face re-opens', async () => {
     const s = await state();
     const files = {};
-    for (const [id, name] of [['export-glb', 'rmorph-reconstruction.glb'], ['export-completion', 'rmorph-completion.glb'],
-      ['export-explore', 'rmorph-face.glb'], ['export-model', 'default_model-model.glb']]) {
-      const [dl] = await Promise.all([page.waitForEvent('download'), page.click(T(id))]);
+    // In the model's frame as GLB (tests/web/export.test.mjs: the scan's frame, PLY, OBJ, Draco, coefficients).
+    await page.selectOption(T('export-frame'), 'model');
+    await page.selectOption(T('export-format'), 'glb');
+    for (const [what, name] of [['reconstruction', 'rmorph-reconstruction.glb'], ['completion', 'rmorph-completion.glb'],
+      ['explored', 'rmorph-face.glb'], ['model', 'default_model-model.glb']]) {
+      await page.selectOption(T('export-what'), what);
+      const [dl] = await Promise.all([page.waitForEvent('download'), page.click(T('export-go'))]);
       assert.equal(dl.suggestedFilename(), name);
       const file = path.join(artifactDir, name);
       await dl.saveAs(file);

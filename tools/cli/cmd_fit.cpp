@@ -57,14 +57,8 @@ double scan_meters_per_unit(const std::string& unit, const model::MorphableModel
   if (unit == "cm") return 0.01;
   if (unit == "mm") return 0.001;
   if (unit == "in") return 0.0254;
-  const double implied = io::meters_per_unit(m.unit) / pose.scale;  // metres per scan unit
-  double best = 1.0;
-  for (const double u : {1.0, 0.01, 0.001, 0.0254}) {
-    if (std::abs(std::log(implied / u)) < std::abs(std::log(implied / best))) best = u;
-  }
-  return best;
+  return fit::nearest_scan_meters_per_unit(m.unit, pose);
 }
-
 
 std::vector<double> to_vector(const VectorXd& v) { return {v.data(), v.data() + v.size()}; }
 

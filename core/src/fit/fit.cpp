@@ -490,4 +490,13 @@ double meters_per_unit(const std::string& unit) {
 
 mesh::Mesh to_scan_frame(const mesh::Mesh& mesh, const Pose& pose) { return pose.apply(mesh); }
 
+double nearest_scan_meters_per_unit(const std::string& model_unit, const Pose& pose) {
+  const double implied = meters_per_unit(model_unit) / pose.scale;  // metres per scan unit
+  double best = 1.0;
+  for (const double u : {1.0, 0.01, 0.001, 0.0254}) {
+    if (std::abs(std::log(implied / u)) < std::abs(std::log(implied / best))) best = u;
+  }
+  return best;
+}
+
 }  // namespace rmorph::fit

@@ -238,4 +238,9 @@ double meters_per_unit(const std::string& unit);
 /// `mesh` (model frame) mapped into the scan's frame by `pose`; normals are not stored, so only positions change.
 mesh::Mesh to_scan_frame(const mesh::Mesh& mesh, const Pose& pose);
 
+/// Metres per scan unit as the fitted pose implies it (model metres per unit / pose.scale), snapped to the
+/// nearest (in log scale) of m, cm, mm and inch: what a GLB in the scan's frame declares, so that it
+/// overlays the scan (a unitless photoscan gets the unit its found size is closest to).
+double nearest_scan_meters_per_unit(const std::string& model_unit, const Pose& pose);
+
 }  // namespace rmorph::fit
