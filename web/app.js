@@ -8,7 +8,7 @@
 //   window.rmorphPage.whenIdle()  Promise that resolves once the page is ready with no worker request in
 //                                 flight or waiting and the slider states (if any) in (e.g. after moving
 //                                 the slider: the reconstruction shown is the one of the slider's σ²).
-//   window.rmorphPage.panelPositions(panel)  A copy of the positions a viewer panel shows, or null.
+//   window.rmorphPage.panelPositions(panel), panelColors(panel)  Copies of what a viewer panel shows, or null.
 //   window.rmorphPage.state()     A snapshot (copies; changing it changes nothing):
 //     phase              'loading' | 'ready' | 'busy' | 'failed'
 //     status, statusKind the status line's text and 'info' | 'warning' (a poor fit) | 'error'
@@ -22,6 +22,9 @@
 //                        position of the curve's minimum (all null without a brush)
 //     brushedVertices, brushStrokes   vertices the brush removed; brush requests answered
 //     comparing          the plain (σ² = 0) panel is on (compare-toggle)
+//     exploreBase, pins, polymorph   the explore face's base ('current', 'random', 'mean', 'polymorph'),
+//                        the faces pinned, the polymorph's weights [{ source, weight }]
+//     sigma2Texture, textureSliderPosition   the colour σ² in use and its slider's position (null: no colour)
 //     exampleName, exampleKind ('registered' | 'fitted' | null), observedVertices
 //     exampleColorMean    mean linear RGB of the scan panel's vertex colours, null when it has none
 //     reconstructionPositions   Float32Array copy of the shown reconstruction's positions (or null)
@@ -83,6 +86,9 @@ const ui = {
   brushRadiusText: $('brush-radius-text'),
   brushReset: $('brush-reset'),
   compare: $('compare-toggle'),
+  textureSlider: $('texture-sigma2-slider'),
+  textureText: $('texture-sigma2-text'),
+  textureField: $('texture-sigma2-field'),
   view: $('view-select'),
   colours: $('colours'),
   resetView: $('reset-view'),
@@ -109,6 +115,9 @@ const ui = {
   pinFace: $('pin-face'),
   morph: $('morph-slider'),
   morphText: $('morph-text'),
+  polymorphRows: $('polymorph-rows'),
+  polymorphSum: $('polymorph-sum'),
+  polymorphApply: $('polymorph-apply'),
   reviewBox: $('review-box'),
   reviewNote: $('review-note'),
   reviewList: $('review-list'),
@@ -124,7 +133,7 @@ const page = {
   completion: null, // { mesh, observed }
   heat: null, // { maxMm, unitMm }
   curves: null,
-  explore: { positions: null, seed: 1, touched: false },
+  explore: { positions: null, seed: 1, touched: false, base: 'current', pins: 0 },
   fit: null,
   inFlight: 0,
   maxInFlight: 0,
@@ -144,6 +153,8 @@ const page = {
   hole: { error: null, curve: null, ofMean: null },
   comparing: false, // the plain (σ² = 0) panel is shown beside the reconstruction
   plainInFlight: 0,
+  textureInFlight: 0,
+  textureSigma2: null, // the colour σ² the worker uses (null: the model's)
   session: 0, // bumped by cancel: replies of an older session are ignored
   idleWaiters: [],
   inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
@@ -178,9 +189,11 @@ function setPhase(phase) {
   ui.modelInput.disabled = !(phase === 'ready' || (phase === 'failed' && page.model !== null));
   syncExportControls(usable);
   for (const el of [ui.brushToggle, ui.brushMode, ui.brushRadius, ui.compare]) el.disabled = !(usable && page.example !== null);
+  ui.textureSlider.disabled = !(usable && page.model?.textureScale);
   ui.brushReset.disabled = !(usable && page.example !== null && page.brush.brushed > 0);
   for (const el of [ui.caricature, ui.randomFace, ui.useCurrent, ui.morphTo, ui.pinFace, ui.morph,
-    ...ui.components.querySelectorAll('input')]) el.disabled = !usable;
+    ...ui.components.querySelectorAll('input'), ...ui.polymorphRows.querySelectorAll('input')]) el.disabled = !usable;
+  ui.polymorphApply.disabled = !usable || !polymorphSumOk();
   // Cancel stops work in progress; after a failed start it retries.
   ui.cancel.disabled = !(working || phase === 'failed');
   ui.cancel.textContent = phase === 'failed' ? 'Retry' : 'Cancel';
@@ -190,7 +203,7 @@ function setPhase(phase) {
 function checkIdle() {
   if (page.phase !== 'ready' || page.inFlight > 0 || page.pendingSigma2 !== null || page.exploreInFlight ||
       page.explorePending !== null || page.completionTimer !== null || page.review.filling || page.sliderStatesPending ||
-      page.brush.inFlight || page.brush.points.length > 0 || page.plainInFlight > 0 ||
+      page.brush.inFlight || page.brush.points.length > 0 || page.plainInFlight > 0 || page.textureInFlight > 0 ||
       client.busy) return;
   const waiters = page.idleWaiters.splice(0);
   for (const resolve of waiters) resolve();
@@ -281,11 +294,22 @@ function onModel({ name, info, mean, training }) {
   ui.modelMark.style.setProperty('--at', `${(100 * scale.refPosition) / scale.max}%`);
   ui.slider.setAttribute('aria-valuetext', formatSigma2(scale.sigma2At(scale.defaultPosition), info.unit));
   ui.sigma2Text.textContent = formatSigma2(scale.sigma2At(scale.defaultPosition), info.unit);
+  // The colour σ² slider, on the colour model's own scale (models with colour only).
+  page.model.textureScale = info.textureComponents > 0 && info.sigma2Texture > 0 ? new Sigma2Scale(info.sigma2Texture) : null;
+  ui.textureField.hidden = !page.model.textureScale;
+  if (page.model.textureScale) {
+    const ts = page.model.textureScale;
+    ui.textureSlider.max = String(ts.max);
+    ui.textureSlider.value = String(ts.defaultPosition);
+    showTextureSigma2();
+  }
   viewer.setMesh('mean', mean);
   viewer.setMesh('explore', null);
   page.explore = { positions: null, seed: 1, touched: false };
   viewer.frame('mean');
   buildComponentSliders(info);
+  page.explore.pins = 0;
+  buildPolymorphRows();
   ui.caricature.value = '1';
   ui.morph.value = '0';
   updateExploreTexts();
@@ -306,6 +330,7 @@ function colorMean(colors) {
 function onExample({ name, kind, partial, observed, brushed = 0 }) {
   page.example = partial ? { name, kind, observed, colorMean: colorMean(partial.colors) } : null;
   page.brush.brushed = partial ? brushed : 0;
+  buildPolymorphRows(); // the reconstruction (and the fit) are faces to blend only with an example
   onHoleCurve(null, null); // of the example (or brush) before; the new one follows with the slider states
   ui.brushReset.disabled = !(page.phase === 'ready' && page.brush.brushed > 0);
   page.sliderStates = null; // of the example before
@@ -342,6 +367,33 @@ function onHoleCurve(curve, ofMean) {
   page.hole.ofMean = ofMean;
   plots.rms.setSecond(page.hole.curve ? page.hole.curve.map((v) => v * mm) : null);
 }
+
+// --- The colour σ² (σ²_texture) ----------------------------------------------------------------------------
+
+function currentTextureSigma2() {
+  const ts = page.model?.textureScale;
+  return ts ? ts.sigma2At(Number(ui.textureSlider.value)) : null;
+}
+
+function showTextureSigma2() {
+  const s2 = currentTextureSigma2();
+  const text = s2 === null ? 'none' : `σ²_c = ${s2 === 0 ? '0' : s2.toExponential(2)} (linear RGB)²`;
+  ui.textureText.textContent = text;
+  ui.textureSlider.setAttribute('aria-valuetext', text);
+}
+
+ui.textureSlider.addEventListener('input', () => showTextureSigma2());
+// The colours follow when the slider is let go (a reconstruction with colours, and the completion).
+ui.textureSlider.addEventListener('change', () => {
+  const s2 = currentTextureSigma2();
+  if (s2 === null) return;
+  const session = page.session;
+  page.textureInFlight += 1;
+  client.call(REQUEST.textureSigma2, { sigma2Texture: s2, sigma2: page.shown.sigma2 ?? currentSigma2() })
+    .then(() => { page.textureSigma2 = s2; })
+    .catch((e) => { if (!(e instanceof CancelledError) && session === page.session) showError(e); })
+    .finally(() => { page.textureInFlight -= 1; checkIdle(); });
+});
 
 // --- The brush: paint on a face to hide part of the scan (REQUEST.brush) -----------------------------------
 
@@ -522,8 +574,13 @@ function showCompletion() {
   updateOverlays();
 }
 
-function onExplore({ positions, colors }) {
+function onExplore({ positions, colors, base, pins = 0 }) {
   page.explore.positions = positions;
+  page.explore.base = base;
+  if (pins !== page.explore.pins) {
+    page.explore.pins = pins;
+    buildPolymorphRows();
+  }
   if (!viewer.updateVertices('explore', positions, colors)) {
     viewer.setMesh('explore', { positions, colors, triangles: page.model.triangles });
     updateOverlays();
@@ -684,6 +741,66 @@ function updateExploreTexts() {
 }
 
 /** Asks for the explore face (coalesced like the reconstruction); `extra` = { random, useCurrent, pin }. */
+// --- Polymorph (eq. 1): weights over the faces the page knows --------------------------------------------
+
+/** The faces a polymorph can blend now: [source, label] (sources as worker.js sourceCoefficients names them). */
+function polymorphSources() {
+  const out = [];
+  if (page.example) out.push(['current', 'the reconstruction at σ²']);
+  out.push(['mean', 'the mean face']);
+  if (page.example?.kind === 'fitted') out.push(['fit', 'the fitted scan (SND)']);
+  for (let i = 0; i < page.explore.pins; ++i) out.push([`pin-${i}`, `pinned face ${i + 1}`]);
+  (page.model?.training?.names ?? []).forEach((name, i) => out.push([`training-${i}`, `training: ${name}`]));
+  return out;
+}
+
+/** Rebuilds the weight rows (keeping weights already typed); the reconstruction starts at 1, others at 0. */
+function buildPolymorphRows() {
+  const before = Object.fromEntries(polymorphWeights().map((w) => [w.source, w.weight]));
+  ui.polymorphRows.replaceChildren();
+  for (const [source, label] of polymorphSources()) {
+    const id = `polymorph-weight-${source}`;
+    const l = document.createElement('label');
+    l.htmlFor = id;
+    l.textContent = label;
+    const input = Object.assign(document.createElement('input'), { type: 'number', id, step: '0.05', min: '-3', max: '3' });
+    input.value = String(before[source] ?? (source === 'current' ? 1 : 0));
+    input.dataset.testid = id;
+    input.dataset.source = source;
+    input.disabled = page.phase !== 'ready';
+    input.addEventListener('input', () => {
+      showPolymorphSum();
+      if (page.explore.base === 'polymorph' && polymorphSumOk()) requestExplore({ polymorph: polymorphWeights() });
+    });
+    ui.polymorphRows.append(l, input);
+  }
+  showPolymorphSum();
+}
+
+function polymorphWeights() {
+  return Array.from(ui.polymorphRows.querySelectorAll('input'), (el) => ({ source: el.dataset.source, weight: Number(el.value) || 0 }));
+}
+
+const polymorphSumOk = () => Math.abs(polymorphWeights().reduce((a, w) => a + w.weight, 0)) > 1e-12;
+
+function showPolymorphSum() {
+  const sum = polymorphWeights().reduce((a, w) => a + w.weight, 0);
+  const one = Math.abs(sum - 1) < 1e-9;
+  ui.polymorphSum.textContent = `Σ w = ${sum.toFixed(2)}` +
+    (one ? '' : Math.abs(sum) < 1e-12 ? ': no blend (eq. 1 needs a sum of 1)' : `: each weight is divided by ${sum.toFixed(2)}`);
+  ui.polymorphSum.classList.toggle('off', !one);
+  ui.polymorphApply.disabled = page.phase !== 'ready' || !polymorphSumOk();
+}
+
+ui.polymorphApply.addEventListener('click', () => {
+  if (!polymorphSumOk()) return;
+  if (ui.view.value !== 'all' && ui.view.value !== 'explore') { // show where the blend appears
+    ui.view.value = 'explore';
+    viewer.setView('explore');
+  }
+  requestExplore({ polymorph: polymorphWeights() });
+});
+
 function requestExplore(extra = {}) {
   if (!page.model) return;
   page.explore.touched = true;
@@ -1063,6 +1180,8 @@ function start() {
   page.sliderStatesPending = false;
   page.brush = { brushed: 0, painting: false, points: [], inFlight: false, strokes: 0 };
   page.plainInFlight = 0;
+  page.textureInFlight = 0;
+  page.textureSigma2 = null;
   page.fit = null;
   setPhase('loading');
   client.spawn();
@@ -1091,6 +1210,10 @@ start().then((ok) => {
 
 window.rmorphPage = Object.freeze({
   ready,
+  /** A copy of the vertex colours a panel shows (Float32Array, linear RGB), or null. */
+  panelColors(panel) {
+    return viewer.colorsOf(panel);
+  },
   /** A copy of the positions a panel shows (Float32Array), or null. */
   panelPositions(panel) {
     const p = viewer.positionsOf(panel);
@@ -1128,6 +1251,11 @@ window.rmorphPage = Object.freeze({
       brushedVertices: page.brush.brushed,
       brushStrokes: page.brush.strokes,
       comparing: page.comparing,
+      exploreBase: page.explore.base,
+      pins: page.explore.pins,
+      polymorph: polymorphWeights(),
+      sigma2Texture: page.textureSigma2 ?? page.model?.info.sigma2Texture ?? null,
+      textureSliderPosition: page.model?.textureScale ? Number(ui.textureSlider.value) : null,
       exampleName: page.example?.name ?? null,
       exampleKind: page.example?.kind ?? null,
       observedVertices: page.example?.observed ?? null,

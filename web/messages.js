@@ -31,6 +31,9 @@
  *   (mean |reconstruction − example| over the brushed vertices, whose positions stay the truth) joins the
  *   reconstruction and slider-state events. `done.result` is { brushed: vertices brushed out }.
  * @typedef {{ type: 'brushReset', id: number, sigma2: number }} BrushResetRequest  undoes every brush stroke.
+ * @typedef {{ type: 'textureSigma2', id: number, sigma2Texture: number, sigma2: number }} TextureSigma2Request
+ *   Sets the colour σ² (σ²_texture ≥ 0, colour unit²) of every later reconstruction, completion and
+ *   export; re-sends the reconstruction at `sigma2` with its colours, and the completion.
  * @typedef {{ type: 'plain', id: number }} PlainRequest
  *   The reconstruction of the current example at σ² = 0 (plain PCA), for the side-by-side comparison:
  *   `done.result` is { positions, colors, normals } or null without example.
@@ -40,9 +43,12 @@
  *   morphTo: 'none' | 'mean' | 'fit' | 'pinned', t: number }} ExploreParams
  *   The explore face: factor · ((1 − t)(base + offsets) + t · second face), base = the reconstruction's
  *   coefficients at sigma2 (or a random face, or the mean without example).
- * @typedef {{ type: 'explore', id: number, random?: number | null, useCurrent?: boolean, pin?: boolean } & ExploreParams} ExploreRequest
+ * @typedef {{ type: 'explore', id: number, random?: number | null, useCurrent?: boolean, pin?: boolean,
+ *   polymorph?: { source: string, weight: number }[] } & ExploreParams} ExploreRequest
  *   `random`: a seed, the base becomes a random face; `useCurrent`: back to the reconstruction; `pin`:
- *   remember the current base (with offsets) as the morph's second face.
+ *   remember the current base (with offsets) as the morph's second face and one more polymorph face;
+ *   `polymorph`: the base becomes eq. 1's blend Σ wᵢSᵢ / Σ wᵢ of the named faces ('current', 'mean',
+ *   'fit', 'pin-i', 'training-i'); refused when the weights sum to 0.
  * @typedef {{ type: 'export', id: number, what: 'reconstruction' | 'completion' | 'explored' | 'model',
  *   frame: 'scan' | 'model', format: 'glb' | 'ply' | 'obj', draco?: boolean, sigma2: number,
  *   explore?: ExploreParams }} ExportRequest
@@ -59,7 +65,7 @@
  *   instead of allocating fresh ones (a new 600 KB array at 50,000 vertices cost ~1.5 ms on the test machine,
  *   refilling an old one 0.008 ms).
  * @typedef {InitRequest | LoadModelRequest | LoadScanRequest | ReconstructRequest | BrushRequest |
- *   BrushResetRequest | PlainRequest | CompleteRequest |
+ *   BrushResetRequest | TextureSigma2Request | PlainRequest | CompleteRequest |
  *   ExploreRequest | ExportRequest | CoefficientsRequest | ReviewRequest} Request
  */
 //
@@ -104,7 +110,7 @@
  *   position, one after the other. The page shows a σ² move from these without asking
  *   (ReconstructionEvent's fields, position by position); until they arrive, moves ask the worker.
  * @typedef {{ type: 'explore', positions: Float32Array, colors: Float32Array | null, base: string,
- *   pinned: boolean, fitted: boolean }} ExploreEvent
+ *   pinned: boolean, pins: number, fitted: boolean }} ExploreEvent
  * @typedef {{ type: 'done', id: number, result?: object }} DoneReply
  * @typedef {{ type: 'error', id: number | null, message: string }} ErrorReply
  *   id null: an error outside any request (e.g. the worker's own script failed).
@@ -118,6 +124,7 @@ export const REQUEST = Object.freeze({
   brush: 'brush',
   brushReset: 'brushReset',
   plain: 'plain',
+  textureSigma2: 'textureSigma2',
   export: 'export',
   coefficients: 'coefficients',
   complete: 'complete',

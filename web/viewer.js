@@ -273,10 +273,10 @@ export class Viewer {
     return true;
   }
 
-  /** A copy of a panel's current positions, or null. */
-  positionsOf(panel) {
-    const m = this.meshes[panel];
-    return m ? Float32Array.from(m.geometry.getAttribute('position').array) : null;
+  /** A copy of a panel's vertex colours (linear RGB), or null (no mesh, or no colours). */
+  colorsOf(panel) {
+    const c = this.meshes[panel]?.geometry.getAttribute('color');
+    return c ? Float32Array.from(c.array) : null;
   }
 
   /**

@@ -20,6 +20,9 @@ let example = null;
 // The brush (REQUEST.brush): 1 where the user removed an observed vertex of `example` (then missing for eq. 8;
 // `example` keeps its position as the truth the hole error is measured against); null when nothing is brushed.
 let brushed = null;
+// σ²_texture of the colours shown and exported (REQUEST.textureSigma2; null: the model's own estimate).
+let textureSigma2 = null;
+const sigma2Texture = () => textureSigma2 ?? model.info.sigma2Texture;
 let exampleName = null;
 let exampleKind = null; // 'registered' (a PLY in the model's topology) | 'fitted' (a scan fitted by core/fit)
 /** Coefficients of the fitted approximation (α, β), for the morph; null without a fit. */
@@ -29,6 +32,7 @@ let curves = null;
 /** Explore state: the base face's coefficients ('current' = the reconstruction at σ², or a random face). */
 let exploreBase = { kind: 'current', alpha: null, beta: null };
 let pinned = null; // { alpha, beta } of a pinned face, the morph's second face
+let pins = []; // every face pinned since the model was opened ({ alpha, beta }), the polymorph's choices
 let dracoDecoder = null;
 let dracoEncoder = null; // npm draco3d's encoder, loaded on the first Draco export
 
@@ -253,7 +257,7 @@ function postReconstruction(sigma2, { withDistance = true, withColors = true, se
     return;
   }
   const n3 = 3 * model.info.vertices;
-  const r = model.reconstructArrays(sigma2, model.info.sigma2Texture, withColors, { positions: float32(n3), normals: float32(n3) });
+  const r = model.reconstructArrays(sigma2, sigma2Texture(), withColors, { positions: float32(n3), normals: float32(n3) });
   const positions = ownBuffer(r.positions);
   const colors = ownBuffer(r.colors);
   const normals = ownBuffer(r.normals);
@@ -271,7 +275,7 @@ function postCompletion(sigma2) {
     post({ type: EVENT.completion, sigma2, mesh: null, observed: null });
     return;
   }
-  const c = model.complete(sigma2);
+  const c = model.complete(sigma2, sigma2Texture());
   const mesh = { positions: ownBuffer(c.mesh.positions), colors: ownBuffer(c.mesh.colors), triangles: ownBuffer(c.mesh.triangles) };
   const observed = ownBuffer(c.observed);
   post({ type: EVENT.completion, sigma2, mesh, observed }, [...meshTransfer(mesh), observed.buffer]);
@@ -344,7 +348,7 @@ function postSliderStates() {
     try {
       const q = states ? p : 0;
       const into = { positions: positions.subarray(3 * n * q, 3 * n * (q + 1)), normals: normals.subarray(3 * n * q, 3 * n * (q + 1)) };
-      const r = model.reconstructArrays(sigma2[p], model.info.sigma2Texture, false, into);
+      const r = model.reconstructArrays(sigma2[p], sigma2Texture(), false, into);
       if (states) distanceToExample(r.positions, distance.subarray(n * p, n * (p + 1)));
       if (hole) holeCurve[p] = holeError(r.positions);
     } catch (e) {
@@ -442,11 +446,57 @@ function randomNormals(k, seed) {
 }
 
 /** The explore face's coefficients: factor · ((1 − t)(base + offsets) + t · second). */
+/**
+ * The coefficients of polymorph source `source` ('current': the reconstruction at σ², 'mean', 'fit',
+ * 'pin-i': pinned face i, 'training-i': training example i of a model that carries them).
+ */
+function sourceCoefficients(source, sigma2) {
+  const ks = model.info.shapeComponents, kt = model.info.textureComponents;
+  const padded = (a, k) => { const out = new Float64Array(k); (a ?? []).forEach((v, j) => { if (j < k) out[j] = v; }); return out; };
+  if (source === 'mean') return { alpha: new Float64Array(ks), beta: new Float64Array(kt) };
+  if (source === 'current') {
+    if (!example) throw new Error('the polymorph names the reconstruction, but there is no scan');
+    const c = model.coefficients(sigma2, sigma2Texture());
+    return { alpha: padded(c.alpha, ks), beta: padded(c.beta, kt) };
+  }
+  if (source === 'fit') {
+    if (!fitted) throw new Error('the polymorph names the fitted scan, but there is none');
+    return { alpha: padded(fitted.alpha, ks), beta: padded(fitted.beta, kt) };
+  }
+  const m = /^(pin|training)-(\d+)$/.exec(source);
+  if (m && m[1] === 'pin' && pins[Number(m[2])]) return { alpha: padded(pins[Number(m[2])].alpha, ks), beta: padded(pins[Number(m[2])].beta, kt) };
+  if (m && m[1] === 'training' && training && Number(m[2]) < training.names.length) {
+    const i = Number(m[2]);
+    return { alpha: padded(training.alpha[i], ks), beta: padded(training.beta?.[i], kt) };
+  }
+  throw new Error(`the polymorph names an unknown face ${JSON.stringify(source)}`);
+}
+
+/**
+ * eq. 1's polymorph: Σ wᵢ Sᵢ over faces of the model, Sᵢ = s̄ + Cαᵢ (and the same for colour). eq. 1 asks
+ * Σ wᵢ = 1; other weights are divided by their sum, so the blend is Σ wᵢαᵢ / Σ wᵢ (refused at Σ = 0).
+ */
+function polymorphCoefficients(weights, sigma2) {
+  const ks = model.info.shapeComponents, kt = model.info.textureComponents;
+  const alpha = new Float64Array(ks), beta = new Float64Array(kt);
+  const sum = weights.reduce((a, w) => a + w.weight, 0);
+  if (!(Math.abs(sum) > 1e-12)) throw new Error('the polymorph weights sum to 0: eq. 1 needs a sum of 1');
+  for (const { source, weight } of weights) {
+    if (weight === 0) continue;
+    const c = sourceCoefficients(source, sigma2);
+    for (let j = 0; j < ks; ++j) alpha[j] += (weight / sum) * c.alpha[j];
+    for (let j = 0; j < kt; ++j) beta[j] += (weight / sum) * c.beta[j];
+  }
+  return { alpha, beta };
+}
+
 function exploreCoefficients({ sigma2, factor, shapeOffsets, textureOffsets, morphTo, t }) {
   const ks = model.info.shapeComponents, kt = model.info.textureComponents;
   let alpha, beta;
-  if (exploreBase.kind === 'current' && example) {
-    const c = model.coefficients(sigma2);
+  if (exploreBase.kind === 'polymorph') {
+    ({ alpha, beta } = polymorphCoefficients(exploreBase.weights, sigma2));
+  } else if (exploreBase.kind === 'current' && example) {
+    const c = model.coefficients(sigma2, sigma2Texture());
     alpha = Float64Array.from(c.alpha);
     beta = c.beta.length ? Float64Array.from(c.beta) : new Float64Array(kt);
   } else if (exploreBase.kind === 'random') {
@@ -544,11 +594,13 @@ const handlers = {
     const next = h5 ? rm.loadStatismo(await readStatismo(u8, name), name) : rm.loadModel(u8, name);
     const old = model;
     model = next;
+    textureSigma2 = null; // the new model's own estimate
     modelName = name;
     training = h5 ? null : trainingOf(u8);
     old?.delete();
     fitted = null;
     pinned = null;
+    pins = [];
     exploreBase = { kind: 'current', alpha: null, beta: null };
     // Keep the example when it is in the new model's topology; otherwise the model has none. A brush is
     // dropped (the new model shows the example whole).
@@ -686,9 +738,22 @@ const handlers = {
   async [REQUEST.plain]() {
     if (!model) throw new Error('no model is loaded yet');
     if (!example) return { result: null };
-    const r = model.reconstructArrays(0, model.info.sigma2Texture, true);
+    const r = model.reconstructArrays(0, sigma2Texture(), true);
     const positions = ownBuffer(r.positions), colors = ownBuffer(r.colors), normals = ownBuffer(r.normals);
     return { result: { positions, colors, normals }, transfer: [positions, colors, normals].filter(Boolean).map((a) => a.buffer) };
+  },
+
+  /**
+   * The colour σ² (σ²_texture, colour unit², ≥ 0): the reconstruction's colours (eq. 8 on the texture
+   * model), its completion and what is exported follow it; `sigma2` is the shape σ² shown.
+   */
+  async [REQUEST.textureSigma2]({ sigma2Texture: s2t, sigma2 }) {
+    if (!model) throw new Error('no model is loaded yet');
+    if (!Number.isFinite(s2t) || s2t < 0) throw new Error(`the colour σ² must be a number ≥ 0 (got ${s2t})`);
+    textureSigma2 = s2t;
+    if (!example) return;
+    postReconstruction(sigma2, { withColors: true });
+    postCompletion(sigma2);
   },
 
   async [REQUEST.reconstruct]({ sigma2, sentAt }) {
@@ -709,13 +774,22 @@ const handlers = {
                       beta: randomNormals(model.info.textureComponents, params.random ^ 0x9e3779b9) };
     } else if (params.useCurrent) {
       exploreBase = { kind: example ? 'current' : 'mean', alpha: null, beta: null };
+    } else if (Array.isArray(params.polymorph)) {
+      if (!params.polymorph.every((w) => typeof w.source === 'string' && Number.isFinite(w.weight))) {
+        throw new Error('the polymorph weights must be { source, weight } with finite weights');
+      }
+      polymorphCoefficients(params.polymorph, params.sigma2); // refuses bad weights before the base changes
+      exploreBase = { kind: 'polymorph', weights: params.polymorph };
     }
     if (exploreBase.kind === 'current' && !example) exploreBase.kind = 'mean';
     const c = exploreCoefficients(params);
-    if (params.pin) pinned = { alpha: c.base.alpha, beta: c.base.beta };
+    if (params.pin) {
+      pinned = { alpha: c.base.alpha, beta: c.base.beta };
+      pins.push(pinned);
+    }
     const m = model.caricature(c.alpha, c.beta, c.factor);
     const positions = ownBuffer(m.positions), colors = ownBuffer(m.colors);
-    post({ type: EVENT.explore, positions, colors, base: exploreBase.kind, pinned: pinned !== null,
+    post({ type: EVENT.explore, positions, colors, base: exploreBase.kind, pinned: pinned !== null, pins: pins.length,
            fitted: fitted !== null }, [positions, colors].filter(Boolean).map((a) => a.buffer));
   },
 
@@ -740,7 +814,7 @@ const handlers = {
       mesh = model.caricature(c.alpha, c.beta, c.factor);
     } else if (what === 'reconstruction' || what === 'completion') {
       if (!example) throw new Error(`there is no ${what} to export: open a scan first`);
-      mesh = what === 'completion' ? model.complete(sigma2).mesh : model.reconstruct(sigma2);
+      mesh = what === 'completion' ? model.complete(sigma2, sigma2Texture()).mesh : model.reconstruct(sigma2, sigma2Texture());
     } else {
       throw new Error(`unknown export ${JSON.stringify(what)}`);
     }
@@ -770,11 +844,11 @@ const handlers = {
       beta = Array.from(c.beta, (v) => v * c.factor);
     } else {
       if (!example) throw new Error('there are no coefficients to export: open a scan first');
-      const c = model.coefficients(sigma2, info.sigma2Texture);
+      const c = model.coefficients(sigma2, sigma2Texture());
       alpha = Array.from(c.alpha); beta = Array.from(c.beta); gamma = Array.from(c.gamma);
     }
     const doc = { generator: 'rmorph page', model: modelName, example: exampleName, face: what === 'explored' ? 'explored' : 'reconstruction',
-                  sigma2_shape: sigma2, sigma2_texture: info.sigma2Texture, unit: info.unit, alpha, beta, gamma };
+                  sigma2_shape: sigma2, sigma2_texture: sigma2Texture(), unit: info.unit, alpha, beta, gamma };
     return { result: { text: JSON.stringify(doc, null, 1) + '\n', name: `rmorph-${doc.face}-coefficients.json` } };
   },
 

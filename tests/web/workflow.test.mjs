@@ -177,7 +177,7 @@ describe('rmorph page: the whole workflow', { timeout: 600_000 }, () => {
         // data weight is that σ²): alike on purpose; they part as σ² moves (checked below).
         if (names[i] === 'approximation' && names[j] === 'reconstruction') continue;
         // So are the plain reconstruction (σ² = 0) and these two while σ² is the model's small estimate;
-        // tests/web/brush.test.mjs checks that plain and a large σ² part.
+        // tests/web/teaching.test.mjs checks that plain and a large σ² part.
         const other = names[i] === 'plain' ? names[j] : names[j] === 'plain' ? names[i] : null;
         if (['approximation', 'reconstruction'].includes(other)) continue;
         const d = imageDifference(shots[names[i]], shots[names[j]]);

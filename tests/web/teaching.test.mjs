@@ -1,10 +1,11 @@
-// Browser test of the page's teaching tools (issue 20, items 1 and 2): brush a hole in the default
+// Browser test of the page's teaching tools (issue 20, items 1–3): brush a hole in the default
 // example with noise added (its own points are the truth the brush hides), watch the hole error and its
-// U-curve against σ², restore and reset; the plain (σ² = 0) panel beside the current σ² on demand.
+// U-curve against σ², restore and reset; the plain (σ² = 0) panel beside the current σ² on demand; the
+// colour σ² slider; the polymorph (eq. 1).
 // Drives the controls by data-testid and a mouse drag on the canvas; reads window.rmorphPage.state().
 // Writes a screenshot to build/web-test/brush.png.
 //
-//   bash tools/assemble-web.sh && node --test tests/web/brush.test.mjs
+//   bash tools/assemble-web.sh && node --test tests/web/teaching.test.mjs
 
 import { describe, it, before, after } from 'node:test';
 import assert from 'node:assert/strict';
@@ -73,6 +74,8 @@ describe('the brush and the U-curve', { timeout: 240_000 }, () => {
     await idle();
     await page.locator(T('scan-input')).setInputFiles({ name: 'noisy_example.ply', mimeType: 'application/octet-stream',
                                                           buffer: noisyDefaultExample() });
+    await page.waitForFunction(() => window.rmorphPage.state().exampleName === 'noisy_example.ply' ||
+      window.rmorphPage.state().statusKind === 'error', null, { timeout: 60_000 });
     await idle();
     const s = await state();
     assert.equal(s.exampleName, 'noisy_example.ply');
@@ -172,6 +175,86 @@ describe('the brush and the U-curve', { timeout: 240_000 }, () => {
     assert.ok(moved > 1e-4, `plain and σ² = 10⁴ × the estimate differ (${moved} m)`);
     await page.locator(T('compare-toggle')).uncheck();
     assert.ok(!(await state()).panels.includes('plain'));
+  });
+
+  it('the colour σ² slider moves the reconstruction\'s colours: at 0 they follow the scan, at 10⁴ × the estimate the mean', async () => {
+    const s0 = await state();
+    assert.ok(s0.textureSliderPosition !== null, 'the default model has colour');
+    const colourError = async () => {
+      const [rec, scan] = await page.evaluate(() => [Array.from(window.rmorphPage.panelColors('reconstruction')),
+        Array.from(window.rmorphPage.panelColors('example'))]);
+      assert.equal(rec.length, scan.length);
+      let sum = 0;
+      for (let i = 0; i < rec.length; ++i) sum += (rec[i] - scan[i]) ** 2;
+      return Math.sqrt(sum / rec.length);
+    };
+    const slider = page.locator(T('texture-sigma2-slider'));
+    const at = async (key) => {
+      await slider.focus();
+      await page.keyboard.press(key);
+      await slider.dispatchEvent('change');
+      await idle();
+      return { error: await colourError(), s: await state(), text: await page.locator(T('texture-sigma2-value')).textContent() };
+    };
+    const low = await at('Home'), high = await at('End');
+    assert.equal(low.s.sigma2Texture, 0);
+    assert.match(low.text, /σ²_c = 0/);
+    assert.ok(Math.abs(high.s.sigma2Texture / (s0.sigma2Texture * 1e4) - 1) < 1e-9, 'the right end is 10⁴ × the estimate');
+    assert.ok(low.error < high.error, `colours nearer the scan at σ²_c = 0 (${low.error.toFixed(4)}) than at 10⁴ × (${high.error.toFixed(4)})`);
+    await slider.fill(String(s0.textureSliderPosition));
+    await slider.dispatchEvent('change');
+    await idle();
+  });
+
+  it('polymorph (eq. 1): weights over the reconstruction, the mean and pinned faces; their sum shown', async () => {
+    await page.locator(T('view-select')).selectOption('all');
+    await page.locator(T('sigma2-slider')).focus();
+    await page.keyboard.press('Home'); // σ² = 0: the reconstruction furthest from the mean
+    await idle();
+    const s0 = await state();
+    const rec = Array.from(s0.reconstructionPositions);
+    const mean = await page.evaluate(() => Array.from(window.rmorphPage.panelPositions('mean')));
+    const details = page.locator(T('polymorph'));
+    await details.locator('summary').click();
+    assert.deepEqual(s0.polymorph.map((w) => w.source), ['current', 'mean']);
+    assert.match(await page.locator(T('polymorph-sum')).textContent(), /^Σ w = 1\.00$/);
+    // ½ the reconstruction + ½ the mean: S = s̄ + C(α/2), so exactly the average of the two meshes.
+    await page.locator(T('polymorph-weight-current')).fill('0.5');
+    await page.locator(T('polymorph-weight-mean')).fill('0.5');
+    await page.locator(T('polymorph-apply')).click();
+    await idle();
+    const s1 = await state();
+    assert.equal(s1.exploreBase, 'polymorph');
+    const blend = Array.from(s1.explorePositions);
+    const d = blend.reduce((m, v, i) => Math.max(m, Math.abs(v - 0.5 * (rec[i] + mean[i]))), 0);
+    assert.ok(d < 2e-6, `the blend is the average (max diff ${d} m)`);
+    // Weights not summing to 1 are divided by their sum (and the sum says so); a sum of 0 is refused.
+    await page.locator(T('polymorph-weight-current')).fill('1');
+    await page.locator(T('polymorph-weight-mean')).fill('1');
+    await idle();
+    assert.match(await page.locator(T('polymorph-sum')).textContent(), /Σ w = 2\.00: each weight is divided by 2\.00/);
+    const s2 = await state();
+    const d2 = Array.from(s2.explorePositions).reduce((m, v, i) => Math.max(m, Math.abs(v - 0.5 * (rec[i] + mean[i]))), 0);
+    assert.ok(d2 < 2e-6, `(1, 1) blends as (½, ½) (max diff ${d2} m)`);
+    await page.locator(T('polymorph-weight-mean')).fill('-1');
+    assert.match(await page.locator(T('polymorph-sum')).textContent(), /Σ w = 0\.00: no blend/);
+    assert.equal(await page.locator(T('polymorph-apply')).isDisabled(), true);
+    // A pinned face joins the choices: 2 × the pinned reconstruction − 1 × the mean = its caricature × 2.
+    await page.locator(T('use-current')).click();
+    await idle();
+    await page.locator(T('pin-face')).click();
+    await idle();
+    assert.equal((await state()).pins, 1);
+    await page.locator(T('polymorph-weight-current')).fill('0');
+    await page.locator(T('polymorph-weight-mean')).fill('-1');
+    await page.locator(T('polymorph-weight-pin-0')).fill('2');
+    await page.locator(T('polymorph-apply')).click();
+    await idle();
+    const s3 = await state();
+    const d3 = Array.from(s3.explorePositions).reduce((m, v, i) => Math.max(m, Math.abs(v - (2 * rec[i] - mean[i]))), 0);
+    assert.ok(d3 < 4e-6, `2 · pinned − mean (max diff ${d3} m)`);
+    await page.locator(T('use-current')).click();
+    await idle();
   });
 
   it('nothing left the machine and nothing went wrong', () => {
