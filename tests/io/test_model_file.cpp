@@ -390,6 +390,13 @@ TEST_CASE("a model with an expression part and landmarks: version 2, its targets
   const Glb g = split(bytes);
   const json& rm = g.doc["asset"]["extras"]["rmorph"];
   CHECK(rm["version"] == 2);
+  // `rmorph info` reports the file's version, not the newest this build reads.
+  CHECK(*io::model_file_version(bytes, "e.glb") == 2);
+  model::MorphableModel plain = make_model(6, 4, 3, true, "mm", 6);
+  CHECK(*io::model_file_version(to_glb(plain), "p.glb") == 1);
+  const auto none = io::model_file_version(std::vector<std::uint8_t>{}, "empty.glb");
+  REQUIRE_FALSE(none.ok());
+  CHECK(none.status().message() == "empty.glb: empty file");
   CHECK(rm["expression"]["components"] == 2);
   CHECK(rm["landmarks"][1]["name"] == "chin");
   const json& names = g.doc["meshes"][0]["extras"]["targetNames"];

@@ -70,7 +70,10 @@ int run_info(const std::string& path, bool json) {
     nlohmann::json j;
     j["file"] = path;
     j["kind"] = "model";
-    j["version"] = io::kModelFileVersion;
+    const auto version = io::model_file_version(*bytes, name);
+    if (!version.ok()) return fail(version.status());
+    j["version"] = *version;                      // the file's model format version
+    j["reader_version"] = io::kModelFileVersion;  // the newest this build reads
     j["vertices"] = m.num_vertices();
     j["triangles"] = m.triangles.cols();
     j["examples"] = m.num_examples;

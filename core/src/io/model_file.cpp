@@ -456,6 +456,7 @@ struct PartHeader {
 };
 
 struct Header {
+  int version = 0;  ///< asset.extras.rmorph.version of the file
   std::string unit;
   double meters_per_unit = 0.0;
   std::int64_t vertices = 0;
@@ -621,6 +622,7 @@ StatusOr<Header> parse_header(const json& doc) {
                        num(kModelFileVersion) + ")");
   }
   Header h;
+  h.version = static_cast<int>(*v);
   const json* unit = member(*rm, "unit");
   if (unit == nullptr) return invalid_data("asset.extras.rmorph.unit is missing");
   if (unit->is_string()) h.unit = unit->get<std::string>();
@@ -1006,6 +1008,22 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   }));
   if (!meshopt_targets || target_views.empty()) return glb;
   return meshopt_compress_glb(glb, target_views, target_strides);
+}
+
+StatusOr<int> model_file_version(std::span<const std::uint8_t> bytes, const std::string& name) {
+  if (bytes.empty()) return invalid_data(name + ": empty file");
+  auto parsed = [&]() -> StatusOr<int> {
+    RMORPH_ASSIGN_OR_RETURN(const Source src, split_source(bytes));
+    RMORPH_RETURN_IF_ERROR(check_json_depth(src.json_text));
+    const json doc = json::parse(src.json_text.begin(), src.json_text.end(), nullptr, /*allow_exceptions=*/false);
+    if (doc.is_discarded()) {
+      return invalid_data(src.binary ? "the GLB's JSON chunk is not valid JSON" : "not valid glTF JSON");
+    }
+    RMORPH_ASSIGN_OR_RETURN(const Header header, parse_header(doc));
+    return header.version;
+  }();
+  if (!parsed.ok()) return parsed.status().with_context(name);
+  return parsed;
 }
 
 StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> bytes, const std::string& name) {

@@ -112,6 +112,10 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
 /// kUnsupported for required glTF extensions it lacks (Draco under Emscripten). Never throws.
 StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> bytes, const std::string& name);
 
+/// The model file version a model GLB declares (asset.extras.rmorph.version, 1..kModelFileVersion),
+/// from its JSON alone; the errors of model_from_glb's header checks.
+StatusOr<int> model_file_version(std::span<const std::uint8_t> bytes, const std::string& name);
+
 Status write_model(const std::string& path, const model::MorphableModel& model,
                    const GlbWriteOptions& options = {});  ///< atomic
 StatusOr<model::MorphableModel> read_model(const std::string& path);
