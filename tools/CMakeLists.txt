@@ -100,6 +100,10 @@ set_target_properties(rmorph_bench_learn PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${
 add_executable(rmorph_bench_model_file bench/bench_model_file.cpp)
 target_link_libraries(rmorph_bench_model_file PRIVATE rmorph::io rmorph::core rmorph_options)
 set_target_properties(rmorph_bench_model_file PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# Compactness, generalization, specificity computed apart from core/eval, to check `rmorph eval` (issue 20).
+add_executable(rmorph_measure_model bench/measure_model.cpp)
+target_link_libraries(rmorph_measure_model PRIVATE rmorph::io rmorph::core rmorph::json rmorph_options)
+set_target_properties(rmorph_measure_model PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 # How a model fits real scans (issue 17): unit and scale found, matched fraction, scan → fit RMS, landmarks.
 add_executable(rmorph_measure_real bench/measure_real.cpp)
 target_link_libraries(rmorph_measure_real PRIVATE rmorph::io rmorph::core rmorph::json rmorph_options)

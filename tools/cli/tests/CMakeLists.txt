@@ -3,6 +3,10 @@ add_test(NAME "cli: contract"
   COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh" $<TARGET_FILE:rmorph>
           "${CMAKE_BINARY_DIR}/assets/default_model.glb" "${CMAKE_BINARY_DIR}/assets/default_example.ply"
           "${CMAKE_CURRENT_BINARY_DIR}/work")
+# `rmorph eval` against the same measures computed apart from core/eval (issue 20).
+add_test(NAME "cli: eval figures"
+  COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/eval_figures.sh" $<TARGET_FILE:rmorph> $<TARGET_FILE:rmorph_measure_model>
+          "${CMAKE_CURRENT_BINARY_DIR}/eval_work")
 add_test(NAME "cli: train and resume"
   COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/train_resume.sh" $<TARGET_FILE:rmorph> "${CMAKE_CURRENT_BINARY_DIR}/train_work")
 # Every command on the real scans of ../shared/data/scans with the default model (issue 17); skipped,
