@@ -13,10 +13,10 @@ for preset in "${presets[@]}"; do
   [ -f "build/$preset/CMakeCache.txt" ] || cmake --preset "$preset"
   if [ "$preset" = native-debug ]; then
     # The sanitizer build serves the tests only: the suite, the CLI and what the CLI tests read (the
-    # default model, the written GLBs, the real-scan measure), not the benchmarks (a sanitized timing
+    # default model, the written GLBs, the real-scan and model measures), not the benchmarks (a sanitized timing
     # means nothing, and compiling them cost CI minutes).
     cmake --build --preset "$preset" --target rmorph_tests rmorph rmorph_default_model rmorph_written_glbs \
-      rmorph_measure_real
+      rmorph_measure_real rmorph_measure_model
   else
     cmake --build --preset "$preset"
   fi
