@@ -124,8 +124,11 @@ function relatedEntries(related, what) {
     : related instanceof Map ? [...related.entries()]
       : typeof related === 'object' ? Object.entries(related) : null;
   if (entries === null) throw new TypeError(`${what}: related files must be a Map or an object of name → Uint8Array`);
-  for (const [name, bytes] of entries) {
-    if (!(bytes instanceof Uint8Array)) throw new TypeError(`${what}: related file ${name}: expected a Uint8Array`);
+  for (const entry of entries) {
+    if (!Array.isArray(entry) || entry.length !== 2) {
+      throw new TypeError(`${what}: related files given as an array must be [name, Uint8Array] pairs`);
+    }
+    if (!(entry[1] instanceof Uint8Array)) throw new TypeError(`${what}: related file ${entry[0]}: expected a Uint8Array`);
   }
   return entries;
 }
