@@ -236,7 +236,7 @@ StatusOr<PartialInference> PartialInference::create(const LinearModel& model, co
                             std::to_string(x.size()) + " and " + std::to_string(observed.size()));
   }
   const Eigen::Index k = model.components();
-  const Eigen::Index missing = d - observed.cast<Eigen::Index>().sum();
+  const Eigen::Index missing = d - static_cast<Eigen::Index>((observed.array() != 0).count());
   // C'ᵀC' over the observed rows costs (d − missing)·k²/2. When fewer rows are missing than observed and
   // C's columns are orthogonal (LinearModel's invariant, checked here by probes since the model may come
   // from any file), C'ᵀC' = CᵀC − C_mᵀC_m = D − C_mᵀC_m with D = diag(‖cⱼ‖²) and C_m the missing rows, at
