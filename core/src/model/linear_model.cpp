@@ -172,7 +172,7 @@ bool orthogonal_columns(const MatrixXf& basis, const VectorXd& norms2) {
       const double e = z[j] / std::sqrt(norms2[j]) - s[j];
       off2 += e * e;
     }
-      if (!(off2 <= 1e-14 * s.squaredNorm())) return false;
+    if (!(off2 <= 1e-14 * s.squaredNorm())) return false;
   }
   return true;
 }
