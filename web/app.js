@@ -38,9 +38,10 @@
 //     heatScaleMm         the heat map's top value (mm), null without
 //     curves              { df: number[], rms: number[] | null } per slider position, or null
 //     timings             { sliderToPositions, sliderWorkerMs, sliderQueueMs, sliderReturnMs, sliderToFrame:
-//                         number[], readyAt } in ms (performance.now: slider input → reconstruction
-//                         event; the worker's own time for it; request sent → worker starts it; worker
-//                         posts → page receives; input → frame drawn; page start → ready)
+//                         number[], readyAt, firstFrameAt } in ms (performance.now: slider input →
+//                         reconstruction event; the worker's own time for it; request sent → worker
+//                         starts it; worker posts → page receives; input → frame drawn; page start →
+//                         ready; page start → that state first drawn)
 //     progressLog         [{ phase, fraction, message, at (performance.now) }] of the latest load request
 //     reviewEnabled, reviewNote, reviewThumbnails (thumbnails drawn in the review grid)
 
@@ -159,7 +160,7 @@ const page = {
   idleWaiters: [],
   inputAt: new Map(), // σ² → performance.now() of the slider input that asked for it
   frameWaitFrom: null,
-  timings: { sliderToPositions: [], sliderWorkerMs: [], sliderQueueMs: [], sliderReturnMs: [], sliderToFrame: [], readyAt: null },
+  timings: { sliderToPositions: [], sliderWorkerMs: [], sliderQueueMs: [], sliderReturnMs: [], sliderToFrame: [], readyAt: null, firstFrameAt: null },
   progressLog: [], // the progress events of the latest load request
   completionTimer: null, // a completion waiting for the slider to rest
   review: { drawn: 0, filling: false, canvases: [] }, // the review grid: its thumbnails, how many are drawn
@@ -180,6 +181,7 @@ function showError(error) {
 
 function setPhase(phase) {
   page.phase = phase;
+  viewer.hold(phase === 'loading'); // the first load draws once, when everything is in
   const working = phase === 'loading' || phase === 'busy';
   ui.progress.hidden = !working;
   document.body.dataset.phase = phase;
@@ -1202,7 +1204,16 @@ ui.cancel.addEventListener('click', () => {
 
 start().then((ok) => {
   if (!ok) return;
-  if (page.timings.readyAt === null) page.timings.readyAt = performance.now();
+  if (page.timings.readyAt === null) {
+    page.timings.readyAt = performance.now();
+    // …and when that state is first drawn (the next frame; null without WebGL).
+    const frames = viewer.frames;
+    const wait = () => {
+      if (viewer.frames > frames) page.timings.firstFrameAt = viewer.lastFrameAt;
+      else if (viewer.available) requestAnimationFrame(wait);
+    };
+    requestAnimationFrame(wait);
+  }
   resolveReady();
 }, rejectReady);
 

@@ -429,7 +429,23 @@ export class Viewer {
     this.requestRender();
   }
 
+  /**
+   * Holds drawing (the page's first load: each panel as it arrives would cost a frame, seconds at 50k
+   * vertices in a software renderer) or releases it, drawing once if a frame was asked for meanwhile.
+   */
+  hold(on) {
+    this.held = on;
+    if (!on && this.heldFrame) {
+      this.heldFrame = false;
+      this.requestRender();
+    }
+  }
+
   requestRender() {
+    if (this.held) {
+      this.heldFrame = true;
+      return;
+    }
     if (!this.renderer || this.renderPending) return;
     this.renderPending = true;
     requestAnimationFrame(() => {
@@ -482,6 +498,10 @@ export class Viewer {
   /** Draws now. */
   render() {
     if (!this.renderer) return;
+    if (this.held) {
+      this.heldFrame = true;
+      return;
+    }
     const r = this.renderer;
     const size = r.getSize(new THREE.Vector2());
     const shown = this.#shownPanels();

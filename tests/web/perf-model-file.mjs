@@ -50,18 +50,21 @@ describe('big models in the page: float32 and compact targets', { timeout: 1_800
         try {
           const context = await browser.newContext({ viewport: { width: 1400, height: 860 } });
           const page = await context.newPage();
-          const loads = [];
+          const loads = [], drawn = [];
           for (let i = 0; i < LOADS; ++i) {
             await page.goto(`${server.url}?model=${path.basename(model)}&example=${path.basename(example)}`);
             await page.evaluate(() => window.rmorphPage.ready);
             loads.push(await page.evaluate(() => window.rmorphPage.state().timings.readyAt));
+            await page.waitForFunction(() => window.rmorphPage.state().timings.firstFrameAt !== null, null, { timeout: 60_000 });
+            drawn.push(await page.evaluate(() => window.rmorphPage.state().timings.firstFrameAt));
           }
           await page.evaluate(() => window.rmorphPage.whenIdle());
           const s = await page.evaluate(() => window.rmorphPage.state());
           assert.equal(s.statusKind, 'info', s.status);
           assert.ok(s.observedVertices > 0 && s.observedVertices < s.vertices, 'the partial example is set');
           figures[`${size}_${storage}`] = { bytes: fs.statSync(model).size, vertices: s.vertices, components: s.shapeComponents,
-                                            loadToInteractiveMs: median(loads), loads, ...(await sliderTimings(page)) };
+                                            loadToInteractiveMs: median(loads), loads,
+                                            loadToFirstFrameMs: median(drawn), drawn, ...(await sliderTimings(page)) };
           t.diagnostic(JSON.stringify(figures[`${size}_${storage}`]));
           await context.close();
         } finally {

@@ -41,16 +41,18 @@ describe('rmorph page timings', { timeout: 900_000 }, () => {
     try {
       const context = await browser.newContext({ viewport: { width: 1400, height: 860 } });
       const page = await context.newPage();
-      const loads = [];
+      const loads = [], drawn = [];
       for (let i = 0; i < 3; ++i) {
         await page.goto(server.url);
         await page.evaluate(() => window.rmorphPage.ready);
         loads.push(await page.evaluate(() => window.rmorphPage.state().timings.readyAt));
+        await page.waitForFunction(() => window.rmorphPage.state().timings.firstFrameAt !== null, null, { timeout: 60_000 });
+        drawn.push(await page.evaluate(() => window.rmorphPage.state().timings.firstFrameAt));
       }
       await page.evaluate(() => window.rmorphPage.whenIdle());
       const s = await page.evaluate(() => window.rmorphPage.state());
       figures.default = { vertices: s.vertices, components: s.shapeComponents, loadToInteractiveMs: median(loads), loads,
-                          ...(await sliderTimings(page)) };
+                          loadToFirstFrameMs: median(drawn), drawn, ...(await sliderTimings(page)) };
       // Fitting: the page's own measure (request → done, reading and alignment included), three runs.
       const fits = [];
       for (let i = 0; i < 3; ++i) {
