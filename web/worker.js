@@ -386,33 +386,37 @@ function postAllForExample(sigma2, scanShown = null) {
   postSliderStates();
 }
 
-/** The Draco encoder (vendor/draco/draco_encoder.js + .wasm, a classic script like the decoder). */
-async function loadDracoEncoder() {
-  if (dracoEncoder) return dracoEncoder;
-  progress('export', 0.1, 'Loading the Draco encoder…');
-  const response = await fetch('vendor/draco/draco_encoder.js');
-  if (!response.ok) throw new Error(`vendor/draco/draco_encoder.js: could not be downloaded (HTTP ${response.status})`);
+/**
+ * One of npm draco3d's modules from vendor/draco: `kind` 'decoder' or 'encoder' (draco_KIND.js + .wasm),
+ * with progress in `phase` from `from` to `to`. The script is classic (UMD); module workers have no
+ * importScripts, so it is evaluated here and returns its factory (DracoDecoderModule / DracoEncoderModule).
+ */
+async function loadDracoModule(kind, phase, from, to) {
+  const label = `Loading the Draco ${kind}…`;
+  progress(phase, from, label);
+  const script = `vendor/draco/draco_${kind}.js`;
+  const response = await fetch(script);
+  if (!response.ok) throw new Error(`${script}: could not be downloaded (HTTP ${response.status})`);
   const source = await response.text();
-  const wasmBinary = await fetchBytes('vendor/draco/draco_encoder.wasm', 'export', 'Loading the Draco encoder…', 0.1, 0.3);
+  const wasmBinary = await fetchBytes(`vendor/draco/draco_${kind}.wasm`, phase, label, from, to);
+  const global = kind === 'decoder' ? 'DracoDecoderModule' : 'DracoEncoderModule';
   // eslint-disable-next-line no-new-func
-  const factory = new Function(`${source}\nreturn DracoEncoderModule;`)();
-  dracoEncoder = await factory({ wasmBinary });
+  const factory = new Function(`${source}\nreturn ${global};`)();
+  return factory({ wasmBinary });
+}
+
+/** The Draco encoder, loaded on the first Draco export. */
+async function loadDracoEncoder() {
+  dracoEncoder ??= await loadDracoModule('encoder', 'export', 0.1, 0.3);
   return dracoEncoder;
 }
 
 const baseName = (name) => String(name ?? 'model').replace(/\.(glb|h5)$/i, '');
 
+/** The Draco decoder, loaded on the first Draco scan, and given to the wasm readers. */
 async function loadDraco() {
   if (dracoDecoder) return dracoDecoder;
-  progress('scan', 0.05, 'Loading the Draco decoder…');
-  const response = await fetch('vendor/draco/draco_decoder.js');
-  if (!response.ok) throw new Error(`vendor/draco/draco_decoder.js: could not be downloaded (HTTP ${response.status})`);
-  const source = await response.text();
-  const wasmBinary = await fetchBytes('vendor/draco/draco_decoder.wasm', 'scan', 'Loading the Draco decoder…', 0.05, 0.08);
-  // The decoder is a classic script (UMD); module workers have no importScripts, so it is evaluated here.
-  // eslint-disable-next-line no-new-func
-  const factory = new Function(`${source}\nreturn DracoDecoderModule;`)();
-  dracoDecoder = await factory({ wasmBinary });
+  dracoDecoder = await loadDracoModule('decoder', 'scan', 0.05, 0.08);
   rm.setDracoDecoder(dracoDecoder);
   return dracoDecoder;
 }
@@ -769,6 +773,7 @@ const handlers = {
 
   async [REQUEST.explore](params) {
     if (!model) throw new Error('no model is loaded yet');
+    const previousBase = exploreBase;
     if (params.random !== undefined && params.random !== null) {
       exploreBase = { kind: 'random', alpha: randomNormals(model.info.shapeComponents, params.random),
                       beta: randomNormals(model.info.textureComponents, params.random ^ 0x9e3779b9) };
@@ -778,11 +783,16 @@ const handlers = {
       if (!params.polymorph.every((w) => typeof w.source === 'string' && Number.isFinite(w.weight))) {
         throw new Error('the polymorph weights must be { source, weight } with finite weights');
       }
-      polymorphCoefficients(params.polymorph, params.sigma2); // refuses bad weights before the base changes
       exploreBase = { kind: 'polymorph', weights: params.polymorph };
     }
     if (exploreBase.kind === 'current' && !example) exploreBase.kind = 'mean';
-    const c = exploreCoefficients(params);
+    let c;
+    try {
+      c = exploreCoefficients(params);
+    } catch (e) {
+      exploreBase = previousBase; // a refused base (polymorph weights summing to 0, a face gone) keeps the one shown
+      throw e;
+    }
     if (params.pin) {
       pinned = { alpha: c.base.alpha, beta: c.base.beta };
       pins.push(pinned);

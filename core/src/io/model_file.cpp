@@ -1010,32 +1010,42 @@ StatusOr<std::vector<std::uint8_t>> model_to_glb(const model::MorphableModel& mo
   return meshopt_compress_glb(glb, target_views, target_strides);
 }
 
+namespace {
+
+/// A model GLB's parts, its JSON and its rmorph header: what every reader of the file starts from.
+struct ModelJson {
+  Source src;
+  json doc;
+  Header header;
+};
+
+StatusOr<ModelJson> parse_model_json(std::span<const std::uint8_t> bytes) {
+  RMORPH_ASSIGN_OR_RETURN(Source src, split_source(bytes));
+  RMORPH_RETURN_IF_ERROR(check_json_depth(src.json_text));
+  json doc = json::parse(src.json_text.begin(), src.json_text.end(), nullptr, /*allow_exceptions=*/false);
+  if (doc.is_discarded()) {
+    return invalid_data(src.binary ? "the GLB's JSON chunk is not valid JSON" : "not valid glTF JSON");
+  }
+  RMORPH_ASSIGN_OR_RETURN(Header header, parse_header(doc));
+  return ModelJson{std::move(src), std::move(doc), std::move(header)};
+}
+
+}  // namespace
+
 StatusOr<int> model_file_version(std::span<const std::uint8_t> bytes, const std::string& name) {
   if (bytes.empty()) return invalid_data(name + ": empty file");
-  auto parsed = [&]() -> StatusOr<int> {
-    RMORPH_ASSIGN_OR_RETURN(const Source src, split_source(bytes));
-    RMORPH_RETURN_IF_ERROR(check_json_depth(src.json_text));
-    const json doc = json::parse(src.json_text.begin(), src.json_text.end(), nullptr, /*allow_exceptions=*/false);
-    if (doc.is_discarded()) {
-      return invalid_data(src.binary ? "the GLB's JSON chunk is not valid JSON" : "not valid glTF JSON");
-    }
-    RMORPH_ASSIGN_OR_RETURN(const Header header, parse_header(doc));
-    return header.version;
-  }();
+  auto parsed = parse_model_json(bytes);
   if (!parsed.ok()) return parsed.status().with_context(name);
-  return parsed;
+  return parsed->header.version;
 }
 
 StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> bytes, const std::string& name) {
   if (bytes.empty()) return invalid_data(name + ": empty file");
   auto parsed = [&]() -> StatusOr<model::MorphableModel> {
-    RMORPH_ASSIGN_OR_RETURN(const Source src, split_source(bytes));
-    RMORPH_RETURN_IF_ERROR(check_json_depth(src.json_text));
-    const json doc = json::parse(src.json_text.begin(), src.json_text.end(), nullptr, /*allow_exceptions=*/false);
-    if (doc.is_discarded()) {
-      return invalid_data(src.binary ? "the GLB's JSON chunk is not valid JSON" : "not valid glTF JSON");
-    }
-    RMORPH_ASSIGN_OR_RETURN(const Header header, parse_header(doc));
+    RMORPH_ASSIGN_OR_RETURN(const ModelJson m, parse_model_json(bytes));
+    const Source& src = m.src;
+    const json& doc = m.doc;
+    const Header& header = m.header;
     if (uses_meshopt(doc)) {
       // Compressed targets: expanded into a plain GLB first (tinygltf knows no meshopt). The expansion
       // may not exceed what the model reader accepts anyway (extract_model's bound).
