@@ -19,8 +19,10 @@ if(RMORPH_SANITIZE AND NOT EMSCRIPTEN)
   # about 150x slower than Release (665 s for a 4.5 s test, CI stop 11), and at -O1 (no inlining of
   # small functions) still about 50x (the region-search alignment test: 4.7 s in Release, 255 s
   # sanitized, CI stop 23, which ran out of CI time). Assertions (no NDEBUG), frame pointers for the
-  # sanitizers' stack traces, and the sanitizers themselves stay on.
-  target_compile_options(rmorph_options INTERFACE -O2 -fsanitize=address,undefined -fno-omit-frame-pointer
+  # sanitizers' stack traces, and the sanitizers themselves stay on. -g1 after the Debug -g: line tables
+  # only, which is what the sanitizers' reports print (function, file, line); full debug info made each
+  # Eigen-heavy file a third slower to compile (core/src/fit/fit.cpp: 68 s at -g, 46 s at -g1).
+  target_compile_options(rmorph_options INTERFACE -O2 -g1 -fsanitize=address,undefined -fno-omit-frame-pointer
                                                   -fno-sanitize-recover=undefined)
   target_link_options(rmorph_options INTERFACE -fsanitize=address,undefined)
 endif()

@@ -178,7 +178,7 @@ TEST_CASE("fit: the sigma2 trade-off on the missing part: over-fitting at 0, the
   }
 }
 
-TEST_CASE("fit: the stepped form equals the one-off form, and bad input is refused", "[fit]") {
+TEST_CASE("fit: the stepped form equals the one-off form on any thread count, and bad input is refused", "[fit]") {
   const auto model = test::fit_model(12);
   const auto scan = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.3, 5, 1000), 9);
   fit::FitOptions o;
@@ -193,6 +193,16 @@ TEST_CASE("fit: the stepped form equals the one-off form, and bad input is refus
   REQUIRE(once.ok());
   CHECK(stepped->alpha == once->alpha);
   CHECK(stepped->pose.matrix() == once->pose.matrix());
+  // Each step's matches are computed per sample and kept in sample order: the same fit, bit for bit, on
+  // one worker or three.
+  for (const int threads : {1, 3}) {
+    fit::FitOptions ot = o;
+    ot.threads = threads;
+    const auto t = fit::fit(model, scan.mesh, ot);
+    REQUIRE(t.ok());
+    CHECK(t->alpha == once->alpha);
+    CHECK(t->pose.matrix() == once->pose.matrix());
+  }
   // A model prepared once gives the same fit, bit for bit, for each of several scans in turn.
   const auto prepared = fit::PreparedModel::create(model);
   REQUIRE(prepared.ok());

@@ -7,7 +7,13 @@
 // + fit, wall clock, this process). With --model-landmarks (ICT-FaceKit's landmarks.json: 68 Multi-PIE
 // vertex indices into the model) and a menpo `.ljson` beside a scan (same stem), the mean distance of the
 // model's landmark vertices after the fit to the scan's landmarks, over the 51 off the jaw line (iBUG
-// 17–67) and over all 68, in mm. Not a timing benchmark: a measurement, printed as a table.
+// 17–67) and over all 68, in mm. Also the same distance on the overlap only ("ovl": scan vertices whose
+// closest point on the fit is not on the fit's rim; RMS, median, fraction), which leaves out what lies
+// beyond the model's surface (shoulders, the back of the head) but not hair over the scalp. --png DIR
+// writes per scan the scan, the fit and the fit coloured by its worst overlap distance (white 0, red
+// ≥ 5 mm, blue where no scan point lands), front and turned. Not a timing benchmark: a measurement,
+// printed as a table.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -21,6 +27,7 @@
 #include "rmorph/io/file.hpp"
 #include "rmorph/io/mesh_io.hpp"
 #include "rmorph/io/model_file.hpp"
+#include "rmorph/mesh/scan_matcher.hpp"
 #include <Eigen/Geometry>
 #define STB_IMAGE_WRITE_IMPLEMENTATION
 #include <stb/stb_image_write.h>
@@ -86,7 +93,11 @@ std::vector<std::uint8_t> render(const std::vector<mesh::Mesh>& meshes, double e
             const std::size_t pix = static_cast<std::size_t>(y) * width + x;
             if (z <= depth[pix]) continue;
             depth[pix] = z;
-            for (int ch = 0; ch < 3; ++ch) rgb[pix * 3 + ch] = static_cast<std::uint8_t>(std::lround(235.0 * shade));
+            for (int ch = 0; ch < 3; ++ch) {
+              double tint = 1.0;  // a mesh with colours (the fit's error map) is drawn in them
+              if (m.has_colors()) tint = w[0] * m.colors(ch, c[0]) + w[1] * m.colors(ch, c[1]) + w[2] * m.colors(ch, c[2]);
+              rgb[pix * 3 + ch] = static_cast<std::uint8_t>(std::lround(235.0 * shade * std::clamp(tint, 0.0, 1.0)));
+            }
           }
       }
     }
@@ -152,8 +163,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   nlohmann::json out = nlohmann::json::array();
-  std::printf("%-28s %8s %9s %9s %8s %8s %9s %9s %7s  %s\n", "scan", "unit", "mm/unit", "start", "matched", "RMS mm",
-              "within10", "lm51 mm", "time s", "warnings");
+  std::printf("%-28s %8s %9s %9s %8s %8s %9s %8s %8s %8s %9s %7s  %s\n", "scan", "unit", "mm/unit", "start", "matched",
+              "RMS mm", "within10", "ovl RMS", "ovl med", "overlap", "lm51 mm", "time s", "warnings");
   std::vector<double> rms_all;
   for (const std::string& path : scans) {
     nlohmann::json row;
@@ -198,6 +209,37 @@ int main(int argc, char** argv) {
     }
     const double rms = within > 0 ? std::sqrt(sum2 / static_cast<double>(within)) : NAN;
     rms_all.push_back(rms);
+    // The same on the overlap only: scan vertices whose closest point on the fit is within 10 mm and not
+    // on the fit's boundary (its rim: the neck cut, the eye and mouth openings), as a registration counts
+    // them (mesh::ScanMatcher, Turk & Levoy 1994). What lies beyond the model's surface is left out.
+    double overlap2 = 0.0;
+    Eigen::Index overlap = 0;
+    std::vector<double> overlap_mm;
+    std::vector<double> vertex_err(static_cast<std::size_t>(fitted.num_vertices()), -1.0);  // worst overlap mm per fit vertex
+    if (auto fit_matcher = mesh::ScanMatcher::build(fitted); fit_matcher.ok()) {
+      for (Eigen::Index i = 0; i < pts.cols(); ++i) {
+        const mesh::ScanMatch m = fit_matcher->match(pts.col(i).cast<double>(), Eigen::Vector3d::UnitZ(),
+                                                     10.0 / mm_per_scan_unit, -2.0);
+        if (!m.ok) continue;
+        const double mm = m.distance * mm_per_scan_unit;
+        overlap_mm.push_back(mm);
+        const mesh::ClosestPoint cp = fit_matcher->index().closest(pts.col(i).cast<double>(), 10.0 / mm_per_scan_unit);
+        if (cp.triangle >= 0) {
+          int k = 0;
+          cp.barycentric.maxCoeff(&k);
+          const auto v = static_cast<std::size_t>(fitted.triangles(k, cp.triangle));
+          vertex_err[v] = std::max(vertex_err[v], mm);
+        }
+        overlap2 += mm * mm;
+        ++overlap;
+      }
+    }
+    const double rms_overlap = overlap > 0 ? std::sqrt(overlap2 / static_cast<double>(overlap)) : NAN;
+    row["rms_overlap_mm"] = rms_overlap;
+    const eval::DistanceStats overlap_stats = eval::summarize(overlap_mm);
+    row["median_overlap_mm"] = overlap_stats.median;
+    row["p95_overlap_mm"] = overlap_stats.p95;
+    row["overlap_fraction"] = static_cast<double>(overlap) / static_cast<double>(std::max<Eigen::Index>(1, used));
     row["mm_per_scan_unit"] = mm_per_scan_unit;
     row["matched_fraction"] = r->matched_fraction;
     row["fit_rms_mm"] = r->observed_rms * mm_per_scan_unit;  // approximation → scan over the matched vertices
@@ -253,7 +295,15 @@ int main(int argc, char** argv) {
       }
       const Eigen::Vector3f lo = r->approximation.positions.rowwise().minCoeff(), hi = r->approximation.positions.rowwise().maxCoeff();
       int w = 0, h = 0;
-      const std::vector<std::uint8_t> rgb = render({in_model, r->approximation}, 1.3 * (hi - lo).maxCoeff(), 320, w, h);
+      // The fit coloured by its worst overlap distance: white 0, red ≥ 5 mm, blue where no scan point lands.
+      mesh::Mesh err_map = r->approximation;
+      err_map.colors.resize(3, err_map.num_vertices());
+      for (Eigen::Index v = 0; v < err_map.num_vertices(); ++v) {
+        const double e = vertex_err[static_cast<std::size_t>(v)];
+        const float f = static_cast<float>(std::clamp(e / 5.0, 0.0, 1.0));
+        err_map.colors.col(v) = e < 0 ? Eigen::Vector3f(0.5f, 0.6f, 1.0f) : Eigen::Vector3f(1.0f, 1.0f - f, 1.0f - f);
+      }
+      const std::vector<std::uint8_t> rgb = render({in_model, r->approximation, err_map}, 1.3 * (hi - lo).maxCoeff(), 320, w, h);
       std::vector<std::uint8_t> png;
       stbi_write_png_to_func([](void* ctx, void* data, int n) {
         auto* o = static_cast<std::vector<std::uint8_t>*>(ctx);
@@ -264,10 +314,11 @@ int main(int argc, char** argv) {
     }
     std::string warnings;
     for (const std::string& w : r->warnings) warnings += (warnings.empty() ? "" : "; ") + w;
-    std::printf("%-28s %8s %9.4g %9s %7.0f%% %8.3f %8.0f%% %9.2f %7.2f  %s\n",
+    std::printf("%-28s %8s %9.4g %9s %7.0f%% %8.3f %8.0f%% %8.3f %8.3f %7.0f%% %9.2f %7.2f  %s\n",
                 std::filesystem::path(path).filename().c_str(),
                 r->alignment ? r->alignment->scale_source.c_str() : "-", mm_per_scan_unit, start.substr(0, 9).c_str(),
-                100.0 * r->matched_fraction, rms, 100.0 * row["within_10mm"].get<double>(), lm51, seconds,
+                100.0 * r->matched_fraction, rms, 100.0 * row["within_10mm"].get<double>(), rms_overlap, overlap_stats.median,
+                100.0 * row["overlap_fraction"].get<double>(), lm51, seconds,
                 warnings.c_str());
     out.push_back(row);
   }

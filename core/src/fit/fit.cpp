@@ -19,6 +19,7 @@
 #include <Eigen/Geometry>
 
 #include "rmorph/common/memory.hpp"
+#include "rmorph/common/threads.hpp"
 #include "rmorph/model/linear_model.hpp"
 
 namespace rmorph::fit {
@@ -254,25 +255,41 @@ StatusOr<FitStepReport> Fitter::step() {
 
   const Vector3d center = pose_.apply(prepared_->model_center_);
   const int p = c + 7;  // α (c), ω (3), δt (3), δ log s (1)
+  // One Jacobian row and residual per sample (the energy of fit.hpp linearised at the current α, ρ): rows are
+  // filled in blocks on options_.threads workers, each sample alone, then the matched ones are moved up
+  // in sample order, so the system does not depend on the thread count.
   MatrixXd jac(count, p);
   VectorXd res(count);
+  std::vector<std::uint8_t> matched(static_cast<std::size_t>(count), 0);
+  const Eigen::Index kb = prepared_->basis_rows_.cols();
+  constexpr Eigen::Index kBlock = 256;
+  const int blocks = static_cast<int>((count + kBlock - 1) / kBlock);
+  parallel_for(blocks, thread_count(options_.threads), [&](int b) {
+    for (Eigen::Index i = b * kBlock; i < std::min<Eigen::Index>(count, (b + 1) * kBlock); ++i) {
+      const Eigen::Index v = pick[static_cast<std::size_t>(i)];
+      const Vector3d x = model_point(v, c);
+      const Vector3d y = pose_.apply(x);
+      const Vector3d nm = pose_.rotation * prepared_->mean_normals_.col(v).cast<double>();
+      const mesh::ScanMatch mt = match(y, nm, gate);
+      if (!mt.ok) continue;
+      const Vector3d& nrm = mt.normal;
+      res[i] = nrm.dot(y - mt.point);
+      const Vector3d a = s * (pose_.rotation.transpose() * nrm);  // ∂r/∂x_model
+      const float* r0 = prepared_->basis_rows_.data() + 3 * v * kb;
+      for (int j = 0; j < c; ++j) jac(i, j) = a[0] * r0[j] + a[1] * r0[kb + j] + a[2] * r0[2 * kb + j];
+      jac.row(i).segment<3>(c) = (y - center).cross(nrm).transpose();
+      jac.row(i).segment<3>(c + 3) = nrm.transpose();
+      jac(i, c + 6) = nrm.dot(y - center);
+      matched[static_cast<std::size_t>(i)] = 1;
+    }
+  });
   Eigen::Index m = 0;
   for (Eigen::Index i = 0; i < count; ++i) {
-    const Eigen::Index v = pick[static_cast<std::size_t>(i)];
-    const Vector3d x = model_point(v, c);
-    const Vector3d y = pose_.apply(x);
-    const Vector3d nm = pose_.rotation * prepared_->mean_normals_.col(v).cast<double>();
-    const mesh::ScanMatch mt = match(y, nm, gate);
-    if (!mt.ok) continue;
-    const Vector3d& nrm = mt.normal;
-    res[m] = nrm.dot(y - mt.point);
-    const Vector3d a = s * (pose_.rotation.transpose() * nrm);  // ∂r/∂x_model
-    const Eigen::Index kb = prepared_->basis_rows_.cols();
-    const float* r0 = prepared_->basis_rows_.data() + 3 * v * kb;
-    for (int j = 0; j < c; ++j) jac(m, j) = a[0] * r0[j] + a[1] * r0[kb + j] + a[2] * r0[2 * kb + j];
-    jac.row(m).segment<3>(c) = (y - center).cross(nrm).transpose();
-    jac.row(m).segment<3>(c + 3) = nrm.transpose();
-    jac(m, c + 6) = nrm.dot(y - center);
+    if (!matched[static_cast<std::size_t>(i)]) continue;
+    if (m != i) {
+      jac.row(m) = jac.row(i);
+      res[m] = res[i];
+    }
     ++m;
   }
   rep.matched = static_cast<int>(m);

@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The rmorph CLI contract (DESIGN.md §6): bad arguments exit 2 with the usage, bad files exit 1 with one
-# line naming the problem, --json is machine-readable. Usage: cli_contract.sh RMORPH MODEL EXAMPLE WORKDIR
+# line naming the problem, --json is machine-readable. Usage: cli_contract.sh RMORPH MODEL EXAMPLE WORKDIR [quick]
+# "quick" (the sanitizer build, 10–50 times slower): everything but the model built from registered mm
+# examples and what uses it (its fits, the statismo round trip), which cost 160 s of a sanitized run's
+# 390 s; the Release run does them all, and the sanitized Catch suite covers EM and statismo.
 set -u
-rmorph=$1 model=$2 example=$3 work=$4
+rmorph=$1 model=$2 example=$3 work=$4 quick=${5:-}
 rm -rf "$work" && mkdir -p "$work"
 failures=0
 fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
@@ -103,6 +106,7 @@ expect 1 1 "missing in every training example" -- "$rmorph" build "$work"/quad[0
 [ ! -e "$work/quad.glb" ] || fail "a refused build left an output file"
 expect 0 - "wrote" -- "$rmorph" build "$work/quad_full.ply" "$work"/quad[0-2].ply --out "$work/quad.glb" --sigma2 heldout
 
+if [ "$quick" != quick ]; then
 # Issue 17 item 2: registered examples in millimetres (holes marked by valid = 0, vertex colours) give a
 # model in mm, not one labelled "m" that no fit could use; --unit overrides; then that model fits a scan.
 expect 0 - "wrote 1 scans" -- "$rmorph" synth --out "$work/reg0" --count 1 --seed 8 --source ict --unit mm \
@@ -122,6 +126,9 @@ expect 0 - "unit is m, given" -- "$rmorph" build "$work/reg0/scan_0000.example.p
   --out "$work/reg_m.glb" --sigma2 0.1 --sigma2-texture 0.01 --unit m --components 3
 expect 0 - "wrote" -- "$rmorph" fit --model "$work/reg.glb" "$work/reg/scan_0001.ply" --out "$work/reg_fit.glb" --iterations 10
 expect 2 - "Usage" -- "$rmorph" build "$work"/reg/scan_*.example.ply --out "$work/x.glb" --unit furlong
+else
+  echo "cli contract (quick): the registered-mm build, its fit and the statismo round trip are left to the Release run"
+fi
 
 # fit and correspond: the model of the scans' own faces fitted to a scan.
 expect 0 - "wrote" -- "$rmorph" fit --model "$work/built.glb" "$work/ds/scan_0001.ply" --out "$work/fit.glb" \
@@ -206,9 +213,10 @@ echo 'not json' >"$work/notjson.json"
 expect 1 1 "notjson.json: not JSON" -- "$rmorph" export --model "$work/built.glb" --coefficients "$work/notjson.json" --out "$work/x.ply"
 [ ! -e "$work/x.ply" ] && [ ! -e "$work/x.h5" ] || fail "a failed export left an output file"
 
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+if [ "$quick" != quick ]; then
 # Statismo (issue 19): the mm model of the registered examples exported as statismo 0.9 and imported
 # again is the same model; the imported model fits a scan with --complete; broken .h5 files are named.
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 expect 0 - "wrote statismo 0.9" -- "$rmorph" export --model "$work/reg.glb" --out "$work/reg.h5"
 expect 0 - "wrote model" -- "$rmorph" import "$work/reg.h5" --out "$work/reg_back.glb"
 "$rmorph" info "$work/reg_back.glb" --json >"$work/reg_back.json" || fail "info of the imported model"
@@ -222,14 +230,15 @@ node -e 'const [a, b] = process.argv.slice(1).map(f => JSON.parse(require("fs").
 expect 0 - "wrote" -- "$rmorph" fit --model "$work/reg_back.glb" "$work/reg/scan_0001.ply" --out "$work/reg_h5_fit.glb" \
   --iterations 10 --complete
 expect 0 - "wrote model" -- "$rmorph" export --model "$work/reg.glb" --out "$work/reg_copy.glb"
+fi
 expect 1 1 "bad_truncated.h5: " -- "$rmorph" import "$here/../../../tests/data/statismo/bad_truncated.h5" --out "$work/t.glb"
 expect 1 1 "bad_nan_mean.h5: shape/model/mean\[7\] is not finite" -- \
   "$rmorph" import "$here/../../../tests/data/statismo/bad_nan_mean.h5" --out "$work/t.glb"
 expect 1 1 "scan.ply: not an HDF5 file" -- "$rmorph" import "$work/scan.ply" --out "$work/t.glb"
 [ ! -e "$work/t.glb" ] || fail "a failed import left an output file"
 expect 1 1 "written as .glb" -- "$rmorph" import "$work/reg.h5" --out "$work/t.ply"
-expect 1 1 "applies to .glb" -- "$rmorph" export --model "$work/reg.glb" --out "$work/t.h5" --draco
-expect 1 1 "exported as .h5" -- "$rmorph" export --model "$work/reg.glb" --out "$work/t.stl"
+expect 1 1 "applies to .glb" -- "$rmorph" export --model "$work/built.glb" --out "$work/t.h5" --draco
+expect 1 1 "exported as .h5" -- "$rmorph" export --model "$work/built.glb" --out "$work/t.stl"
 expect 2 - "Usage" -- "$rmorph" import "$work/reg.h5" --out "$work/t.glb" --unit furlong
 momo="$here/../../../../shared/data/statismo/random-momo.h5"
 if [ -f "$momo" ]; then

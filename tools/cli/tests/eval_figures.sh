@@ -3,17 +3,21 @@
 # apart from core/eval, by an LDLT solve and another random generator): a model built from 7 generated
 # faces, measured on 3 held-out ones (issue 20). Compactness must agree to 1e-9, generalization to 1e-5
 # (float32 reconstruction against double), specificity to 10 % (1,000 random faces each, different draws).
-# Usage: eval_figures.sh RMORPH MEASURE_MODEL WORKDIR
+# Usage: eval_figures.sh RMORPH MEASURE_MODEL WORKDIR [quick]
+# "quick" (the sanitizer build): 100 random faces, and specificity is not compared (its sampling error at
+# 100 draws is about the 10 % allowed); compactness and generalization are compared as above.
 set -euo pipefail
-rmorph=$1 measure=$2 work=$3
+rmorph=$1 measure=$2 work=$3 quick=${4:-}
+samples=1000 spec_tol=0.1
+[ "$quick" = quick ] && samples=100 spec_tol=Infinity
 rm -rf "$work" && mkdir -p "$work"
 fail() { echo "eval_figures: $*" >&2; exit 1; }
 "$rmorph" synth --out "$work/ds" --count 10 --seed 21 --vertices 3000:3000 >/dev/null || fail "synth"
 train=("$work"/ds/scan_000[0-6].face.ply) test=("$work"/ds/scan_000[7-9].face.ply)
 "$rmorph" build "${train[@]}" --out "$work/m.glb" --sigma2 0.000001 >/dev/null || fail "build"
-"$rmorph" eval --model "$work/m.glb" --test "${test[@]}" --training "${train[@]}" --samples 1000 --json \
+"$rmorph" eval --model "$work/m.glb" --test "${test[@]}" --training "${train[@]}" --samples "$samples" --json \
   >"$work/eval.json" || fail "eval exited $?"
-"$measure" "$work/m.glb" --test "${test[@]}" --training "${train[@]}" --samples 1000 --json "$work/measure.json" \
+"$measure" "$work/m.glb" --test "${test[@]}" --training "${train[@]}" --samples "$samples" --json "$work/measure.json" \
   >/dev/null || fail "measure exited $?"
 node -e 'const fs = require("fs");
   const e = JSON.parse(fs.readFileSync(process.argv[1], "utf8")).by_components;
@@ -25,12 +29,12 @@ node -e 'const fs = require("fs");
     if (!q) { bad.push(`M = ${r.components} missing`); continue; }
     if (rel(r.compactness_mm2, q.compactness_mm2) > 1e-9) bad.push(`C(${r.components}) ${r.compactness_mm2} vs ${q.compactness_mm2}`);
     if (rel(r.generalization_mm, q.generalization_mm) > 1e-5) bad.push(`G(${r.components}) ${r.generalization_mm} vs ${q.generalization_mm}`);
-    if (rel(r.specificity_mm, q.specificity_mm) > 0.1) bad.push(`S(${r.components}) ${r.specificity_mm} vs ${q.specificity_mm}`);
+    if (rel(r.specificity_mm, q.specificity_mm) > Number(process.argv[3])) bad.push(`S(${r.components}) ${r.specificity_mm} vs ${q.specificity_mm}`);
   }
   if (e.length < 3) bad.push(`only ${e.length} values of M`);
   const last = e[e.length - 1], q = m.get(last.components);
   console.log(`M = 1..${last.components}: C(k) ${last.compactness_mm2.toFixed(1)} mm^2; G(1) ${e[0].generalization_mm.toFixed(4)} / ${m.get(1).generalization_mm.toFixed(4)} mm, ` +
     `G(k) ${last.generalization_mm.toFixed(4)} / ${q.generalization_mm.toFixed(4)} mm; S(k) ${last.specificity_mm.toFixed(3)} / ${q.specificity_mm.toFixed(3)} mm (eval / measure)`);
-  if (bad.length) { console.error(bad.join("; ")); process.exit(1); }' "$work/eval.json" "$work/measure.json" \
+  if (bad.length) { console.error(bad.join("; ")); process.exit(1); }' "$work/eval.json" "$work/measure.json" "$spec_tol" \
   || fail "rmorph eval and rmorph_measure_model disagree"
 echo "eval_figures: rmorph eval reproduces rmorph_measure_model"

@@ -1,14 +1,18 @@
 #!/usr/bin/env bash
 # rmorph train end to end (issue 7): a small synth data set, a run with report, warped examples and
 # truth; a run killed during its second iteration and resumed gives the same model file as the
-# uninterrupted run; bad arguments exit 2, bad input 1. Usage: train_resume.sh RMORPH WORKDIR
+# uninterrupted run; bad arguments exit 2, bad input 1. Usage: train_resume.sh RMORPH WORKDIR [quick]
+# "quick" (the sanitizer build, 10–50 times slower): the same checks on 5 scans of 700–900 vertices
+# instead of 8 of 1,500–2,000 (303 s of a sanitized run before).
 set -u
-rmorph=$1 work=$2
+rmorph=$1 work=$2 quick=${3:-}
+count=8 vertices=1500:2000
+[ "$quick" = quick ] && count=5 vertices=700:900
 rm -rf "$work" && mkdir -p "$work"
 failures=0
 fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
 
-"$rmorph" synth --out "$work/data" --count 8 --seed 3 --vertices 1500:2000 --missing 0.25 --rotate 10 2>/dev/null \
+"$rmorph" synth --out "$work/data" --count "$count" --seed 3 --vertices "$vertices" --missing 0.25 --rotate 10 2>/dev/null \
   || { echo "FAIL: synth"; exit 1; }
 scans=("$work"/data/scan_*[0-9].ply)
 common=(--iterations 2 --reference scan_0000 --threads 2)
@@ -20,7 +24,7 @@ common=(--iterations 2 --reference scan_0000 --threads 2)
 grep -q '"mean_error_mm"' "$work/full.json" || fail "report lacks mean_error_mm"
 grep -q '"sigma2_source": "cv"' "$work/full.json" || fail "report's last iteration lacks the CV sigma2"
 n=$(ls "$work"/warped/scan_*.ply 2>/dev/null | wc -l)
-[ "$n" = 8 ] || fail "expected 8 warped examples, got $n"
+[ "$n" = "$count" ] || fail "expected $count warped examples, got $n"
 grep -aq "property uchar valid" "$work/warped/scan_0003.ply" || fail "warped example lacks the valid property"
 # The model carries its training examples' names and coefficients for the page's review.
 grep -aq '"training":{"alpha":' "$work/full.glb" || fail "the model carries no training coefficients"

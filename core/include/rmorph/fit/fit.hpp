@@ -77,6 +77,10 @@ struct FitOptions {
   double prior_log_scale = 0.3;
   bool fit_texture = true;            ///< estimate β from the matched scan colours (default true)
   std::uint64_t seed = 1;             ///< the random subsets (same seed → same fit)
+  /// Workers for each step's closest-point queries (0, default: all cores; 1 in wasm). Every sample's
+  /// match is computed alone and the matched ones are kept in sample order, so the fit is the same on
+  /// any count.
+  int threads = 0;
   /// Initial pose (model → scan). Absent (default): the landmark-free alignment of the scan to the mean
   /// shape (core/align: unit guess, several starts, trimmed ICP with scale), inverted; the model's unit is
   /// taken from the model, the scan's guessed unless `align.scan_unit` says it.
