@@ -108,6 +108,11 @@ set_target_properties(rmorph_measure_model PROPERTIES RUNTIME_OUTPUT_DIRECTORY "
 add_executable(rmorph_measure_real bench/measure_real.cpp)
 target_link_libraries(rmorph_measure_real PRIVATE rmorph::io rmorph::core rmorph::json rmorph_options)
 set_target_properties(rmorph_measure_real PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# `rmorph fit` on real scans (issue 17): its median time against the fit without the two-round screening
+# and the threaded steps, in the same process.
+add_executable(rmorph_bench_fit_real bench/bench_fit_real.cpp)
+target_link_libraries(rmorph_bench_fit_real PRIVATE rmorph::io rmorph::core rmorph_options)
+set_target_properties(rmorph_bench_fit_real PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 # Correspondence measurement (issue 9): every method against the generator's truth, and the flow against
 # the true flow (not a timing program).
 add_executable(rmorph_bench_correspond bench/bench_correspond.cpp)

@@ -200,6 +200,9 @@ Status check_align_options(const AlignOptions& options) {
     return invalid_argument("align: iterations must be >= 0");
   }
   if (options.survivors < 1) return invalid_argument("align: survivors must be >= 1");
+  if (options.prescreen_iterations < 0 || options.prescreen_keep < 1) {
+    return invalid_argument("align: prescreen iterations must be >= 0 and prescreen keep >= 1");
+  }
   if (options.threads < 0) return invalid_argument("align: threads must be >= 0 (0: the machine's cores)");
   if (!(o.adaptive_gate >= 0.0) || !std::isfinite(o.adaptive_gate) || !(o.min_gate > 0.0) || !std::isfinite(o.min_gate)) {
     return invalid_argument("align: adaptive gate must be >= 0 and min gate > 0");
@@ -511,22 +514,41 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       res.start_rms.resize(cand.size());
       std::atomic<int> screened{0};
       const std::thread::id caller = std::this_thread::get_id();
-      parallel_for(static_cast<int>(cand.size()), thread_count(options.threads), [&](int ki) {
-        const auto k = static_cast<std::size_t>(ki);
-        if (std::this_thread::get_id() == caller) report_progress(progress, "align", at(screened.load()), names[k]);
-        auto r = refine(icp, *coarse_set[k], cand[k], screen, slo, shi, cancel, 0.0);
-        if (r.ok()) {
-          res.start_rms[k] = r->rms;
-          score[k] = rank(*r);
-          results[k] = *r;
-        } else {
-          errors[k] = r.status();
-        }
-        ++screened;
-      });
+      // Screening in two rounds when there are many starts: all of them get prescreen_iterations, the
+      // prescreen_keep best by `rank` continue to `screen` (from where they stopped, with their gate, so
+      // they end as if screened in one go); the others keep their first round's RMS and rank.
+      const int first = options.prescreen_iterations > 0 && options.prescreen_iterations < screen &&
+                                cand.size() > static_cast<std::size_t>(options.prescreen_keep)
+                            ? options.prescreen_iterations
+                            : screen;
+      std::vector<std::size_t> pool(cand.size());
+      std::iota(pool.begin(), pool.end(), std::size_t{0});
+      const auto screen_round = [&](const std::vector<std::size_t>& which, int iterations, bool resume) {
+        parallel_for(static_cast<int>(which.size()), thread_count(options.threads), [&](int wi) {
+          const std::size_t k = which[static_cast<std::size_t>(wi)];
+          if (std::this_thread::get_id() == caller) report_progress(progress, "align", at(screened.load()), names[k]);
+          auto r = resume ? refine(icp, *coarse_set[k], results[k].transform, iterations, slo, shi, cancel, results[k].gate)
+                          : refine(icp, *coarse_set[k], cand[k], iterations, slo, shi, cancel, 0.0);
+          if (r.ok()) {
+            if (resume) r->iterations += results[k].iterations;
+            res.start_rms[k] = r->rms;
+            score[k] = rank(*r);
+            results[k] = *r;
+          } else {
+            errors[k] = r.status();
+          }
+          if (!resume) ++screened;
+        });
+      };
+      screen_round(pool, first, false);
       for (const Status& e : errors) RMORPH_RETURN_IF_ERROR(e);
-      std::vector<std::size_t> order(cand.size());
-      std::iota(order.begin(), order.end(), std::size_t{0});
+      if (first < screen) {
+        std::stable_sort(pool.begin(), pool.end(), [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });
+        pool.resize(std::max(static_cast<std::size_t>(options.prescreen_keep), keep));
+        screen_round(pool, screen - first, true);
+        for (const Status& e : errors) RMORPH_RETURN_IF_ERROR(e);
+      }
+      std::vector<std::size_t> order = pool;
       std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });
       for (std::size_t i = 0; i < keep; ++i) {
         const std::size_t k = order[i];

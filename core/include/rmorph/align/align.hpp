@@ -97,6 +97,13 @@ struct AlignOptions {
   /// coarse_iterations. A start that is wrong by 90° or 180° is far behind after a few steps.
   int screen_iterations = 6;
   int survivors = 3;
+  /// A first round of that screening: with more than prescreen_keep starts (default 8), every start
+  /// gets prescreen_iterations (default 2; 0 = one round) and only the prescreen_keep best (at least
+  /// `survivors`) go on to screen_iterations, continued from where they stopped. The 28 whole-scan starts
+  /// and up to 192 region starts of a head-and-shoulders scan cost about half as many closest-point
+  /// queries.
+  int prescreen_iterations = 2;
+  int prescreen_keep = 8;
   /// Worker threads for the screening of the starts (default 0: the machine's cores; always 1 under
   /// Emscripten). The result is the same for any count. Callers that already run alignments in
   /// parallel (the learning loop) pass 1.
