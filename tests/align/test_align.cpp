@@ -596,8 +596,10 @@ TEST_CASE("alignment with landmarks, progress, cancel and bad options", "[align]
   bad = {};
   bad.icp.max_scale_change = 0.5;
   CHECK(align::Aligner::create(fc.reference, bad).status().code() == StatusCode::kInvalidArgument);
-  for (int k = 0; k < 5; ++k) {
+  for (int k = 0; k < 7; ++k) {
     bad = {};
+    if (k == 5) bad.prescreen_iterations = -1;
+    if (k == 6) bad.prescreen_keep = 0;
     if (k == 0) bad.region_size_ratio = -1.0;
     if (k == 1) bad.max_regions = 0;
     if (k == 2) bad.region_spacing = 0.0;
@@ -605,6 +607,16 @@ TEST_CASE("alignment with landmarks, progress, cancel and bad options", "[align]
     if (k == 4) bad.threads = -1;
     CHECK(align::Aligner::create(fc.reference, bad).status().code() == StatusCode::kInvalidArgument);
   }
+  // The two-round screening (the default) against one round: on this scan, turned up to 120°, the same
+  // winning start, and the same transform to within the final refinement's tolerance.
+  align::AlignOptions one_round;
+  one_round.prescreen_iterations = 0;
+  const auto two = align::align_to_reference(scan->mesh, fc.reference, {});
+  const auto one = align::align_to_reference(scan->mesh, fc.reference, one_round);
+  REQUIRE(two.ok());
+  REQUIRE(one.ok());
+  CHECK(two->start_names[static_cast<std::size_t>(two->start)] == one->start_names[static_cast<std::size_t>(one->start)]);
+  CHECK((two->transform.matrix() - one->transform.matrix()).norm() < 1e-3);
   mesh::Mesh tiny;
   tiny.positions = Matrix3Xf::Random(3, 5);
   tiny.triangles = Matrix3Xi(3, 0);
