@@ -64,7 +64,8 @@ fi
   --out "$work/trained.glb" --iterations 1 --reference "$scans/james/james.obj" --report "$work/train.json" \
   2>"$work/train.err" || fail "train on real scans exited $?: $(tail -2 "$work/train.err")"
 
-# The figures: RMS scan → fit over the scan's vertices within 10 mm (model mm), the landmarks of james.
+# The figures: RMS scan → fit over the scan's vertices within 10 mm (model mm), the median on the overlap,
+# the landmarks of james.
 "$measure" "$model" "${files[@]/#/$scans/}" --model-landmarks "$landmarks" --json "$work/measure.json" \
   | tee "$work/measure.txt" || fail "measure exited $?"
 node -e '
@@ -72,13 +73,19 @@ const rows = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
 // Measured when written (default model, 80 components): james 2.85, fran 0.93, demoface 2.43, the bust
 // 2.28 and Demosthenes 3.06 mm (scans with hair, ears, necks and clothes the face model does not have, so
 // the RMS within 10 mm is not that of the face alone); the bound is 1.3 times that. The 51 landmarks of james: 4.45
-// mm measured, the issue asks at most 5.
+// mm measured, the issue asks at most 5. The median distance on the overlap (scan vertices whose closest
+// fit point is not on the rim of the fit), which the tail of hair does not move: 0.89, 0.55, 0.74, 0.88 and 1.10
+// mm when written (21 December); the bound is 1.3 times that too.
 const bound = { james: 3.7, fran_cut: 1.3, DemoFace_10K: 3.2, marble_bust_01_1k: 3.0, "demosthenes-low-res": 4.0 };
+const median_bound = { james: 1.16, fran_cut: 0.72, DemoFace_10K: 0.96, marble_bust_01_1k: 1.14, "demosthenes-low-res": 1.43 };
 let bad = 0;
 for (const r of rows) {
   const stem = r.scan.split("/").pop().replace(/\.[^.]+$/, "");
   if (r.error) { console.error(`FAIL: ${stem}: ${r.error}`); bad++; continue; }
   if (!(r.rms_mm <= bound[stem])) { console.error(`FAIL: ${stem}: RMS ${r.rms_mm} mm > ${bound[stem]}`); bad++; }
+  if (!(r.median_overlap_mm <= median_bound[stem])) {
+    console.error(`FAIL: ${stem}: overlap median ${r.median_overlap_mm} mm > ${median_bound[stem]}`); bad++;
+  }
   if (!(r.matched_fraction >= 0.3)) { console.error(`FAIL: ${stem}: matched ${r.matched_fraction}`); bad++; }
   if (stem === "james" && !(r.landmarks51_mm <= 5.0)) { console.error(`FAIL: james landmarks ${r.landmarks51_mm} mm`); bad++; }
 }
