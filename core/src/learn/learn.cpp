@@ -252,6 +252,7 @@ StatusOr<IterationReport> Learner::step(ProgressSink* progress, const CancelToke
       co.fit.seed = example_seed(options_.seed, j, i);
       if (thread_count(options_.threads) > 1) {  // the examples run in parallel
         co.fit.align.threads = 1;
+        co.fit.threads = 1;
         co.refine.threads = 1;
       }
       auto c = fit::correspond(model_, scans_[static_cast<std::size_t>(i)], co, names_[static_cast<std::size_t>(i)],
