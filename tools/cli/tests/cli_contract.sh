@@ -2,8 +2,8 @@
 # The rmorph CLI contract (DESIGN.md §6): bad arguments exit 2 with the usage, bad files exit 1 with one
 # line naming the problem, --json is machine-readable. Usage: cli_contract.sh RMORPH MODEL EXAMPLE WORKDIR [quick]
 # "quick" (the sanitizer build, 10–50 times slower): everything but the model built from registered mm
-# examples and what uses it (its fits, the statismo round trip), which cost 160 s of a sanitized run's
-# 390 s; the Release run does them all, and the sanitized Catch suite covers EM and statismo.
+# examples and what uses it (its fits, the statismo round trip), about 210 s of the 397 s a sanitized run
+# took alone; the Release run does them all, and the sanitized Catch suite covers EM and statismo.
 set -u
 rmorph=$1 model=$2 example=$3 work=$4 quick=${5:-}
 rm -rf "$work" && mkdir -p "$work"

@@ -37,4 +37,5 @@ node -e 'const fs = require("fs");
     `G(k) ${last.generalization_mm.toFixed(4)} / ${q.generalization_mm.toFixed(4)} mm; S(k) ${last.specificity_mm.toFixed(3)} / ${q.specificity_mm.toFixed(3)} mm (eval / measure)`);
   if (bad.length) { console.error(bad.join("; ")); process.exit(1); }' "$work/eval.json" "$work/measure.json" "$spec_tol" \
   || fail "rmorph eval and rmorph_measure_model disagree"
+[ "$quick" = quick ] && echo "eval_figures (quick): 100 random faces, specificity not compared"
 echo "eval_figures: rmorph eval reproduces rmorph_measure_model"
