@@ -212,10 +212,8 @@ int main(int argc, char** argv) {
     // The same on the overlap only: scan vertices whose closest point on the fit is within 10 mm and not
     // on the fit's boundary (its rim: the neck cut, the eye and mouth openings), as a registration counts
     // them (mesh::ScanMatcher, Turk & Levoy 1994). What lies beyond the model's surface is left out.
-    double overlap2 = 0.0;
-    Eigen::Index overlap = 0;
     std::vector<double> overlap_mm;
-    std::vector<double> vertex_err(static_cast<std::size_t>(fitted.num_vertices()), -1.0);  // worst overlap mm per fit vertex
+    std::vector<double> vertex_err(static_cast<std::size_t>(fitted.num_vertices()), -1.0);  // worst overlap mm per fit vertex (--png)
     if (auto fit_matcher = mesh::ScanMatcher::build(fitted); fit_matcher.ok()) {
       for (Eigen::Index i = 0; i < pts.cols(); ++i) {
         const mesh::ScanMatch m = fit_matcher->match(pts.col(i).cast<double>(), Eigen::Vector3d::UnitZ(),
@@ -223,6 +221,8 @@ int main(int argc, char** argv) {
         if (!m.ok) continue;
         const double mm = m.distance * mm_per_scan_unit;
         overlap_mm.push_back(mm);
+        if (png_dir.empty()) continue;
+        // The error map's vertex: the nearest corner of the closest triangle (ScanMatch does not carry it).
         const mesh::ClosestPoint cp = fit_matcher->index().closest(pts.col(i).cast<double>(), 10.0 / mm_per_scan_unit);
         if (cp.triangle >= 0) {
           int k = 0;
@@ -230,16 +230,14 @@ int main(int argc, char** argv) {
           const auto v = static_cast<std::size_t>(fitted.triangles(k, cp.triangle));
           vertex_err[v] = std::max(vertex_err[v], mm);
         }
-        overlap2 += mm * mm;
-        ++overlap;
       }
     }
-    const double rms_overlap = overlap > 0 ? std::sqrt(overlap2 / static_cast<double>(overlap)) : NAN;
-    row["rms_overlap_mm"] = rms_overlap;
     const eval::DistanceStats overlap_stats = eval::summarize(overlap_mm);
+    const double rms_overlap = overlap_stats.rms;  // NaN when nothing overlaps
+    row["rms_overlap_mm"] = rms_overlap;
     row["median_overlap_mm"] = overlap_stats.median;
     row["p95_overlap_mm"] = overlap_stats.p95;
-    row["overlap_fraction"] = static_cast<double>(overlap) / static_cast<double>(std::max<Eigen::Index>(1, used));
+    row["overlap_fraction"] = static_cast<double>(overlap_stats.count) / static_cast<double>(std::max<Eigen::Index>(1, used));
     row["mm_per_scan_unit"] = mm_per_scan_unit;
     row["matched_fraction"] = r->matched_fraction;
     row["fit_rms_mm"] = r->observed_rms * mm_per_scan_unit;  // approximation → scan over the matched vertices
@@ -310,7 +308,9 @@ int main(int argc, char** argv) {
         o->insert(o->end(), static_cast<std::uint8_t*>(data), static_cast<std::uint8_t*>(data) + n);
       }, &png, w, h, 3, rgb.data(), w * 3);
       const std::string name = png_dir + "/" + std::filesystem::path(path).stem().string() + ".png";
-      (void)io::write_file_atomic(name, std::string(png.begin(), png.end()));
+      if (const Status written = io::write_file_atomic(name, std::string(png.begin(), png.end())); !written.ok()) {
+        std::fprintf(stderr, "%s\n", written.message().c_str());
+      }
     }
     std::string warnings;
     for (const std::string& w : r->warnings) warnings += (warnings.empty() ? "" : "; ") + w;
