@@ -442,8 +442,9 @@ TEST_CASE("alignment from any orientation: the starts find a scan turned upside 
                   << e.translation_mm << " mm");
     CHECK(e.rotation_deg < 0.5);
     CHECK(e.translation_mm < 1.0);
-    // The starts are screened on AlignOptions::threads workers, each into its own slot: one thread and
-    // four give the same alignment, bit for bit (serial under Emscripten, where both are one thread).
+    // The starts are screened on AlignOptions::threads workers, each into its own slot, and the later
+    // ICP steps match their samples in blocks on as many, kept in sample order: one thread and four give
+    // the same alignment, bit for bit (serial under Emscripten, where both are one thread).
     align::AlignOptions one, four;
     one.threads = 1;
     four.threads = 4;

@@ -271,7 +271,7 @@ StatusOr<IcpResult> Aligner::refine(const Eigen::Matrix3Xd& points, const Simila
 
 StatusOr<IcpResult> Aligner::refine(const IcpOptions& o, const Eigen::Matrix3Xd& points, const Similarity& start,
                                     int iterations, double scale_lo, double scale_hi, const CancelToken* cancel,
-                                    double gate) const {
+                                    double gate, int threads) const {
   const double dmax = o.max_distance * diagonal_;
   const double gmin = std::min(dmax, o.min_gate * diagonal_);
   gate = gate > 0.0 ? std::clamp(gate, gmin, dmax) : dmax;
@@ -282,24 +282,37 @@ StatusOr<IcpResult> Aligner::refine(const IcpOptions& o, const Eigen::Matrix3Xd&
     Vector3d y, q, n;
     double d2;
   };
-  std::vector<Pair> pairs;
-  pairs.reserve(static_cast<std::size_t>(m));
-  std::vector<double> d2s;
+  std::vector<Pair> pairs(static_cast<std::size_t>(m));
+  std::vector<std::uint8_t> paired(static_cast<std::size_t>(m));
   const double wp = o.point_weight;
+  // Each step's pairs: every sample matched alone (in blocks of 256 on `threads` workers), then the paired
+  // ones moved up in sample order, so the step does not depend on the thread count.
+  constexpr Eigen::Index kBlock = 256;
+  const int blocks = static_cast<int>((m + kBlock - 1) / kBlock);
   for (int it = 0; it < iterations; ++it) {
     if (is_cancelled(cancel)) return cancelled();
     const Similarity& t = res.transform;
-    pairs.clear();
-    for (Eigen::Index i = 0; i < m; ++i) {
-      const Vector3d y = t.apply(Vector3d(points.col(i)));
-      const mesh::ClosestPoint cp = index_->closest(y, gate);
-      if (cp.triangle < 0) continue;
-      Vector3d n = Vector3d::Zero();
-      for (int k = 0; k < 3; ++k) n += cp.barycentric[k] * normals_.col(reference_.triangles(k, cp.triangle)).cast<double>();
-      if (!(n.norm() > 1e-12)) n = face_normals_.col(cp.triangle).cast<double>();
-      if (!(n.norm() > 1e-12)) continue;
-      pairs.push_back({y, cp.point, n.normalized(), cp.distance * cp.distance});
+    pairs.resize(static_cast<std::size_t>(m));
+    parallel_for(blocks, threads, [&](int b) {
+      for (Eigen::Index i = b * kBlock; i < std::min(m, (b + 1) * kBlock); ++i) {
+        const auto u = static_cast<std::size_t>(i);
+        paired[u] = 0;
+        const Vector3d y = t.apply(Vector3d(points.col(i)));
+        const mesh::ClosestPoint cp = index_->closest(y, gate);
+        if (cp.triangle < 0) continue;
+        Vector3d n = Vector3d::Zero();
+        for (int k = 0; k < 3; ++k) n += cp.barycentric[k] * normals_.col(reference_.triangles(k, cp.triangle)).cast<double>();
+        if (!(n.norm() > 1e-12)) n = face_normals_.col(cp.triangle).cast<double>();
+        if (!(n.norm() > 1e-12)) continue;
+        pairs[u] = {y, cp.point, n.normalized(), cp.distance * cp.distance};
+        paired[u] = 1;
+      }
+    });
+    std::size_t np = 0;
+    for (std::size_t i = 0; i < pairs.size(); ++i) {
+      if (paired[i]) pairs[np++] = pairs[i];
     }
+    pairs.resize(np);
     // Trim: keep the trim_fraction of all m samples that pair nearest (unpaired ones count as farthest).
     const std::size_t keep = std::min(pairs.size(), static_cast<std::size_t>(std::ceil(o.trim_fraction * static_cast<double>(m))));
     if (keep < 7) break;
@@ -416,6 +429,9 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   Eigen::Matrix3d axes_scan;
   principal_axes(all, c_scan, axes_scan);
   const bool refine_all = !options.landmarks || options.refine_landmarks;
+  // Workers for the screening (one start each) and for the single ICP runs after it (one block of samples
+  // each); see refine.
+  const int workers = thread_count(options.threads);
   const int coarse = refine_all ? options.coarse_iterations : 0;
   const double od = options.overlap_distance * diagonal_;
   // At most 200,000 of the scan's points, evenly over the vertex list, for the chamfer measure below:
@@ -524,7 +540,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       std::vector<std::size_t> pool(cand.size());
       std::iota(pool.begin(), pool.end(), std::size_t{0});
       const auto screen_round = [&](const std::vector<std::size_t>& which, int iterations, bool resume) {
-        parallel_for(static_cast<int>(which.size()), thread_count(options.threads), [&](int wi) {
+        parallel_for(static_cast<int>(which.size()), workers, [&](int wi) {
           const std::size_t k = which[static_cast<std::size_t>(wi)];
           if (std::this_thread::get_id() == caller) report_progress(progress, "align", at(screened.load()), names[k]);
           auto r = resume ? refine(icp, *coarse_set[k], results[k].transform, iterations, slo, shi, cancel, results[k].gate)
@@ -556,7 +572,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
         report_progress(progress, "align", at(static_cast<double>(cand.size() + i)), names[k]);
         if (coarse > screen) {
           RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, *coarse_set[k], results[k].transform, coarse - screen, slo,
-                                                      shi, cancel, results[k].gate));
+                                                      shi, cancel, results[k].gate, workers));
           r.iterations += results[k].iterations;
           results[k] = r;
           score[k] = rank(r);
@@ -572,7 +588,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       res.fin.rms = trimmed_rms(icp, fine, res.fin.transform);
       if (refine_all) {
         RMORPH_ASSIGN_OR_RETURN(res.fin, refine(icp, fine, results[res.best].transform, icp.max_iterations, slo, shi,
-                                                cancel, results[res.best].gate));
+                                                cancel, results[res.best].gate, workers));
         res.fin.iterations += results[res.best].iterations;
       }
       return res;
@@ -663,7 +679,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
             pts, [&](const Vector3d& x) { return (t.apply(x) - centroid_).norm() <= 0.5 * diagonal_; });
         if (face.cols() < 30) break;
         RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, face, reg.fin.transform, icp.max_iterations, slo, shi, cancel,
-                                                    reg.fin.gate));
+                                                    reg.fin.gate, workers));
         r.iterations += reg.fin.iterations;
         reg.fin = r;
       }
@@ -730,7 +746,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
         columns_where(pts, [&](const Vector3d& x) { return (t.apply(x) - centroid_).norm() <= 0.5 * diagonal_; });
     if (face.cols() >= 30) {
       RMORPH_ASSIGN_OR_RETURN(IcpResult r, refine(icp, face, t, icp.max_iterations, t.scale / icp.max_scale_change,
-                                                  t.scale * icp.max_scale_change, cancel, best.fin.gate));
+                                                  t.scale * icp.max_scale_change, cancel, best.fin.gate, workers));
       r.iterations += best.fin.iterations;
       best.fin = r;
       rep.start_scale = t.scale;

@@ -104,7 +104,8 @@ struct AlignOptions {
   /// queries.
   int prescreen_iterations = 2;
   int prescreen_keep = 8;
-  /// Worker threads for the screening of the starts (default 0: the machine's cores; always 1 under
+  /// Worker threads for the screening of the starts and for the closest-point queries of each ICP step
+  /// after it (the survivors' and the final refinements; default 0: the machine's cores; always 1 under
   /// Emscripten). The result is the same for any count. Callers that already run alignments in
   /// parallel (the learning loop) pass 1.
   int threads = 0;
@@ -233,9 +234,11 @@ class Aligner {
   [[nodiscard]] const AlignOptions& options() const { return options_; }
 
  private:
+  /// `threads`: workers for each step's closest-point queries (1 inside the screening's own parallel
+  /// loop); the pairs are kept in sample order, so the result does not depend on it.
   StatusOr<IcpResult> refine(const IcpOptions& icp, const Eigen::Matrix3Xd& points, const Similarity& start,
                              int iterations, double scale_lo, double scale_hi, const CancelToken* cancel,
-                             double gate) const;
+                             double gate, int threads = 1) const;
   [[nodiscard]] double trimmed_rms(const IcpOptions& icp, const Eigen::Matrix3Xd& points,
                                    const Similarity& transform) const;
   Aligner() = default;
