@@ -37,7 +37,7 @@ void ModelHandle::install(model::MorphableModel&& model) {
   example_.reset();  // it points into the model it replaces
   fit_abort();
   prepared_.reset();  // so does the fit's preparation
-  synth_.reset();
+  basis_.reset();
   slider_mesh_ = mesh::Mesh();
   model_ = std::make_unique<model::MorphableModel>(std::move(model));
 }
@@ -62,9 +62,9 @@ val ModelHandle::info() const {
   return out;
 }
 
-const std::shared_ptr<const model::Synthesizer>& ModelHandle::shape_synthesizer() {
-  if (!synth_) synth_ = std::make_shared<const model::Synthesizer>(model_->shape);
-  return synth_;
+const std::shared_ptr<const model::InferenceBasis>& ModelHandle::inference_basis() {
+  if (!basis_) basis_ = model::InferenceBasis::make(*model_, true);
+  return basis_;
 }
 
 namespace {
@@ -84,7 +84,7 @@ val ModelHandle::set_example(const val& mesh) {
   mesh::ValidateOptions lenient;
   lenient.reject_duplicate_triangles = false;
   if (const Status s = mesh::validate(*example, lenient); !s.ok()) return error_to_js(s.with_context("example"));
-  auto r = model::Reconstructor::create(*model_, *example, shape_synthesizer());
+  auto r = model::Reconstructor::create(*model_, *example, inference_basis());
   if (!r.ok()) return error_to_js(r.status());
   example_ = std::move(r).value();
   example_mesh_ = std::move(example).value();
@@ -237,7 +237,7 @@ val ModelHandle::fit_finish() {
   if (!r.ok()) return error_to_js(r.status());
   fit::FitResult& fr = *r;
   // The warped scan becomes the example: eq. 8 on its observed (matched) vertices.
-  auto rec = model::Reconstructor::create(*model_, fr.warped, shape_synthesizer());
+  auto rec = model::Reconstructor::create(*model_, fr.warped, inference_basis());
   if (!rec.ok()) return error_to_js(rec.status().with_context("the fitted scan"));
   example_ = std::move(rec).value();
   example_mesh_ = fr.warped;

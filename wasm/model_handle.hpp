@@ -89,13 +89,15 @@ class ModelHandle {
   mesh::Mesh example_mesh_;  // the example given to the Reconstructor (model topology, `valid` mask)
   std::unique_ptr<mesh::Mesh> fit_scan_;  // stable address for the Fitter
   std::shared_ptr<const fit::PreparedModel> prepared_;  // of model_, made by the first fit
-  // s̄ + Cα of model_->shape in the panel layout (a second copy of C: 2.5 MB for the default model, 119 MB
-  // at 50,000 vertices × 199), made by the first example; the σ² slider's positions come from it.
-  std::shared_ptr<const model::Synthesizer> synth_;
+  // What every example's eq. 8 shares, made by the first example: s̄ + Cα of model_->shape in the panel
+  // layout (a second copy of C: 2.5 MB for the default model, 119 MB at 50,000 vertices × 199; the σ²
+  // slider's positions come from it), the joint [C_s | C_e] of an expression model, and the probes of
+  // the bases' orthogonality (InferenceBasis).
+  std::shared_ptr<const model::InferenceBasis> basis_;
   // reconstruct_arrays' output, kept between calls (it returns views of these; rmorph.js copies them).
   mutable mesh::Mesh slider_mesh_;
   mutable Matrix3Xf slider_normals_;
-  const std::shared_ptr<const model::Synthesizer>& shape_synthesizer();
+  const std::shared_ptr<const model::InferenceBasis>& inference_basis();
   std::optional<fit::Fitter> fitter_;
 };
 

@@ -302,6 +302,13 @@ TEST_CASE("statismo: an expression model fits a scan with an expression better t
   REQUIRE(rec.ok());
   CHECK(rec->expression_coefficients(0.0).size() == 4);
   CHECK(rms(rec->at(0.0, 0.0)) < 1e-3);
+  // Through the page's shared InferenceBasis (the joint [C_s | C_e] made once): the same solution.
+  auto shared = model::Reconstructor::create(*m, scan, model::InferenceBasis::make(*m, true));
+  REQUIRE(shared.ok());
+  CHECK(shared->shape_coefficients(1e-6) == rec->shape_coefficients(1e-6));
+  CHECK(shared->expression_coefficients(1e-6) == rec->expression_coefficients(1e-6));
+  CHECK(model::Reconstructor::create(neutral, scan, model::InferenceBasis::make(*m, false)).status().message() ==
+        "the inference basis was made for another model");
 }
 
 TEST_CASE("statismo: the scalismo-faces test models read, export and read back the same", "[io][statismo][shared]") {

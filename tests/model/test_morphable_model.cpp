@@ -129,3 +129,36 @@ TEST_CASE("Reconstructor: one factorisation, many σ², same answers as reconstr
   bad.valid[100] = 1;
   CHECK(Reconstructor::create(m, bad).status().message().find("not finite") != std::string::npos);
 }
+
+TEST_CASE("Reconstructor: a shared InferenceBasis gives the same reconstruction, bit for bit", "[model][eq8]") {
+  // The probes of C's orthogonality, made once per model, decide the same sum as when each example probes
+  // for itself: the same coefficients, colours and observed RMS exactly, on an orthogonal model (the
+  // complement sum D − C_mᵀC_m) and on one whose columns are not orthogonal (the direct sum).
+  MorphableModel m = *build_model(faces(16, 500));
+  MorphableModel skew = m;
+  skew.shape.basis.col(1) += 0.3f * skew.shape.basis.col(0);  // not orthogonal: the direct sum
+  for (const MorphableModel* model : {&m, &skew}) {
+    const auto basis = InferenceBasis::make(*model, true);
+    CHECK(basis->shape.orthogonal == (model == &m));
+    CHECK(basis->texture.orthogonal);
+    for (const std::uint64_t seed : {4242u, 77u}) {
+      mesh::Mesh partial = synth::random_simple_face(seed, kSmall);
+      partial.valid = synth::demo_hole_mask(partial);
+      auto plain = Reconstructor::create(*model, partial);
+      auto shared = Reconstructor::create(*model, partial, basis);
+      REQUIRE(plain.ok());
+      INFO(shared.status().message());
+      REQUIRE(shared.ok());
+      for (double s2 : {0.0, 1e-6}) {
+        CHECK(shared->shape_coefficients(s2) == plain->shape_coefficients(s2));
+        CHECK(shared->texture_coefficients(s2) == plain->texture_coefficients(s2));
+        CHECK(shared->observed_rms(s2) == plain->observed_rms(s2));
+      }
+    }
+  }
+  // One made for another model is refused, and so is none.
+  const MorphableModel other = *build_model(faces(6, 900));
+  CHECK(Reconstructor::create(other, synth::random_simple_face(1, kSmall), InferenceBasis::make(m, false)).status().message() ==
+        "the inference basis was made for another model");
+  CHECK(!Reconstructor::create(m, synth::random_simple_face(1, kSmall), std::shared_ptr<const InferenceBasis>()).ok());
+}

@@ -179,7 +179,9 @@ bool orthogonal_columns(const MatrixXf& basis, const VectorXd& norms2) {
 
 /// The sums of PartialInference::create over the rows of C: C'ᵀ(x' − x̄') and ‖x' − x̄'‖² over the observed
 /// rows, and the Gram's lower triangle over the observed rows (C'ᵀC') or, with `complement`, over the
-/// missing rows (C_mᵀC_m). Blocks of 1024 rows in double, so C' is never copied whole.
+/// missing rows (C_mᵀC_m). All in double. C is column-major (d × k), so it is read a column at a time:
+/// C'ᵀ(x' − x̄') as k dot products with the masked difference, and the Gram's rows gathered column by
+/// column into blocks of 1024 (C' is never copied whole) that each add a rank update.
 Status accumulate_observed(const LinearModel& model, const MaskX& observed, const VectorXf& x, bool complement,
                            MatrixXd& gram, VectorXd& ctd, double& data_norm2, Eigen::Index& observed_count) {
   const Eigen::Index d = model.dim(), k = model.components();
@@ -187,49 +189,53 @@ Status accumulate_observed(const LinearModel& model, const MaskX& observed, cons
   ctd = VectorXd::Zero(k);
   data_norm2 = 0.0;
   observed_count = 0;
-  constexpr Eigen::Index kBlock = 1024;
-  MatrixXd rows(kBlock, k), gram_rows(complement ? kBlock : 0, k);
-  VectorXd diff(kBlock);
-  Eigen::Index filled = 0, gram_filled = 0;
-  auto flush = [&]() {
-    if (filled == 0) return;
-    if (k > 0) {  // Eigen's products bind a reference to the data of an empty matrix (UB)
-      if (!complement) gram.selfadjointView<Eigen::Lower>().rankUpdate(rows.topRows(filled).transpose());
-      ctd.noalias() += rows.topRows(filled).transpose() * diff.head(filled);
-    }
-    filled = 0;
-  };
-  auto flush_gram = [&]() {
-    if (gram_filled == 0) return;
-    gram.selfadjointView<Eigen::Lower>().rankUpdate(gram_rows.topRows(gram_filled).transpose());
-    gram_filled = 0;
-  };
+  VectorXd diff = VectorXd::Zero(d);  // x − x̄ on the observed rows, 0 elsewhere
+  std::vector<Eigen::Index> gram_rows;  // the rows the Gram sums over, ascending
+  gram_rows.reserve(static_cast<std::size_t>(d));
   for (Eigen::Index r = 0; r < d; ++r) {
     if (observed[r] == 0) {
-      if (complement) {
-        gram_rows.row(gram_filled) = model.basis.row(r).cast<double>();
-        if (++gram_filled == kBlock) flush_gram();
-      }
+      if (complement) gram_rows.push_back(r);
       continue;
     }
-    rows.row(filled) = model.basis.row(r).cast<double>();
-    diff[filled] = static_cast<double>(x[r]) - static_cast<double>(model.mean[r]);
-    if (!std::isfinite(diff[filled])) {
+    diff[r] = static_cast<double>(x[r]) - static_cast<double>(model.mean[r]);
+    if (!std::isfinite(diff[r])) {
       return invalid_argument("partial inference: observed coordinate " + std::to_string(r) + " is not finite");
     }
-    data_norm2 += diff[filled] * diff[filled];
+    data_norm2 += diff[r] * diff[r];
     ++observed_count;
-    if (++filled == kBlock) flush();
+    if (!complement) gram_rows.push_back(r);
   }
-  flush();
-  flush_gram();
+  if (k == 0) return ok_status();  // Eigen's products bind a reference to the data of an empty matrix (UB)
+  for (Eigen::Index j = 0; j < k; ++j) ctd[j] = model.basis.col(j).cast<double>().dot(diff);
+  constexpr std::size_t kBlock = 1024;
+  MatrixXd block(static_cast<Eigen::Index>(std::min(kBlock, gram_rows.size())), k);
+  for (std::size_t b0 = 0; b0 < gram_rows.size(); b0 += kBlock) {
+    const auto rows = static_cast<Eigen::Index>(std::min(kBlock, gram_rows.size() - b0));
+    const Eigen::Index* idx = gram_rows.data() + b0;
+    for (Eigen::Index j = 0; j < k; ++j) {
+      const float* col = model.basis.col(j).data();
+      double* out = block.col(j).data();
+      for (Eigen::Index i = 0; i < rows; ++i) out[i] = static_cast<double>(col[idx[i]]);
+    }
+    gram.selfadjointView<Eigen::Lower>().rankUpdate(block.topRows(rows).transpose());
+  }
   return ok_status();
 }
 
 }  // namespace
 
+BasisGram BasisGram::of(const LinearModel& model) {
+  BasisGram g;
+  g.dim = model.dim();
+  const Eigen::Index k = model.components();
+  g.norms2.resize(k);
+  for (Eigen::Index j = 0; j < k; ++j) g.norms2[j] = model.basis.col(j).cast<double>().squaredNorm();
+  g.orthogonal = k > 0 && orthogonal_columns(model.basis, g.norms2);
+  return g;
+}
+
 StatusOr<PartialInference> PartialInference::create(const LinearModel& model, const MaskX& observed,
-                                                    const VectorXf& x) {
+                                                    const VectorXf& x, const BasisGram* basis) {
   const Eigen::Index d = model.dim();
   if (observed.size() != d || x.size() != d) {
     return invalid_argument("partial inference: expected " + std::to_string(d) + " coordinates and flags, got " +
@@ -238,15 +244,18 @@ StatusOr<PartialInference> PartialInference::create(const LinearModel& model, co
   const Eigen::Index k = model.components();
   const Eigen::Index missing = d - static_cast<Eigen::Index>((observed.array() != 0).count());
   // C'ᵀC' over the observed rows costs (d − missing)·k²/2. When fewer rows are missing than observed and
-  // C's columns are orthogonal (LinearModel's invariant, checked here by probes since the model may come
-  // from any file), C'ᵀC' = CᵀC − C_mᵀC_m = D − C_mᵀC_m with D = diag(‖cⱼ‖²) and C_m the missing rows, at
+  // C's columns are orthogonal (LinearModel's invariant, checked by BasisGram's probes since the model may
+  // come from any file; the caller's BasisGram, or probed here), C'ᵀC' = CᵀC − C_mᵀC_m = D − C_mᵀC_m with D = diag(‖cⱼ‖²) and C_m the missing rows, at
   // missing·k²/2: a third of the cost with a quarter of the face missing. Both sums are in double.
-  VectorXd norms2;
+  if (basis && (basis->norms2.size() != k || basis->dim != d)) return invalid_argument("partial inference: the basis Gram is of another model");
   bool complement = false;
+  BasisGram probed;
   if (k > 0 && missing < d - missing) {
-    norms2.resize(k);
-    for (Eigen::Index j = 0; j < k; ++j) norms2[j] = model.basis.col(j).cast<double>().squaredNorm();
-    complement = orthogonal_columns(model.basis, norms2);
+    if (!basis) {
+      probed = BasisGram::of(model);
+      basis = &probed;
+    }
+    complement = basis->orthogonal;
   }
   MatrixXd gram;  // C'ᵀC' (lower triangle)
   VectorXd ctd;   // C'ᵀ(x' − x̄')
@@ -257,9 +266,9 @@ StatusOr<PartialInference> PartialInference::create(const LinearModel& model, co
     // column keeps under 1 % of its energy in the observed rows they would be large against what is left
     // of it, so such an example takes the direct sum instead.
     gram = -gram;
-    gram.diagonal() += norms2;
+    gram.diagonal() += basis->norms2;
     bool kept = true;
-    for (Eigen::Index j = 0; j < k; ++j) kept = kept && gram(j, j) >= 0.01 * norms2[j];
+    for (Eigen::Index j = 0; j < k; ++j) kept = kept && gram(j, j) >= 0.01 * basis->norms2[j];
     if (!kept) {
       RMORPH_RETURN_IF_ERROR(accumulate_observed(model, observed, x, false, gram, ctd, p.data_norm2_, p.observed_count_));
     }

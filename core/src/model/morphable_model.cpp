@@ -134,8 +134,50 @@ mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const Ve
 
 mesh::Mesh mean_mesh(const MorphableModel& model) { return instance(model, VectorXd(), VectorXd()); }
 
+namespace {
+std::shared_ptr<const LinearModel> combined_basis(const MorphableModel& model) {
+  if (!model.has_expression() || model.expression.components() == 0) return nullptr;
+  // Shape and expression together: eq. 8 over [C_s | C_e] (both priors N(0, I)), σ² the shape's.
+  auto combined = std::make_shared<LinearModel>();
+  combined->mean = model.shape.mean;
+  combined->basis.resize(model.shape.dim(), model.shape.components() + model.expression.components());
+  combined->basis << model.shape.basis, model.expression.basis;
+  return combined;
+}
+}  // namespace
+
+std::shared_ptr<const InferenceBasis> InferenceBasis::make(const MorphableModel& model, bool synthesizer) {
+  auto b = std::make_shared<InferenceBasis>();
+  b->combined = combined_basis(model);
+  b->shape = BasisGram::of(b->combined ? *b->combined : model.shape);
+  if (model.has_texture()) b->texture = BasisGram::of(model.texture);
+  if (synthesizer) b->shape_synth = std::make_shared<const Synthesizer>(model.shape);
+  return b;
+}
+
 StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const mesh::Mesh& example,
                                               std::shared_ptr<const Synthesizer> shape) {
+  auto basis = std::make_shared<InferenceBasis>();
+  basis->shape_synth = std::move(shape);
+  basis->combined = combined_basis(model);
+  return create_with(model, example, basis, false);
+}
+
+StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const mesh::Mesh& example,
+                                              const std::shared_ptr<const InferenceBasis>& basis) {
+  if (!basis) return invalid_argument("the inference basis is null");
+  const Eigen::Index ks = model.shape.components() + (model.has_expression() ? model.expression.components() : 0);
+  if (basis->shape.norms2.size() != ks || basis->shape.dim != model.shape.dim() ||
+      (model.has_texture() && (basis->texture.norms2.size() != model.texture.components() ||
+                               basis->texture.dim != model.texture.dim())) ||
+      (basis->combined != nullptr) != (model.has_expression() && model.expression.components() > 0)) {
+    return invalid_argument("the inference basis was made for another model");
+  }
+  return create_with(model, example, basis, true);
+}
+
+StatusOr<Reconstructor> Reconstructor::create_with(const MorphableModel& model, const mesh::Mesh& example,
+                                                   const std::shared_ptr<const InferenceBasis>& basis, bool grams) {
   const Eigen::Index n = model.num_vertices();
   if (example.num_vertices() != n) {
     return invalid_argument("the example has " + std::to_string(example.num_vertices()) +
@@ -143,25 +185,20 @@ StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const
   }
   if (example.has_mask() && example.valid.size() != n) return invalid_argument("the example's mask has the wrong size");
   if (example.num_valid() == 0) return invalid_argument("the example has no observed vertex");
+  const auto& shape = basis->shape_synth;
   if (shape && (shape->dim() != model.shape.dim() || shape->components() != model.shape.components())) {
     return invalid_argument("the shape synthesizer was made for another model");
   }
   const MaskX mask = coordinate_mask(example.valid, n);
   Reconstructor r;
   r.model_ = &model;
-  r.shape_synth_ = std::move(shape);
-  if (model.has_expression() && model.expression.components() > 0) {
-    // Shape and expression together: eq. 8 over [C_s | C_e] (both priors N(0, I)), σ² the shape's.
-    auto combined = std::make_shared<LinearModel>();
-    combined->mean = model.shape.mean;
-    combined->basis.resize(model.shape.dim(), model.shape.components() + model.expression.components());
-    combined->basis << model.shape.basis, model.expression.basis;
-    r.combined_ = std::move(combined);
-  }
+  r.shape_synth_ = shape;
+  r.combined_ = basis->combined;
   RMORPH_ASSIGN_OR_RETURN(r.shape_, PartialInference::create(r.combined_ ? *r.combined_ : model.shape, mask,
-                                                             flatten(example.positions)));
+                                                             flatten(example.positions), grams ? &basis->shape : nullptr));
   if (model.has_texture() && example.has_colors() && example.colors.cols() == n) {
-    RMORPH_ASSIGN_OR_RETURN(r.texture_, PartialInference::create(model.texture, mask, flatten(example.colors)));
+    RMORPH_ASSIGN_OR_RETURN(r.texture_, PartialInference::create(model.texture, mask, flatten(example.colors),
+                                                                 grams ? &basis->texture : nullptr));
   }
   return r;
 }

@@ -68,6 +68,20 @@ double degrees_of_freedom(const LinearModel& model, double sigma2);
 /// Σᵢ wᵢ², the total variance along the principal axes (the paper's sec. 5 comparison), unit².
 double variance_sum(const LinearModel& model);
 
+/// What eq. 8's Gram C'ᵀC' needs of a model's C apart from the example, made once per model (its cost, two
+/// O(d·k) probes, does not depend on the example) and shared by every PartialInference of that model:
+/// the column norms ‖cⱼ‖² and whether the columns are orthogonal to float32 rounding. Then C'ᵀC' =
+/// CᵀC − C_mᵀC_m = D − C_mᵀC_m (D = diag ‖cⱼ‖², C_m the missing rows) costs missing·k²/2 instead of
+/// observed·k²/2. Columns that are not orthogonal (a model whose targets were quantized) take the direct
+/// sum over the observed rows.
+struct BasisGram {
+  Eigen::Index dim = 0;     ///< d of the model it was made of
+  VectorXd norms2;          ///< k: ‖cⱼ‖² (double, from the float32 C)
+  bool orthogonal = false;  ///< C's columns orthogonal to within float32 rounding (probed)
+  /// Probes `model.basis` (O(d·k) each, two of them, in double).
+  static BasisGram of(const LinearModel& model);
+};
+
 /// Inference from the observed part of an example (eq. 8). Constructed once per observation pattern; a
 /// new σ² then costs O(k²) plus the O(dk) synthesis. With C' the rows of C at the observed coordinates:
 ///   C'ᵀC' = V' W'² V'ᵀ   (eigen-decomposition of the k×k Gram, equivalent to the SVD C' = U'W'V'ᵀ),
@@ -77,7 +91,10 @@ class PartialInference {
  public:
   /// `observed`: d flags, one per coordinate (1 observed); `x`: d values, read only where observed.
   /// Errors: kInvalidArgument for size mismatches or no observed coordinate.
-  static StatusOr<PartialInference> create(const LinearModel& model, const MaskX& observed, const VectorXf& x);
+  /// `basis`: BasisGram::of(model) when the caller keeps it across examples; otherwise it is made here
+  /// when the complement sum would be cheaper (fewer coordinates missing than observed).
+  static StatusOr<PartialInference> create(const LinearModel& model, const MaskX& observed, const VectorXf& x,
+                                           const BasisGram* basis = nullptr);
 
   /// α̂ of eq. 8 at this σ² (≥ 0).
   [[nodiscard]] VectorXd coefficients(double sigma2) const;

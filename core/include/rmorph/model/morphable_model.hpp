@@ -82,6 +82,21 @@ mesh::Mesh mean_mesh(const MorphableModel& model);
 StatusOr<mesh::Mesh> reconstruct(const MorphableModel& model, const mesh::Mesh& example, double sigma2_shape,
                                  double sigma2_texture);
 
+/// What a Reconstructor needs of a model apart from the example, made once per model and shared by the
+/// reconstructions of many examples (the page: every scan, fit and brush stroke), so that none of them
+/// repeats it: the shape Synthesizer (optional), the joint basis [C_s | C_e] when the model has an
+/// expression part (a d × (k_s + k_e) copy), and the BasisGram probes of the shape (or joint) and texture
+/// bases (two O(d·k) passes each).
+struct InferenceBasis {
+  std::shared_ptr<const Synthesizer> shape_synth;  ///< null: positions through model::instance
+  std::shared_ptr<const LinearModel> combined;     ///< [C_s | C_e], the shape mean; null without expression
+  BasisGram shape;                                 ///< of `combined` when set, else of model.shape
+  BasisGram texture;                               ///< of model.texture (k = 0 without colour)
+  /// `synthesizer`: also make the shape Synthesizer (of model.shape alone; Reconstructor::at adds the
+  /// expression part itself).
+  static std::shared_ptr<const InferenceBasis> make(const MorphableModel& model, bool synthesizer);
+};
+
 /// Reconstructions of one example at many σ² (the page's slider): factorises eq. 8 once per attribute,
 /// after which each σ² costs O(k²) for the coefficients plus O(nk) for s̄ + Cα. Holds a pointer to the
 /// model, which must outlive it.
@@ -94,6 +109,10 @@ class Reconstructor {
   /// wasm: tools/bench/bench_slider.cpp).
   static StatusOr<Reconstructor> create(const MorphableModel& model, const mesh::Mesh& example,
                                         std::shared_ptr<const Synthesizer> shape = nullptr);
+  /// The same with what InferenceBasis::make(model, …) prepared (the same result, bit for bit, as
+  /// without it; errors also when `basis` was made for another model's sizes).
+  static StatusOr<Reconstructor> create(const MorphableModel& model, const mesh::Mesh& example,
+                                        const std::shared_ptr<const InferenceBasis>& basis);
 
   /// The reconstruction at σ²_shape, σ²_texture (each ≥ 0), every vertex valid (mean texture when the
   /// example has no colour).
@@ -116,6 +135,8 @@ class Reconstructor {
   [[nodiscard]] const std::shared_ptr<const Synthesizer>& shape_synthesizer() const { return shape_synth_; }
 
  private:
+  static StatusOr<Reconstructor> create_with(const MorphableModel& model, const mesh::Mesh& example,
+                                             const std::shared_ptr<const InferenceBasis>& basis, bool grams);
   const MorphableModel* model_ = nullptr;
   std::shared_ptr<const Synthesizer> shape_synth_;  // not used with an expression part
   std::shared_ptr<const LinearModel> combined_;      // [C_s | C_e] with the shape mean, when expression
