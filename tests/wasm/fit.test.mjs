@@ -15,6 +15,7 @@ import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 
 import { createRmorph } from '../../wasm/rmorph.js';
+import { boxObj } from './shapes.mjs';
 
 const root = join(dirname(fileURLToPath(import.meta.url)), '..', '..');
 const wasmDir = process.env.RMORPH_WASM_BUILD ?? join(root, 'build', 'wasm-release', 'wasm');
@@ -104,6 +105,18 @@ test('a generated scan (own tessellation, holes, mm) fits; the outputs are in th
   // The warped scan is now the example: eq. 8 at the model σ² fits its observed part about as well.
   const rms = model.observedRms(model.info.sigma2Shape);
   assert.ok(rms > 0 && rms < 2e-3, `observed RMS of the reconstruction ${rms}`);
+  model.delete();
+});
+
+test('a box is refused as not a face; a face of the model class fits with coefficients near N(0, I)', () => {
+  // The mean squared shape coefficient (FitOptions::refuse_mean_alpha2, refused above 16): a generated
+  // ICT face, the default model's own class, gives about 1; the box 200 × 250 × 200 mm about 20.
+  const model = rm.loadModel(modelBytes, 'default_model.glb');
+  const box = rm.readScan(new TextEncoder().encode(boxObj()), 'box.obj');
+  assert.throws(() => fitScan(model, box, 'box.obj'), /box\.obj: does not look like a face/);
+  const { out } = fitScan(model, rm.readScan(scanBytes, 'scan_0000.ply'));
+  const meanAlpha2 = out.alpha.reduce((a, x) => a + x * x, 0) / out.alpha.length;
+  assert.ok(meanAlpha2 < 4, `mean α² ${meanAlpha2}`);
   model.delete();
 });
 

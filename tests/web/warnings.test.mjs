@@ -1,7 +1,7 @@
 // A poor fit says so in the page (issue 17: "never a silent bad result"), in headless Debian Chromium on
-// the assembled page (build/web): a generated face cut to its top 35 % (forehead and eyes) fits badly and
-// the status line shows the fit's warnings, marked as a warning; a box is refused with the core's
-// "does not look like a face" error; a whole face fits without a warning.
+// the assembled page (build/web): a generated face of the default model's class (ICT) cut to its top
+// 25 % (the forehead) fits badly and the status line shows the fit's warnings, marked as a warning; a box
+// is refused with the core's "does not look like a face" error; a whole face fits without a warning.
 //
 //   bash tools/assemble-web.sh && node --test tests/web/warnings.test.mjs
 //
@@ -14,45 +14,10 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { gotoReady, launchChromium, repoRoot, requireAssembledPage, startServer } from './helpers.mjs';
+import { boxObj, topPart } from '../wasm/shapes.mjs';
 
 const T = (id) => `[data-testid="${id}"]`;
 const cli = process.env.RMORPH_CLI ?? path.join(repoRoot, 'build', 'native-release', 'tools', 'rmorph');
-
-/** The OBJ text of the vertices of `obj` whose y is in the top `fraction`, and the triangles among them. */
-function topPart(obj, fraction) {
-  const v = [], f = [];
-  for (const line of obj.split('\n')) {
-    if (line.startsWith('v ')) v.push(line.split(/\s+/).slice(1, 4).map(Number));
-    else if (line.startsWith('f ')) f.push(line.split(/\s+/).slice(1, 4).map((t) => Number(t.split('/')[0]) - 1));
-  }
-  const ys = v.map((p) => p[1]).sort((a, b) => a - b);
-  const cut = ys[Math.floor(ys.length * (1 - fraction))];
-  const index = new Map();
-  const out = [];
-  v.forEach((p, i) => { if (p[1] >= cut) { index.set(i, index.size + 1); out.push(`v ${p.join(' ')}`); } });
-  for (const t of f) if (t.every((i) => index.has(i))) out.push(`f ${t.map((i) => index.get(i)).join(' ')}`);
-  return out.join('\n') + '\n';
-}
-
-/** A closed box 200 × 250 × 200 mm, each side a 20 × 20 grid of quads split in two. */
-function boxObj() {
-  const v = [], f = [];
-  const side = (o, u, w) => {
-    const base = v.length, n = 20;
-    for (let j = 0; j <= n; j++) for (let i = 0; i <= n; i++) v.push([0, 1, 2].map((k) => o[k] + (u[k] * i + w[k] * j) / n));
-    for (let j = 0; j < n; j++) for (let i = 0; i < n; i++) {
-      const a = base + j * (n + 1) + i, b = a + 1, c = a + n + 1, d = c + 1;
-      f.push([a, b, d], [a, d, c]);
-    }
-  };
-  side([-100, -125, 100], [200, 0, 0], [0, 250, 0]);
-  side([100, -125, -100], [-200, 0, 0], [0, 250, 0]);
-  side([-100, -125, -100], [0, 0, 200], [0, 250, 0]);
-  side([100, -125, 100], [0, 0, -200], [0, 250, 0]);
-  side([-100, 125, 100], [200, 0, 0], [0, 0, -200]);
-  side([-100, -125, -100], [200, 0, 0], [0, 0, 200]);
-  return [...v.map((p) => `v ${p.join(' ')}`), ...f.map((t) => `f ${t.map((i) => i + 1).join(' ')}`)].join('\n') + '\n';
-}
 
 describe('the page says when a fit is poor', () => {
   let server, browser, page, dir;
@@ -74,11 +39,11 @@ describe('the page says when a fit is poor', () => {
     assert.ok(fs.existsSync(cli), `${cli} is missing: build the native CLI or set RMORPH_CLI`);
     dir = fs.mkdtempSync(path.join(os.tmpdir(), 'rmorph-warnings-test-'));
     execFileSync(cli, ['synth', '--out', dir, '--count', '1', '--seed', '11', '--vertices', '8000:8000', '--missing', '0.2',
-                       '--rotate', '5']);
+                       '--rotate', '5', '--source', 'ict']);
     execFileSync(cli, ['convert', path.join(dir, 'scan_0000.ply'), path.join(dir, 'face.obj')]);
     const face = fs.readFileSync(path.join(dir, 'face.obj'), 'utf8');
     files['face.obj'] = Buffer.from(face);
-    files['forehead.obj'] = Buffer.from(topPart(face, 0.35));
+    files['forehead.obj'] = Buffer.from(topPart(face, 0.25));
     files['box.obj'] = Buffer.from(boxObj());
     server = await startServer();
     browser = await launchChromium();

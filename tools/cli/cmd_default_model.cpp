@@ -9,8 +9,8 @@
 // estimated on held-out examples by eq. 9 (missing data: the eq. 8 reconstructions). The held-out examples
 // are drawn from every mode the packed file has (the components beyond K are what this model cannot
 // represent), put through what a correspondence step gives: noise along the normal and 20–50 % of the face
-// missing in holes and cuts. So σ² is the variance per coordinate of what real faces have outside the
-// model's span, plus scanner noise. ICT has no colour: the texture model is the generator's procedural
+// missing in holes and cuts. So σ² is the variance per coordinate of what faces of that population have
+// outside the model's span (none at the default K, all the modes), plus the registration noise. ICT has no colour: the texture model is the generator's procedural
 // colour (synth::ict_face_class), its σ² estimated the same way.
 //
 // The source is `tools/default-model/ict_face.bin` (see the README there: what was taken, the licence),
@@ -48,7 +48,7 @@ struct DefaultModelArgs {
   std::string ict = RMORPH_DEFAULT_ASSET;
   std::string pack;        ///< --pack-ict: an ICTFACE1 file to pack into `out`
   int modes = 100;         ///< --pack-ict: modes kept
-  int components = 80;     ///< K, shape components of the model (of the 100 the packed file has)
+  int components = 100;    ///< K, shape components of the model (default: all 100 the packed file has)
   int heldout = 60;        ///< held-out examples σ² is estimated on
   std::uint64_t seed = 1;
 };

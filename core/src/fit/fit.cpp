@@ -454,10 +454,8 @@ StatusOr<FitResult> Fitter::finish() const {
   }
   r.beta = beta;
   r.approximation = model::instance(*model_, r.alpha, r.beta, r.gamma);
-  // Not a face: a box is fitted only by coefficients far out in the tails of N(0, I): the mean α² over
-  // all components, measured with the default model, is 24 for a box against 2.2–6.0 for the real scans
-  // of ../shared/data/scans (17 for the generator's procedural faces, which are no ICT faces, 19 for the
-  // top third of one); refuse it rather than return a monster.
+  // Not a face: a box is fitted only by coefficients far out in the tails of N(0, I) (the mean α² over
+  // all components; FitOptions::refuse_mean_alpha2); refuse it rather than return a monster.
   const double mean_alpha2 = r.alpha.size() + r.gamma.size() > 0
       ? (r.alpha.squaredNorm() + r.gamma.squaredNorm()) / static_cast<double>(r.alpha.size() + r.gamma.size()) : 0.0;
   if (options_.refuse_mean_alpha2 > 0 && mean_alpha2 > options_.refuse_mean_alpha2) {

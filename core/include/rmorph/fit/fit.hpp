@@ -93,10 +93,10 @@ struct FitOptions {
   double warn_matched = 0.3;
   double warn_rms = 0.01;
   /// finish() refuses the scan as not a face (kInvalidData) when the mean squared shape coefficient
-  /// ‖α‖²/k exceeds this (default 20, i.e. 4.5 standard deviations per component; with the default model
-  /// the real scans of ../shared/data/scans gave 2.2–6.0, a generator's procedural face 17, a box 24);
-  /// 0 never refuses.
-  double refuse_mean_alpha2 = 20.0;
+  /// ‖α‖²/k exceeds this (default 16, i.e. 4 standard deviations per component, where N(0, I) gives 1;
+  /// what real scans, generated faces and a box give with the default model is in the README, "On real
+  /// scans"); 0 never refuses.
+  double refuse_mean_alpha2 = 16.0;
 };
 
 /// Checks ranges; kInvalidArgument naming the option.
