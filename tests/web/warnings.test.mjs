@@ -1,7 +1,8 @@
 // A poor fit says so in the page (issue 17: "never a silent bad result"), in headless Debian Chromium on
 // the assembled page (build/web): a generated face of the default model's class (ICT) cut to its top
-// 25 % (the forehead) fits badly and the status line shows the fit's warnings, marked as a warning; a box
-// is refused with the core's "does not look like a face" error; a whole face fits without a warning.
+// 35 % (forehead and eyes) fits badly (it is placed at several times its size) and the status line shows
+// the fit's warnings, marked as a warning; a box is refused with the core's "does not look like a face"
+// error; a whole face fits without a warning.
 //
 //   bash tools/assemble-web.sh && node --test tests/web/warnings.test.mjs
 //
@@ -43,7 +44,7 @@ describe('the page says when a fit is poor', () => {
     execFileSync(cli, ['convert', path.join(dir, 'scan_0000.ply'), path.join(dir, 'face.obj')]);
     const face = fs.readFileSync(path.join(dir, 'face.obj'), 'utf8');
     files['face.obj'] = Buffer.from(face);
-    files['forehead.obj'] = Buffer.from(topPart(face, 0.25));
+    files['forehead.obj'] = Buffer.from(topPart(face, 0.35));
     files['box.obj'] = Buffer.from(boxObj());
     server = await startServer();
     browser = await launchChromium();
@@ -70,7 +71,7 @@ describe('the page says when a fit is poor', () => {
     assert.equal(s.exampleKind, 'fitted', s.status);
     assert.ok(s.fitWarnings.length > 0, `no warning for a poor fit: ${s.status}`);
     assert.equal(s.statusKind, 'warning', s.status);
-    assert.match(s.status, /Warning: (little overlap|large residual|the alignment's scale)/);
+    assert.match(s.status, /Warning: (little overlap|large residual|the alignment's scale|the fitted scale)/);
     assert.equal(await page.locator(`${T('status')}.warning`).count(), 1, 'the status line is styled as a warning');
   });
 

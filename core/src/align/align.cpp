@@ -737,7 +737,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       }
     }
   }
-  rep.start_scale = hypotheses[chosen].first;
+  rep.start_scale = rep.hypothesis_scale = hypotheses[chosen].first;
   // A scale at the bound of its search is continued once from there with the bound recentred (on the
   // samples the result places within the reference's ball, as the region search's refinement).
   if (!options.landmarks && refine_all && at_bound(best, rep.start_scale)) {

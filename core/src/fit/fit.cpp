@@ -390,6 +390,15 @@ std::vector<std::string> quality_warnings(const FitResult& r, double model_diago
                     "may be misread; give its unit", a.scale_source.c_str(), a.transform.scale / a.start_scale);
       w.emplace_back(line);
     }
+    // The fit's own scale (pose: model → scan, so 1 / pose.scale is scan → model) far from the one its
+    // start came from: the alignment was continued past its bound and the fit went on (seen: a
+    // forehead-only scan blown up 5.5 times, upside down, with a small residual).
+    const double moved = 1.0 / (r.pose.scale * a.hypothesis_scale);
+    if (a.max_scale_change > 1.0 && std::abs(std::log(moved)) > std::log(a.max_scale_change)) {
+      std::snprintf(line, sizeof line, "the fitted scale is %.3g times the %s's: the scan may be misplaced (a small part "
+                    "of a face?); give its unit or landmarks", moved, a.scale_source.c_str());
+      w.emplace_back(line);
+    }
   }
   return w;
 }

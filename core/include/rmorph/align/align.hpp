@@ -170,6 +170,9 @@ struct AlignReport {
   /// hypothesis's starting scale, or the scale it was continued from when it ended at its bound; the scale
   /// stayed within [start_scale / f, start_scale · f], f = icp.max_scale_change.
   double start_scale = 1.0;
+  /// The winning hypothesis' own starting scale (reference units per scan unit) before any recentring:
+  /// what scale_source names (the unit's scale, or the size rule's).
+  double hypothesis_scale = 1.0;
   double max_scale_change = 1.6;  ///< that f
   /// The truncated chamfer distance reference → scan of the result (0: the scan covers every reference
   /// vertex closely, 1: none within overlap_distance); 1 − uncovered is the reference's weighted cover.
