@@ -391,8 +391,8 @@ std::vector<std::string> quality_warnings(const FitResult& r, double model_diago
       w.emplace_back(line);
     }
     // The fit's own scale (pose: model → scan, so 1 / pose.scale is scan → model) far from the one its
-    // start came from: the alignment was continued past its bound and the fit went on (seen: a
-    // forehead-only scan blown up 5.5 times, upside down, with a small residual).
+    // start came from: the fit estimates the scale too and can drift with it (seen: a forehead-only scan
+    // aligned upside down at about its size, then grown sixfold by the fit to a small residual).
     const double moved = 1.0 / (r.pose.scale * a.hypothesis_scale);
     if (a.max_scale_change > 1.0 && std::abs(std::log(moved)) > std::log(a.max_scale_change)) {
       std::snprintf(line, sizeof line, "the fitted scale is %.3g times the %s's: the scan may be misplaced (a small part "

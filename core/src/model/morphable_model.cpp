@@ -135,8 +135,11 @@ mesh::Mesh instance(const MorphableModel& model, const VectorXd& alpha, const Ve
 mesh::Mesh mean_mesh(const MorphableModel& model) { return instance(model, VectorXd(), VectorXd()); }
 
 namespace {
+/// Whether eq. 8 is solved over the joint [C_s | C_e] (a model with expression components).
+bool joint(const MorphableModel& model) { return model.has_expression() && model.expression.components() > 0; }
+
 std::shared_ptr<const LinearModel> combined_basis(const MorphableModel& model) {
-  if (!model.has_expression() || model.expression.components() == 0) return nullptr;
+  if (!joint(model)) return nullptr;
   // Shape and expression together: eq. 8 over [C_s | C_e] (both priors N(0, I)), σ² the shape's.
   auto combined = std::make_shared<LinearModel>();
   combined->mean = model.shape.mean;
@@ -166,11 +169,11 @@ StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const
 StatusOr<Reconstructor> Reconstructor::create(const MorphableModel& model, const mesh::Mesh& example,
                                               const std::shared_ptr<const InferenceBasis>& basis) {
   if (!basis) return invalid_argument("the inference basis is null");
-  const Eigen::Index ks = model.shape.components() + (model.has_expression() ? model.expression.components() : 0);
+  const Eigen::Index ks = model.shape.components() + (joint(model) ? model.expression.components() : 0);
   if (basis->shape.norms2.size() != ks || basis->shape.dim != model.shape.dim() ||
       (model.has_texture() && (basis->texture.norms2.size() != model.texture.components() ||
                                basis->texture.dim != model.texture.dim())) ||
-      (basis->combined != nullptr) != (model.has_expression() && model.expression.components() > 0)) {
+      (basis->combined != nullptr) != joint(model)) {
     return invalid_argument("the inference basis was made for another model");
   }
   return create_with(model, example, basis, true);

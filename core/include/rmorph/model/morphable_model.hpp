@@ -86,7 +86,7 @@ StatusOr<mesh::Mesh> reconstruct(const MorphableModel& model, const mesh::Mesh& 
 /// reconstructions of many examples (the page: every scan, fit and brush stroke), so that none of them
 /// repeats it: the shape Synthesizer (optional), the joint basis [C_s | C_e] when the model has an
 /// expression part (a d × (k_s + k_e) copy), and the BasisGram probes of the shape (or joint) and texture
-/// bases (two O(d·k) passes each).
+/// bases (two O(d·k) probes each).
 struct InferenceBasis {
   std::shared_ptr<const Synthesizer> shape_synth;  ///< null: positions through model::instance
   std::shared_ptr<const LinearModel> combined;     ///< [C_s | C_e], the shape mean; null without expression
