@@ -20,6 +20,61 @@ TEST_CASE("closest point on a triangle: face, edge and vertex regions", "[eval]"
   CHECK((mesh::closest_point_on_triangle(Vector3d(1, 1, 0), a, b, c) - Vector3d(0.5, 0.5, 0)).norm() < 1e-12);
 }
 
+namespace {
+
+// Ericson 5.1.5 written with Eigen 3-vectors, as the kernel was before it moved to plain doubles: the
+// reference the scalar kernel must match to the last bit (the fits, alignments and every figure measured
+// with them are then unchanged).
+Vector3d eigen_closest(const Vector3d& p, const Vector3d& a, const Vector3d& b, const Vector3d& c, Vector3d& bary) {
+  auto out = [&](double u, double v, double w) {
+    bary = Vector3d(u, v, w);
+    return Vector3d(u * a + v * b + w * c);
+  };
+  const Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0.0 && d2 <= 0.0) return out(1, 0, 0);
+  const Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0.0 && d4 <= d3) return out(0, 1, 0);
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) return out(1 - d1 / (d1 - d3), d1 / (d1 - d3), 0);
+  const Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0.0 && d5 <= d6) return out(0, 0, 1);
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) return out(1 - d2 / (d2 - d6), 0, d2 / (d2 - d6));
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    return out(0, 1 - w, w);
+  }
+  const double den = va + vb + vc;
+  if (!(std::abs(den) > 0.0)) return out(1, 0, 0);
+  return out(1 - vb / den - vc / den, vb / den, vc / den);
+}
+
+}  // namespace
+
+TEST_CASE("closest point on a triangle: the scalar kernel equals the Eigen form to the last bit", "[eval]") {
+  synth::Rng rng(31);
+  const auto draw = [&](double s) { return Vector3d(s * rng.gaussian(), s * rng.gaussian(), s * rng.gaussian()); };
+  int regions[7] = {0, 0, 0, 0, 0, 0, 0};  // 3 corners, 3 edges, the inside
+  for (int i = 0; i < 200000; ++i) {
+    // Triangles of every shape and scale (slivers and, 1 in 50, two equal corners), points near and far.
+    const double s = std::pow(10.0, rng.uniform() * 6 - 3);
+    const Vector3d a = draw(s), b = draw(s), c = (i % 50 == 0) ? b : Vector3d(draw(s));
+    const Vector3d p = draw(s * (i % 3 == 0 ? 0.1 : 2.0)) + (a + b + c) / 3;
+    Vector3d w_ref, w;
+    const Vector3d q_ref = eigen_closest(p, a, b, c, w_ref);
+    const Vector3d q = mesh::closest_point_on_triangle(p, a, b, c, &w);
+    const bool same = (q.array() == q_ref.array()).all() && (w.array() == w_ref.array()).all();
+    if (!same) FAIL("triangle " << i << ": " << q.transpose() << " vs " << q_ref.transpose());
+    const int zeros = (w.array() == 0.0).count();
+    ++regions[zeros == 2 ? (w[0] != 0 ? 0 : w[1] != 0 ? 1 : 2) : zeros == 1 ? 3 + (w[0] == 0 ? 0 : w[1] == 0 ? 1 : 2) : 6];
+  }
+  for (int r = 0; r < 7; ++r) CHECK(regions[r] > 1000);  // every Voronoi region was drawn often
+}
+
 TEST_CASE("the surface index finds the same distance and point as brute force, near and far", "[eval]") {
   synth::SimpleFaceOptions fo;
   fo.columns = 24;

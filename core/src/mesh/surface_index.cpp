@@ -44,40 +44,69 @@ Stamps& stamps_for(std::uint64_t id, std::size_t triangles) {
 
 }  // namespace
 
-Vector3d closest_point_on_triangle(const Vector3d& p, const Vector3d& a, const Vector3d& b, const Vector3d& c,
-                                   Vector3d* bary) {
-  auto out = [&](double u, double v, double w) {
-    if (bary != nullptr) *bary = Vector3d(u, v, w);
-    return Vector3d(u * a + v * b + w * c);
+namespace {
+
+// The closest point of triangle (a, b, c) to p by its Voronoi regions (Ericson 5.1.5), on plain doubles:
+// no Eigen temporaries, so nothing of the kernel lives in memory (it is most of a fit's time, and under
+// AddressSanitizer each stack temporary was poisoned and unpoisoned per call). Every sum is formed left to
+// right, (x + y) + z, as Eigen forms a 3-vector's dot product and norm, so the results are those of the
+// Eigen expressions it replaced to the last bit (tests/eval/test_surface_distance.cpp compares them).
+// Writes the point to q[3] and its barycentric coordinates to w[3]; returns |q − p|².
+inline double closest_on_triangle(const double* p, const double* a, const double* b, const double* c, double* q,
+                                  double* w) {
+  const auto dot = [](const double* x, const double* y) { return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]; };
+  const auto out = [&](double u, double v, double t) {
+    w[0] = u;
+    w[1] = v;
+    w[2] = t;
+    double d2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      q[k] = u * a[k] + v * b[k] + t * c[k];
+      const double e = q[k] - p[k];
+      d2 = k == 0 ? e * e : d2 + e * e;
+    }
+    return d2;
   };
-  const Vector3d ab = b - a, ac = c - a, ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  const double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+  const double ac[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+  const double ap[3] = {p[0] - a[0], p[1] - a[1], p[2] - a[2]};
+  const double d1 = dot(ab, ap), d2 = dot(ac, ap);
   if (d1 <= 0.0 && d2 <= 0.0) return out(1, 0, 0);
-  const Vector3d bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  const double bp[3] = {p[0] - b[0], p[1] - b[1], p[2] - b[2]};
+  const double d3 = dot(ab, bp), d4 = dot(ac, bp);
   if (d3 >= 0.0 && d4 <= d3) return out(0, 1, 0);
   const double vc = d1 * d4 - d3 * d2;
   if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
     const double v = d1 / (d1 - d3);
     return out(1 - v, v, 0);
   }
-  const Vector3d cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  const double cp[3] = {p[0] - c[0], p[1] - c[1], p[2] - c[2]};
+  const double d5 = dot(ab, cp), d6 = dot(ac, cp);
   if (d6 >= 0.0 && d5 <= d6) return out(0, 0, 1);
   const double vb = d5 * d2 - d1 * d6;
   if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
-    const double w = d2 / (d2 - d6);
-    return out(1 - w, 0, w);
+    const double t = d2 / (d2 - d6);
+    return out(1 - t, 0, t);
   }
   const double va = d3 * d6 - d5 * d4;
   if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
-    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    return out(0, 1 - w, w);
+    const double t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    return out(0, 1 - t, t);
   }
   const double den = va + vb + vc;
   if (!(std::abs(den) > 0.0)) return out(1, 0, 0);  // degenerate triangle: its first corner
-  const double v = vb / den, w = vc / den;
-  return out(1 - v - w, v, w);
+  const double v = vb / den, t = vc / den;
+  return out(1 - v - t, v, t);
+}
+
+}  // namespace
+
+Vector3d closest_point_on_triangle(const Vector3d& p, const Vector3d& a, const Vector3d& b, const Vector3d& c,
+                                   Vector3d* bary) {
+  double q[3], w[3];
+  closest_on_triangle(p.data(), a.data(), b.data(), c.data(), q, w);
+  if (bary != nullptr) *bary = Vector3d(w[0], w[1], w[2]);
+  return Vector3d(q[0], q[1], q[2]);
 }
 
 StatusOr<SurfaceIndex> SurfaceIndex::build(const mesh::Mesh& mesh) {
@@ -201,16 +230,17 @@ void SurfaceIndex::build_bvh() {
 
 void SurfaceIndex::test_triangle(const Vector3d& p, std::int32_t t, double& best2, ClosestPoint& best) const {
   const Eigen::Vector3i& tri = tris_[static_cast<std::size_t>(t)];
-  Vector3d w;
-  const Vector3d q = closest_point_on_triangle(p, positions_.col(tri[0]).cast<double>(),
-                                               positions_.col(tri[1]).cast<double>(),
-                                               positions_.col(tri[2]).cast<double>(), &w);
-  const double d2 = (q - p).squaredNorm();
+  const float* fa = positions_.col(tri[0]).data();
+  const float* fb = positions_.col(tri[1]).data();
+  const float* fc = positions_.col(tri[2]).data();
+  const double a[3] = {fa[0], fa[1], fa[2]}, b[3] = {fb[0], fb[1], fb[2]}, c[3] = {fc[0], fc[1], fc[2]};
+  double q[3], w[3];
+  const double d2 = closest_on_triangle(p.data(), a, b, c, q, w);
   if (d2 < best2) {
     best2 = d2;
     best.triangle = source_[static_cast<std::size_t>(t)];
-    best.barycentric = w;
-    best.point = q;
+    best.barycentric = Vector3d(w[0], w[1], w[2]);
+    best.point = Vector3d(q[0], q[1], q[2]);
   }
 }
 
