@@ -57,7 +57,11 @@ Vector3d eigen_closest(const Vector3d& p, const Vector3d& a, const Vector3d& b, 
 
 TEST_CASE("closest point on a triangle: the scalar kernel equals the Eigen form to the last bit", "[eval]") {
   synth::Rng rng(31);
-  const auto draw = [&](double s) { return Vector3d(s * rng.gaussian(), s * rng.gaussian(), s * rng.gaussian()); };
+  const auto draw = [&](double s) {  // one coordinate after the other (an argument list's order is unspecified)
+    Vector3d v;
+    for (int k = 0; k < 3; ++k) v[k] = s * rng.gaussian();
+    return v;
+  };
   int regions[7] = {0, 0, 0, 0, 0, 0, 0};  // 3 corners, 3 edges, the inside
   for (int i = 0; i < 200000; ++i) {
     // Triangles of every shape and scale (slivers and, 1 in 50, two equal corners), points near and far.

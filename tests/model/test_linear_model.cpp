@@ -177,6 +177,22 @@ void check_against_gathered_rows(const LinearModel& model, const MaskX& observed
 }
 }  // namespace
 
+TEST_CASE("eq. 8: the Gram's sum over several blocks of rows, an odd row count and a component count that fills no tile", "[model][eq8]") {
+  // accumulate_observed sums the Gram over blocks of 1,024 gathered rows (in wasm with tiles of 4 × 2
+  // components, two rows at a time): here 2,161 missing rows (complement: three blocks, the last odd) and
+  // 2,882 observed (direct: three blocks), with k = 13.
+  const Eigen::Index d = 3 * 2401;
+  const LinearModel pca = *build_pca(gaussian_data(d, 14, 5, 1.0));
+  REQUIRE(pca.components() == 13);
+  const VectorXf x = gaussian_data(d, 1, 17, 1.0).col(0);
+  for (double f : {0.3, 0.6}) {
+    CAPTURE(f);
+    MaskX m = MaskX::Ones(d);
+    for (Eigen::Index i = 0; i < d; ++i) m[i] = (static_cast<double>((i * 37) % d) < f * static_cast<double>(d)) ? 0 : 1;
+    check_against_gathered_rows(pca, m, x);
+  }
+}
+
 TEST_CASE("eq. 8: the Gram as D minus the missing rows agrees with the direct sum, and is not used where it would mislead", "[model][eq8]") {
   // PartialInference::create takes C'ᵀC' = diag(‖cⱼ‖²) − C_mᵀC_m when C's columns are orthogonal and
   // fewer rows are missing than observed; otherwise (or where a column keeps < 1 % of its energy in the

@@ -48,24 +48,32 @@ namespace {
 
 // The closest point of triangle (a, b, c) to p by its Voronoi regions (Ericson 5.1.5), on plain doubles:
 // no Eigen temporaries, so nothing of the kernel lives in memory (it is most of a fit's time, and under
-// AddressSanitizer each stack temporary was poisoned and unpoisoned per call). Every sum is formed left to
-// right, (x + y) + z, as Eigen forms a 3-vector's dot product and norm, so the results are those of the
-// Eigen expressions it replaced to the last bit (tests/eval/test_surface_distance.cpp compares them).
+// AddressSanitizer each stack temporary was poisoned and unpoisoned per call). Every 3-term sum is formed
+// as Eigen forms a 3-vector's dot product and squared norm, so the results are those of the Eigen
+// expressions it replaced to the last bit (tests/eval/test_surface_distance.cpp compares them): with SSE2
+// (x86-64) Eigen adds a packet of two and then the third, (x + y) + z; without vector kernels (wasm,
+// where Eigen 3.4 has none) its unrolled sum halves the range, x + (y + z).
 // Writes the point to q[3] and its barycentric coordinates to w[3]; returns |q − p|².
 inline double closest_on_triangle(const double* p, const double* a, const double* b, const double* c, double* q,
                                   double* w) {
-  const auto dot = [](const double* x, const double* y) { return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]; };
+  const auto sum3 = [](double x, double y, double z) {
+#if defined(__wasm__)
+    return x + (y + z);
+#else
+    return (x + y) + z;
+#endif
+  };
+  const auto dot = [&](const double* x, const double* y) { return sum3(x[0] * y[0], x[1] * y[1], x[2] * y[2]); };
   const auto out = [&](double u, double v, double t) {
     w[0] = u;
     w[1] = v;
     w[2] = t;
-    double d2 = 0.0;
+    double e[3];
     for (int k = 0; k < 3; ++k) {
       q[k] = u * a[k] + v * b[k] + t * c[k];
-      const double e = q[k] - p[k];
-      d2 = k == 0 ? e * e : d2 + e * e;
+      e[k] = q[k] - p[k];
     }
-    return d2;
+    return sum3(e[0] * e[0], e[1] * e[1], e[2] * e[2]);
   };
   const double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
   const double ac[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};

@@ -12,7 +12,13 @@
 #include <cstdint>
 #include <string>
 #include <thread>
+#include <tuple>
+#include <utility>
 #include <vector>
+
+#if defined(__wasm_simd128__)
+#include <wasm_simd128.h>
+#endif
 
 namespace rmorph::model {
 
@@ -149,32 +155,158 @@ namespace {
 /// that model dropping their cosines would move reconstructions by 0.012 mm, where float32's 1e-9 moves
 /// them by 1.5e-5 mm. A basis that is not orthogonal fails at the first probe with near certainty.
 /// O(d·k) per probe, in double.
+/// y₁ += a₁·c, y₂ += a₂·c over d entries (c in float, the sums in double). Out of line: see column_dot.
+[[gnu::noinline]] void axpy2(const float* c, double a1, double a2, double* y1, double* y2, Eigen::Index d) {
+  for (Eigen::Index i = 0; i < d; ++i) {
+    const double x = static_cast<double>(c[i]);
+    y1[i] += a1 * x;
+    y2[i] += a2 * x;
+  }
+}
+
+/// (c·y₁, c·y₂) over d entries, in double, each as two partial sums (even and odd entries) added at the
+/// end: the two lanes of f64x2 in wasm, two scalars natively (the same sums in the same order).
+[[gnu::noinline]] std::pair<double, double> dot2(const float* c, const double* y1, const double* y2, Eigen::Index d) {
+  const Eigen::Index pairs = d / 2 * 2;
+  double s1[2] = {0.0, 0.0}, s2[2] = {0.0, 0.0};
+#if defined(__wasm_simd128__)
+  v128_t a1 = wasm_f64x2_splat(0.0), a2 = wasm_f64x2_splat(0.0);
+  for (Eigen::Index i = 0; i < pairs; i += 2) {
+    const v128_t x = wasm_f64x2_promote_low_f32x4(wasm_v128_load64_zero(c + i));
+    a1 = wasm_f64x2_add(a1, wasm_f64x2_mul(x, wasm_v128_load(y1 + i)));
+    a2 = wasm_f64x2_add(a2, wasm_f64x2_mul(x, wasm_v128_load(y2 + i)));
+  }
+  s1[0] = wasm_f64x2_extract_lane(a1, 0);
+  s1[1] = wasm_f64x2_extract_lane(a1, 1);
+  s2[0] = wasm_f64x2_extract_lane(a2, 0);
+  s2[1] = wasm_f64x2_extract_lane(a2, 1);
+#else
+  for (Eigen::Index i = 0; i < pairs; i += 2) {
+    for (int l = 0; l < 2; ++l) {
+      const double x = static_cast<double>(c[i + l]);
+      s1[l] += x * y1[i + l];
+      s2[l] += x * y2[i + l];
+    }
+  }
+#endif
+  if (pairs < d) {
+    const double x = static_cast<double>(c[pairs]);
+    s1[0] += x * y1[pairs];
+    s2[0] += x * y2[pairs];
+  }
+  return {s1[0] + s1[1], s2[0] + s2[1]};
+}
+
 bool orthogonal_columns(const MatrixXf& basis, const VectorXd& norms2) {
   const Eigen::Index d = basis.rows(), k = basis.cols();
-  constexpr Eigen::Index kBlock = 1024;
-  for (std::uint32_t probe = 0; probe < 2; ++probe) {
-    VectorXd s(k), v(k);
-    std::uint32_t state = 0x9e3779b9u * (probe + 1);
+  // Both probes at once, in two passes over C: y = C v (one axpy per column), then z = Cᵀy.
+  MatrixXd s(k, 2), v(k, 2);
+  for (int probe = 0; probe < 2; ++probe) {
+    std::uint32_t state = 0x9e3779b9u * static_cast<std::uint32_t>(probe + 1);
     for (Eigen::Index j = 0; j < k; ++j) {
       state = state * 1664525u + 1013904223u;  // LCG: a fixed ±1 pattern, the same on every run
-      s[j] = norms2[j] > 0.0 ? ((state >> 31) != 0 ? 1.0 : -1.0) : 0.0;
-      v[j] = norms2[j] > 0.0 ? s[j] / std::sqrt(norms2[j]) : 0.0;
+      s(j, probe) = norms2[j] > 0.0 ? ((state >> 31) != 0 ? 1.0 : -1.0) : 0.0;
+      v(j, probe) = norms2[j] > 0.0 ? s(j, probe) / std::sqrt(norms2[j]) : 0.0;
     }
-    VectorXd z = VectorXd::Zero(k);  // Cᵀ(C v), by blocks of rows in double
-    for (Eigen::Index r0 = 0; r0 < d; r0 += kBlock) {
-      const Eigen::Index rows = std::min(kBlock, d - r0);
-      const MatrixXd block = basis.middleRows(r0, rows).cast<double>();
-      z.noalias() += block.transpose() * (block * v);
-    }
+  }
+  VectorXd y1 = VectorXd::Zero(d), y2 = VectorXd::Zero(d);
+  for (Eigen::Index j = 0; j < k; ++j) axpy2(basis.col(j).data(), v(j, 0), v(j, 1), y1.data(), y2.data(), d);
+  MatrixXd z(k, 2);
+  for (Eigen::Index j = 0; j < k; ++j) std::tie(z(j, 0), z(j, 1)) = dot2(basis.col(j).data(), y1.data(), y2.data(), d);
+  for (int probe = 0; probe < 2; ++probe) {
     double off2 = 0.0;
     for (Eigen::Index j = 0; j < k; ++j) {
       if (norms2[j] == 0.0) continue;
-      const double e = z[j] / std::sqrt(norms2[j]) - s[j];
+      const double e = z(j, probe) / std::sqrt(norms2[j]) - s(j, probe);
       off2 += e * e;
     }
-    if (!(off2 <= 1e-14 * s.squaredNorm())) return false;
+    if (!(off2 <= 1e-14 * s.col(probe).squaredNorm())) return false;
   }
   return true;
+}
+
+/// gram += Bᵀ B on the lower triangle, B = `block`'s first `rows` rows (rows × k, column-major, double).
+/// Natively Eigen's rank update (its blocked, vectorised product). In wasm Eigen 3.4 has no vector
+/// kernels and its scalar product ran at about 0.8 GFLOP/s in Chromium, most of a big model's load (the
+/// page's eq. 8 set-up, 50,176 × 199: about 1.9 s for shape and colour); there tiles of 4 × 2 columns are
+/// summed over the rows two at a time in f64x2 lanes (SIMD128) and added to the Gram once per tile. Both
+/// sum in double; they differ only in the order of the additions (rounding, ~1e-16 relative).
+void add_gram_lower(const MatrixXd& block, Eigen::Index rows, MatrixXd& gram) {
+#if defined(__wasm_simd128__)
+  const Eigen::Index k = block.cols(), ld = block.rows();
+  const double* b = block.data();
+  constexpr Eigen::Index kRowChunk = 256;  // 256 rows × k columns (k ≤ 200: 400 kB) stay in cache over the tiles
+  for (Eigen::Index r0 = 0; r0 < rows; r0 += kRowChunk) {
+    const Eigen::Index r1 = std::min(rows, r0 + kRowChunk);
+    const Eigen::Index pairs_end = r0 + ((r1 - r0) / 2) * 2;
+    for (Eigen::Index j0 = 0; j0 < k; j0 += 2) {
+      const Eigen::Index nj = std::min<Eigen::Index>(2, k - j0);
+      for (Eigen::Index i0 = j0; i0 < k; i0 += 4) {  // tiles on or below the diagonal
+        const Eigen::Index ni = std::min<Eigen::Index>(4, k - i0);
+        if (ni == 4 && nj == 2) {
+          const double* ci[4] = {b + i0 * ld, b + (i0 + 1) * ld, b + (i0 + 2) * ld, b + (i0 + 3) * ld};
+          const double* cj[2] = {b + j0 * ld, b + (j0 + 1) * ld};
+          v128_t acc[4][2];
+          for (auto& row : acc) row[0] = row[1] = wasm_f64x2_splat(0.0);
+          for (Eigen::Index r = r0; r < pairs_end; r += 2) {
+            const v128_t y0 = wasm_v128_load(cj[0] + r), y1 = wasm_v128_load(cj[1] + r);
+            for (int a = 0; a < 4; ++a) {
+              const v128_t x = wasm_v128_load(ci[a] + r);
+              acc[a][0] = wasm_f64x2_add(acc[a][0], wasm_f64x2_mul(x, y0));
+              acc[a][1] = wasm_f64x2_add(acc[a][1], wasm_f64x2_mul(x, y1));
+            }
+          }
+          for (int a = 0; a < 4; ++a) {
+            for (int c = 0; c < 2; ++c) {
+              double sum = wasm_f64x2_extract_lane(acc[a][c], 0) + wasm_f64x2_extract_lane(acc[a][c], 1);
+              if (pairs_end < r1) sum += ci[a][pairs_end] * cj[c][pairs_end];  // an odd last row
+              if (i0 + a >= j0 + c) gram(i0 + a, j0 + c) += sum;
+            }
+          }
+          continue;
+        }
+        for (Eigen::Index a = 0; a < ni; ++a) {  // the last, narrower tiles
+          for (Eigen::Index c = 0; c < nj; ++c) {
+            if (i0 + a < j0 + c) continue;
+            const double* x = b + (i0 + a) * ld;
+            const double* y = b + (j0 + c) * ld;
+            double sum = 0.0;
+            for (Eigen::Index r = r0; r < r1; ++r) sum += x[r] * y[r];
+            gram(i0 + a, j0 + c) += sum;
+          }
+        }
+      }
+    }
+  }
+#else
+  gram.selfadjointView<Eigen::Lower>().rankUpdate(block.topRows(rows).transpose());
+#endif
+}
+
+// The two loops of accumulate_observed are functions of their own, called once per column and once per
+// block, and kept out of line: V8 runs wasm first as baseline code and moves a function to optimised code
+// only at a later call, so a loop left inside one long call ran unoptimised for all of a page's first
+// eq. 8 set-up (node, 50,176 × 199: 1.26 s for the first set-up against 0.48–0.67 s for the next ones).
+
+/// cⱼ·diff in double (C'ᵀ(x' − x̄')'s entry j: `diff` is zero on the missing rows).
+[[gnu::noinline]] double column_dot(const LinearModel& model, Eigen::Index j, const VectorXd& diff) {
+  return model.basis.col(j).cast<double>().dot(diff);
+}
+
+/// ‖cⱼ‖² in double.
+[[gnu::noinline]] double column_norm2(const LinearModel& model, Eigen::Index j) {
+  return model.basis.col(j).cast<double>().squaredNorm();
+}
+
+/// Gathers rows idx[0, rows) of C into `block` (in double) and adds their Gram to `gram`'s lower triangle.
+[[gnu::noinline]] void add_gram_block(const LinearModel& model, const Eigen::Index* idx, Eigen::Index rows, MatrixXd& block,
+                                      MatrixXd& gram) {
+  for (Eigen::Index j = 0; j < model.components(); ++j) {
+    const float* col = model.basis.col(j).data();
+    double* out = block.col(j).data();
+    for (Eigen::Index i = 0; i < rows; ++i) out[i] = static_cast<double>(col[idx[i]]);
+  }
+  add_gram_lower(block, rows, gram);
 }
 
 /// The sums of PartialInference::create over the rows of C: C'ᵀ(x' − x̄') and ‖x' − x̄'‖² over the observed
@@ -206,18 +338,12 @@ Status accumulate_observed(const LinearModel& model, const MaskX& observed, cons
     if (!complement) gram_rows.push_back(r);
   }
   if (k == 0) return ok_status();  // Eigen's products bind a reference to the data of an empty matrix (UB)
-  for (Eigen::Index j = 0; j < k; ++j) ctd[j] = model.basis.col(j).cast<double>().dot(diff);
+  for (Eigen::Index j = 0; j < k; ++j) ctd[j] = column_dot(model, j, diff);
   constexpr std::size_t kBlock = 1024;
   MatrixXd block(static_cast<Eigen::Index>(std::min(kBlock, gram_rows.size())), k);
   for (std::size_t b0 = 0; b0 < gram_rows.size(); b0 += kBlock) {
     const auto rows = static_cast<Eigen::Index>(std::min(kBlock, gram_rows.size() - b0));
-    const Eigen::Index* idx = gram_rows.data() + b0;
-    for (Eigen::Index j = 0; j < k; ++j) {
-      const float* col = model.basis.col(j).data();
-      double* out = block.col(j).data();
-      for (Eigen::Index i = 0; i < rows; ++i) out[i] = static_cast<double>(col[idx[i]]);
-    }
-    gram.selfadjointView<Eigen::Lower>().rankUpdate(block.topRows(rows).transpose());
+    add_gram_block(model, gram_rows.data() + b0, rows, block, gram);
   }
   return ok_status();
 }
@@ -229,7 +355,7 @@ BasisGram BasisGram::of(const LinearModel& model) {
   g.dim = model.dim();
   const Eigen::Index k = model.components();
   g.norms2.resize(k);
-  for (Eigen::Index j = 0; j < k; ++j) g.norms2[j] = model.basis.col(j).cast<double>().squaredNorm();
+  for (Eigen::Index j = 0; j < k; ++j) g.norms2[j] = column_norm2(model, j);
   g.orthogonal = k > 0 && orthogonal_columns(model.basis, g.norms2);
   return g;
 }
