@@ -570,10 +570,59 @@ inline std::uint32_t index_value(const std::uint8_t* p, int component_type) {
   }
 }
 
+/// `src` (a pre-checked GLB whose buffer 0 is its BIN chunk) with the BIN chunk cut to 4 zero bytes and
+/// buffer 0's byteLength set to 4, for tinygltf to parse the JSON without copying the binary chunk into
+/// its model (tinygltf copies every buffer: 242 MB for a 50,176-vertex × 199 + 199 model, zero-filled
+/// first). The accessors are then read from `src.bin` through AccessorReader's `bin0`. nullopt when
+/// buffer 0 is not the BIN chunk (no BIN chunk, or a uri), where nothing is to be saved, and for Draco
+/// (tinygltf decodes its payload from its own copy of the buffer).
+inline std::optional<std::vector<std::uint8_t>> glb_without_bin(const json& doc, const Source& src) {
+  const json* buffers = member(doc, "buffers");
+  if (!src.binary || !src.has_bin || buffers == nullptr || !buffers->is_array() || buffers->empty() ||
+      !(*buffers)[0].is_object() || member((*buffers)[0], "uri") != nullptr) {
+    return std::nullopt;
+  }
+  // Listed or not (a hostile file need not list it), a Draco primitive keeps the full copy: tinygltf
+  // would decode its bufferView out of the cut buffer.
+  for (const json& e : array_or_empty(doc, "extensionsUsed")) {
+    if (e.is_string() && e.get<std::string>() == kDraco) return std::nullopt;
+  }
+  for (const json& mesh : array_or_empty(doc, "meshes")) {
+    if (!mesh.is_object()) continue;
+    for (const json& prim : array_or_empty(mesh, "primitives")) {
+      const json* ext = prim.is_object() ? member(prim, "extensions") : nullptr;
+      if (ext != nullptr && ext->is_object() && ext->contains(kDraco)) return std::nullopt;
+    }
+  }
+  json light = doc;
+  light["buffers"][0]["byteLength"] = 4;
+  std::string text = light.dump();
+  while (text.size() % 4 != 0) text.push_back(' ');
+  std::vector<std::uint8_t> out;
+  out.reserve(12 + 8 + text.size() + 8 + 4);
+  const auto u32 = [&](std::uint32_t v) {
+    for (int b = 0; b < 4; ++b) out.push_back(static_cast<std::uint8_t>(v >> (8 * b)));
+  };
+  u32(0x46546C67u);  // "glTF"
+  u32(2);
+  u32(static_cast<std::uint32_t>(12 + 8 + text.size() + 8 + 4));
+  u32(static_cast<std::uint32_t>(text.size()));
+  u32(0x4E4F534Au);  // "JSON"
+  out.insert(out.end(), text.begin(), text.end());
+  u32(4);
+  u32(0x004E4942u);  // "BIN\0"
+  u32(0);
+  return out;
+}
+
 /// Bounds-checked access to the loaded glTF's accessor data.
 class AccessorReader {
  public:
   explicit AccessorReader(const tinygltf::Model& g) : g_(g) {}
+  /// Reads buffer 0 from `bin0` instead of the model's copy (see glb_without_bin): `bin0` is the BIN
+  /// chunk, of which the first `bin0_length` bytes (the JSON's byteLength, pre-checked) are the buffer.
+  AccessorReader(const tinygltf::Model& g, std::span<const std::uint8_t> bin0, std::size_t bin0_length)
+      : g_(g), bin0_(bin0.first(std::min(bin0.size(), bin0_length))), use_bin0_(true) {}
 
   /// The bytes of bufferView `view` (checked against its buffer), or an error.
   StatusOr<std::span<const std::uint8_t>> view_bytes(int view, const std::string& what) const {
@@ -584,11 +633,12 @@ class AccessorReader {
     if (v.buffer < 0 || static_cast<std::size_t>(v.buffer) >= g_.buffers.size()) {
       return invalid_data(what + ": bufferView " + num(view) + " refers to a buffer that does not exist");
     }
-    const auto& data = g_.buffers[static_cast<std::size_t>(v.buffer)].data;
+    const std::span<const std::uint8_t> data =
+        use_bin0_ && v.buffer == 0 ? bin0_ : std::span<const std::uint8_t>(g_.buffers[static_cast<std::size_t>(v.buffer)].data);
     if (v.byteOffset > data.size() || v.byteLength > data.size() - v.byteOffset) {
       return invalid_data(what + ": bufferView " + num(view) + " runs past the end of its buffer");
     }
-    return std::span<const std::uint8_t>(data.data() + v.byteOffset, v.byteLength);
+    return data.subspan(v.byteOffset, v.byteLength);
   }
 
   /// Accessor `index` as `count` 3-vectors into `out` (3·count floats). FLOAT or normalised 8/16-bit
@@ -792,6 +842,8 @@ class AccessorReader {
   }
 
   const tinygltf::Model& g_;
+  std::span<const std::uint8_t> bin0_;
+  bool use_bin0_ = false;
 };
 
 inline int attribute(const std::map<std::string, int>& attributes, const char* name) {

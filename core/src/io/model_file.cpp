@@ -685,7 +685,10 @@ Status read_target_attribute(const AccessorReader& reader, const std::map<std::s
   return ok_status();
 }
 
-StatusOr<model::MorphableModel> extract_model(const tinygltf::Model& g, const Header& h, std::size_t file_size) {
+/// `bin0` (optional): buffer 0's bytes when `g` was loaded from glb_without_bin (`bin0_length` of them).
+StatusOr<model::MorphableModel> extract_model(const tinygltf::Model& g, const Header& h, std::size_t file_size,
+                                              std::optional<std::span<const std::uint8_t>> bin0 = std::nullopt,
+                                              std::size_t bin0_length = 0) {
   if (g.meshes.size() != 1) return invalid_data("expected one mesh, found " + num(std::uint64_t{g.meshes.size()}));
   const tinygltf::Mesh& mesh = g.meshes[0];
   if (mesh.primitives.size() != 1) {
@@ -736,7 +739,7 @@ StatusOr<model::MorphableModel> extract_model(const tinygltf::Model& g, const He
                         num(std::uint64_t{file_size}) + " bytes hold");
   }
 
-  const AccessorReader reader(g);
+  const AccessorReader reader = bin0 ? AccessorReader(g, *bin0, bin0_length) : AccessorReader(g);
   model::MorphableModel m;
   m.unit = h.unit;
   m.num_examples = static_cast<int>(h.examples);
@@ -1039,6 +1042,20 @@ StatusOr<int> model_file_version(std::span<const std::uint8_t> bytes, const std:
   return parsed->header.version;
 }
 
+/// tinygltf parses the pre-checked `src` without its BIN chunk where buffer 0 is that chunk (nothing of the
+/// targets is copied), and the model is read from the chunk itself.
+StatusOr<model::MorphableModel> load_and_extract(const json& doc, const Source& src, const Header& header,
+                                                 std::size_t file_size) {
+  if (const auto light = glb_without_bin(doc, src)) {
+    RMORPH_ASSIGN_OR_RETURN(const Source lsrc, split_source(*light));
+    RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(lsrc));
+    const auto length = as_int(member((*member(doc, "buffers"))[0], "byteLength"));  // pre-checked: 1 ≤ length ≤ bin
+    return extract_model(gm, header, file_size, src.bin, static_cast<std::size_t>(length.value_or(0)));
+  }
+  RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(src));
+  return extract_model(gm, header, file_size);
+}
+
 StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> bytes, const std::string& name) {
   if (bytes.empty()) return invalid_data(name + ": empty file");
   auto parsed = [&]() -> StatusOr<model::MorphableModel> {
@@ -1055,12 +1072,10 @@ StatusOr<model::MorphableModel> model_from_glb(std::span<const std::uint8_t> byt
       const json pdoc = json::parse(psrc.json_text.begin(), psrc.json_text.end(), nullptr, false);
       if (pdoc.is_discarded()) return internal_error("the expanded GLB's JSON does not parse");
       RMORPH_RETURN_IF_ERROR(precheck_structure(pdoc, psrc));
-      RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(psrc));
-      return extract_model(gm, header, src.whole.size());
+      return load_and_extract(pdoc, psrc, header, src.whole.size());
     }
     RMORPH_RETURN_IF_ERROR(precheck_structure(doc, src));
-    RMORPH_ASSIGN_OR_RETURN(const tinygltf::Model gm, load_with_tinygltf(src));
-    return extract_model(gm, header, src.whole.size());
+    return load_and_extract(doc, src, header, src.whole.size());
   }();
   if (!parsed.ok()) return parsed.status().with_context(name);
   return parsed;

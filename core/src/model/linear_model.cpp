@@ -148,15 +148,8 @@ double variance_sum(const LinearModel& model) { return model.w.squaredNorm(); }
 
 namespace {
 
-/// Whether C's columns are orthogonal to within float32 rounding: with s a ±1 probe, v = D^-½ s and
-/// R = D^-½ CᵀC D^-½ (the columns' cosines; D = diag(‖cⱼ‖²), `norms2`), ‖(R − I)s‖ ≤ 1e-7·‖s‖ for two
-/// probes. An orthogonal basis rounded to float32 gives about 1e-9 here (50,176 vertices × 199); the
-/// 16-bit targets of a compact model GLB give 3e-7 to 5e-5 (growing with k) and take the direct sum: on
-/// that model dropping their cosines would move reconstructions by 0.012 mm, where float32's 1e-9 moves
-/// them by 1.5e-5 mm. A basis that is not orthogonal fails at the first probe with near certainty.
-/// O(d·k) per probe, in double.
-/// y₁ += a₁·c, y₂ += a₂·c over d entries (c in float, the sums in double). Out of line: see column_dot.
-[[gnu::noinline]] void axpy2(const float* c, double a1, double a2, double* y1, double* y2, Eigen::Index d) {
+/// y₁ += a₁·c, y₂ += a₂·c over d entries (c in float, the sums in double).
+void axpy2(const float* c, double a1, double a2, double* y1, double* y2, Eigen::Index d) {
   for (Eigen::Index i = 0; i < d; ++i) {
     const double x = static_cast<double>(c[i]);
     y1[i] += a1 * x;
@@ -166,7 +159,7 @@ namespace {
 
 /// (c·y₁, c·y₂) over d entries, in double, each as two partial sums (even and odd entries) added at the
 /// end: the two lanes of f64x2 in wasm, two scalars natively (the same sums in the same order).
-[[gnu::noinline]] std::pair<double, double> dot2(const float* c, const double* y1, const double* y2, Eigen::Index d) {
+std::pair<double, double> dot2(const float* c, const double* y1, const double* y2, Eigen::Index d) {
   const Eigen::Index pairs = d / 2 * 2;
   double s1[2] = {0.0, 0.0}, s2[2] = {0.0, 0.0};
 #if defined(__wasm_simd128__)
@@ -197,6 +190,13 @@ namespace {
   return {s1[0] + s1[1], s2[0] + s2[1]};
 }
 
+/// Whether C's columns are orthogonal to within float32 rounding: with s a ±1 probe, v = D^-½ s and
+/// R = D^-½ CᵀC D^-½ (the columns' cosines; D = diag(‖cⱼ‖²), `norms2`), ‖(R − I)s‖ ≤ 1e-7·‖s‖ for two
+/// probes. An orthogonal basis rounded to float32 gives about 1e-9 here (50,176 vertices × 199); the
+/// 16-bit targets of a compact model GLB give 3e-7 to 5e-5 (growing with k) and take the direct sum: on
+/// that model dropping their cosines would move reconstructions by 0.012 mm, where float32's 1e-9 moves
+/// them by 1.5e-5 mm. A basis that is not orthogonal fails at the first probe with near certainty.
+/// O(d·k) per probe, in double.
 bool orthogonal_columns(const MatrixXf& basis, const VectorXd& norms2) {
   const Eigen::Index d = basis.rows(), k = basis.cols();
   // Both probes at once, in two passes over C: y = C v (one axpy per column), then z = Cᵀy.
@@ -227,8 +227,9 @@ bool orthogonal_columns(const MatrixXf& basis, const VectorXd& norms2) {
 
 /// gram += Bᵀ B on the lower triangle, B = `block`'s first `rows` rows (rows × k, column-major, double).
 /// Natively Eigen's rank update (its blocked, vectorised product). In wasm Eigen 3.4 has no vector
-/// kernels and its scalar product ran at about 0.8 GFLOP/s in Chromium, most of a big model's load (the
-/// page's eq. 8 set-up, 50,176 × 199: about 1.9 s for shape and colour); there tiles of 4 × 2 columns are
+/// kernels and its scalar product was the largest part of eq. 8's set-up for a big model (node, 50,176 ×
+/// 199, 25 % missing, shape and colour: 0.91–1.07 s per example with it, 0.45–0.73 s with the kernel
+/// below, README "Big models"); there tiles of 4 × 2 columns are
 /// summed over the rows two at a time in f64x2 lanes (SIMD128) and added to the Gram once per tile. Both
 /// sum in double; they differ only in the order of the additions (rounding, ~1e-16 relative).
 void add_gram_lower(const MatrixXd& block, Eigen::Index rows, MatrixXd& gram) {
@@ -283,23 +284,18 @@ void add_gram_lower(const MatrixXd& block, Eigen::Index rows, MatrixXd& gram) {
 #endif
 }
 
-// The two loops of accumulate_observed are functions of their own, called once per column and once per
-// block, and kept out of line: V8 runs wasm first as baseline code and moves a function to optimised code
-// only at a later call, so a loop left inside one long call ran unoptimised for all of a page's first
-// eq. 8 set-up (node, 50,176 × 199: 1.26 s for the first set-up against 0.48–0.67 s for the next ones).
-
 /// cⱼ·diff in double (C'ᵀ(x' − x̄')'s entry j: `diff` is zero on the missing rows).
-[[gnu::noinline]] double column_dot(const LinearModel& model, Eigen::Index j, const VectorXd& diff) {
+double column_dot(const LinearModel& model, Eigen::Index j, const VectorXd& diff) {
   return model.basis.col(j).cast<double>().dot(diff);
 }
 
 /// ‖cⱼ‖² in double.
-[[gnu::noinline]] double column_norm2(const LinearModel& model, Eigen::Index j) {
+double column_norm2(const LinearModel& model, Eigen::Index j) {
   return model.basis.col(j).cast<double>().squaredNorm();
 }
 
 /// Gathers rows idx[0, rows) of C into `block` (in double) and adds their Gram to `gram`'s lower triangle.
-[[gnu::noinline]] void add_gram_block(const LinearModel& model, const Eigen::Index* idx, Eigen::Index rows, MatrixXd& block,
+void add_gram_block(const LinearModel& model, const Eigen::Index* idx, Eigen::Index rows, MatrixXd& block,
                                       MatrixXd& gram) {
   for (Eigen::Index j = 0; j < model.components(); ++j) {
     const float* col = model.basis.col(j).data();
