@@ -227,11 +227,10 @@ bool orthogonal_columns(const MatrixXf& basis, const VectorXd& norms2) {
 
 /// gram += Bᵀ B on the lower triangle, B = `block`'s first `rows` rows (rows × k, column-major, double).
 /// Natively Eigen's rank update (its blocked, vectorised product). In wasm Eigen 3.4 has no vector
-/// kernels and its scalar product was the largest part of eq. 8's set-up for a big model (node, 50,176 ×
-/// 199, 25 % missing, shape and colour: 0.91–1.07 s per example with it, 0.45–0.73 s with the kernel
-/// below, README "Big models"); there tiles of 4 × 2 columns are
-/// summed over the rows two at a time in f64x2 lanes (SIMD128) and added to the Gram once per tile. Both
-/// sum in double; they differ only in the order of the additions (rounding, ~1e-16 relative).
+/// kernels and its scalar product was the largest part of eq. 8's set-up for a big model (the figures
+/// are in the README, "Big models"); there tiles of 4 × 2 columns are summed over the rows two at a time
+/// in f64x2 lanes (SIMD128) and added to the Gram once per tile. Both sum in double and differ only in
+/// the order of the additions, that is in rounding.
 void add_gram_lower(const MatrixXd& block, Eigen::Index rows, MatrixXd& gram) {
 #if defined(__wasm_simd128__)
   const Eigen::Index k = block.cols(), ld = block.rows();
