@@ -46,9 +46,9 @@ Stamps& stamps_for(std::uint64_t id, std::size_t triangles) {
 
 namespace {
 
-// The closest point of triangle (a, b, c) to p by its Voronoi regions (Ericson 5.1.5), on plain doubles:
-// no Eigen temporaries, so nothing of the kernel lives in memory (it is most of a fit's time, and under
-// AddressSanitizer each stack temporary was poisoned and unpoisoned per call). Every 3-term sum is formed
+// The closest point of triangle (a, b, c) to p by its Voronoi regions (Ericson 5.1.5), on plain doubles
+// without Eigen temporaries (the kernel is much of a fit's and an alignment's time, and under
+// AddressSanitizer each Eigen stack temporary was poisoned and unpoisoned per call). Every 3-term sum is formed
 // as Eigen forms a 3-vector's dot product and squared norm, so the results are those of the Eigen
 // expressions it replaced to the last bit (tests/eval/test_surface_distance.cpp compares them): with SSE2
 // (x86-64) Eigen adds a packet of two and then the third, (x + y) + z; without vector kernels (wasm,
