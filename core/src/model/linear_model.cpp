@@ -295,7 +295,7 @@ double column_norm2(const LinearModel& model, Eigen::Index j) {
 
 /// Gathers rows idx[0, rows) of C into `block` (in double) and adds their Gram to `gram`'s lower triangle.
 void add_gram_block(const LinearModel& model, const Eigen::Index* idx, Eigen::Index rows, MatrixXd& block,
-                                      MatrixXd& gram) {
+                    MatrixXd& gram) {
   for (Eigen::Index j = 0; j < model.components(); ++j) {
     const float* col = model.basis.col(j).data();
     double* out = block.col(j).data();
