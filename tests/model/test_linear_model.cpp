@@ -180,7 +180,7 @@ void check_against_gathered_rows(const LinearModel& model, const MaskX& observed
 TEST_CASE("eq. 8: the Gram's sum over several blocks of rows, an odd row count and a component count that fills no tile", "[model][eq8]") {
   // accumulate_observed sums the Gram over blocks of 1,024 gathered rows (in wasm with tiles of 4 × 2
   // components, two rows at a time): here 2,161 missing rows (complement: three blocks, the last odd) and
-  // 2,882 observed (direct: three blocks), with k = 13.
+  // 2,881 observed (direct: three blocks, the last odd), with k = 13.
   const Eigen::Index d = 3 * 2401;
   const LinearModel pca = *build_pca(gaussian_data(d, 14, 5, 1.0));
   REQUIRE(pca.components() == 13);
