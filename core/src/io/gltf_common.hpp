@@ -12,6 +12,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -570,6 +571,33 @@ inline std::uint32_t index_value(const std::uint8_t* p, int component_type) {
   }
 }
 
+/// GLB container of `doc` and `bin` (glTF 2.0 §4.4: 12-byte header, JSON chunk padded with spaces, BIN
+/// chunk padded with zeros; no BIN chunk when `bin` is empty).
+inline StatusOr<std::vector<std::uint8_t>> assemble_glb(const json& doc, std::vector<std::uint8_t> bin) {
+  std::string text = doc.dump(-1, ' ', false, json::error_handler_t::replace);
+  text.resize((text.size() + 3) / 4 * 4, ' ');
+  bin.resize((bin.size() + 3) / 4 * 4, 0);
+  const std::uint64_t total = 12 + 8 + text.size() + (bin.empty() ? 0 : 8 + bin.size());
+  if (total > std::numeric_limits<std::uint32_t>::max()) return invalid_argument("the data is too large for a GLB (4 GiB at most)");
+  std::vector<std::uint8_t> out;
+  out.reserve(static_cast<std::size_t>(total));
+  const auto put_u32 = [&out](std::uint32_t x) {
+    for (int i = 0; i < 4; ++i) out.push_back(static_cast<std::uint8_t>(x >> (8 * i)));
+  };
+  put_u32(0x46546C67u);  // "glTF"
+  put_u32(2);
+  put_u32(static_cast<std::uint32_t>(total));
+  put_u32(static_cast<std::uint32_t>(text.size()));
+  put_u32(kChunkJson);
+  out.insert(out.end(), text.begin(), text.end());
+  if (!bin.empty()) {
+    put_u32(static_cast<std::uint32_t>(bin.size()));
+    put_u32(kChunkBin);
+    out.insert(out.end(), bin.begin(), bin.end());
+  }
+  return out;
+}
+
 /// `src` (a pre-checked GLB whose buffer 0 is its BIN chunk) with the BIN chunk cut to 4 zero bytes and
 /// buffer 0's byteLength set to 4, for tinygltf to parse the JSON without copying the binary chunk into
 /// its model (tinygltf copies every buffer: 242 MB for a 50,176-vertex × 199 + 199 model, zero-filled
@@ -596,23 +624,9 @@ inline std::optional<std::vector<std::uint8_t>> glb_without_bin(const json& doc,
   }
   json light = doc;
   light["buffers"][0]["byteLength"] = 4;
-  std::string text = light.dump();
-  while (text.size() % 4 != 0) text.push_back(' ');
-  std::vector<std::uint8_t> out;
-  out.reserve(12 + 8 + text.size() + 8 + 4);
-  const auto u32 = [&](std::uint32_t v) {
-    for (int b = 0; b < 4; ++b) out.push_back(static_cast<std::uint8_t>(v >> (8 * b)));
-  };
-  u32(0x46546C67u);  // "glTF"
-  u32(2);
-  u32(static_cast<std::uint32_t>(12 + 8 + text.size() + 8 + 4));
-  u32(static_cast<std::uint32_t>(text.size()));
-  u32(0x4E4F534Au);  // "JSON"
-  out.insert(out.end(), text.begin(), text.end());
-  u32(4);
-  u32(0x004E4942u);  // "BIN\0"
-  u32(0);
-  return out;
+  auto glb = assemble_glb(light, std::vector<std::uint8_t>(4, 0));
+  if (!glb.ok()) return std::nullopt;  // a JSON past 4 GiB: the copying path refuses it with its own message
+  return std::move(glb).value();
 }
 
 /// Bounds-checked access to the loaded glTF's accessor data.

@@ -14,34 +14,6 @@ namespace {
 
 void pad4(std::vector<std::uint8_t>* v, std::uint8_t fill = 0) { v->resize((v->size() + 3) / 4 * 4, fill); }
 
-void put_u32(std::vector<std::uint8_t>* v, std::uint32_t x) {
-  for (int i = 0; i < 4; ++i) v->push_back(static_cast<std::uint8_t>(x >> (8 * i)));
-}
-
-/// GLB container of `doc` and `bin` (glTF 2.0 §4.4: 12-byte header, JSON chunk padded with spaces, BIN
-/// chunk padded with zeros).
-StatusOr<std::vector<std::uint8_t>> assemble_glb(const json& doc, std::vector<std::uint8_t> bin) {
-  std::string text = doc.dump(-1, ' ', false, json::error_handler_t::replace);
-  text.resize((text.size() + 3) / 4 * 4, ' ');
-  pad4(&bin);
-  const std::uint64_t total = 12 + 8 + text.size() + (bin.empty() ? 0 : 8 + bin.size());
-  if (total > std::numeric_limits<std::uint32_t>::max()) return invalid_argument("the data is too large for a GLB (4 GiB at most)");
-  std::vector<std::uint8_t> out;
-  out.reserve(static_cast<std::size_t>(total));
-  put_u32(&out, 0x46546C67u);  // "glTF"
-  put_u32(&out, 2);
-  put_u32(&out, static_cast<std::uint32_t>(total));
-  put_u32(&out, static_cast<std::uint32_t>(text.size()));
-  put_u32(&out, kChunkJson);
-  out.insert(out.end(), text.begin(), text.end());
-  if (!bin.empty()) {
-    put_u32(&out, static_cast<std::uint32_t>(bin.size()));
-    put_u32(&out, kChunkBin);
-    out.insert(out.end(), bin.begin(), bin.end());
-  }
-  return out;
-}
-
 void add_extension_name(json& doc, const char* key) {
   json& list = doc[key];
   if (!list.is_array()) list = json::array();
