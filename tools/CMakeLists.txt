@@ -113,6 +113,11 @@ set_target_properties(rmorph_measure_real PROPERTIES RUNTIME_OUTPUT_DIRECTORY "$
 add_executable(rmorph_bench_fit_real bench/bench_fit_real.cpp)
 target_link_libraries(rmorph_bench_fit_real PRIVATE rmorph::io rmorph::core rmorph_options)
 set_target_properties(rmorph_bench_fit_real PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# Closest-point queries (the index alignment, fitting and evaluation share): per query, near and far,
+# against trying every triangle in the same process.
+add_executable(rmorph_bench_surface_index bench/bench_surface_index.cpp)
+target_link_libraries(rmorph_bench_surface_index PRIVATE rmorph::io rmorph::core rmorph_options)
+set_target_properties(rmorph_bench_surface_index PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 # Correspondence measurement (issue 9): every method against the generator's truth, and the flow against
 # the true flow (not a timing program).
 add_executable(rmorph_bench_correspond bench/bench_correspond.cpp)

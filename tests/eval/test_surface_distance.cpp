@@ -1,6 +1,9 @@
-// Point-to-triangle distance and the surface index (grid near the surface, hierarchy farther) against
+// Point-to-triangle distance and the surface index (a four-way bounding-volume hierarchy) against
 // brute force.
 #include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
 #include <vector>
 #include <catch2/catch.hpp>
 
@@ -117,9 +120,104 @@ TEST_CASE("the surface index finds the same distance and point as brute force, n
   }
 }
 
+namespace {
+
+// The smallest distance from p to the mesh's usable triangles (three observed, finite corners) by trying
+// every one; -1 for the triangle when none is within max_distance.
+std::pair<double, Eigen::Index> brute_closest(const mesh::Mesh& m, const Vector3d& p, double max_distance) {
+  double best = std::numeric_limits<double>::infinity();
+  Eigen::Index tri = -1;
+  for (Eigen::Index t = 0; t < m.num_triangles(); ++t) {
+    const auto c = m.triangles.col(t);
+    bool ok = true;
+    for (int k = 0; k < 3; ++k) ok = ok && m.is_valid(c[k]) && m.positions.col(c[k]).allFinite();
+    if (!ok) continue;
+    const double d = (mesh::closest_point_on_triangle(p, m.positions.col(c[0]).cast<double>(), m.positions.col(c[1]).cast<double>(),
+                                                      m.positions.col(c[2]).cast<double>()) - p).norm();
+    if (d < best) {
+      best = d;
+      tri = t;
+    }
+  }
+  if (!(best <= max_distance)) return {std::numeric_limits<double>::infinity(), -1};
+  return {best, tri};
+}
+
+}  // namespace
+
+TEST_CASE("the surface index equals brute force on awkward meshes: one triangle, stacked copies, holes, slivers", "[eval]") {
+  synth::Rng rng(12);
+  std::vector<std::pair<std::string, mesh::Mesh>> meshes;
+  {
+    mesh::Mesh one;  // a single triangle: the root holds one child
+    one.positions = (Eigen::Matrix3f() << 0, 1, 0, 0, 0, 1, 0, 0, 0).finished();
+    one.triangles.resize(3, 1);
+    one.triangles.col(0) << 0, 1, 2;
+    meshes.emplace_back("one triangle", one);
+  }
+  {
+    // 300 copies of one triangle and 200 of a degenerate one (all box centres equal: the median split
+    // has no axis to cut), and a few ordinary triangles beside them.
+    mesh::Mesh stack;
+    stack.positions.resize(3, 7);
+    stack.positions << 0, 1, 0, 0.5f, 2, 3, 2, 0, 0, 1, 0.5f, 2, 2, 3, 0, 0, 0, 0, 1, 1, 1;
+    stack.triangles.resize(3, 520);
+    for (int t = 0; t < 300; ++t) stack.triangles.col(t) << 0, 1, 2;
+    for (int t = 300; t < 500; ++t) stack.triangles.col(t) << 3, 3, 3;
+    for (int t = 500; t < 520; ++t) stack.triangles.col(t) << 4 + t % 3, 4 + (t + 1) % 3, 0;
+    meshes.emplace_back("stacked copies", stack);
+  }
+  {
+    // A generated face with a third of its vertices missing and one NaN corner, and slivers made by
+    // pulling every seventh vertex onto its neighbour.
+    synth::SimpleFaceOptions fo;
+    fo.columns = 40;
+    fo.rows = 40;
+    mesh::Mesh face = synth::random_simple_face(5, fo);
+    face.valid = MaskX::Ones(face.num_vertices());
+    for (Eigen::Index v = 0; v < face.num_vertices(); ++v) {
+      if (rng.uniform() < 0.33) face.valid[v] = 0;
+      if (v % 7 == 0 && v + 1 < face.num_vertices()) face.positions.col(v) = face.positions.col(v + 1);
+    }
+    face.positions(0, 5) = std::numeric_limits<float>::quiet_NaN();
+    meshes.emplace_back("face with holes and slivers", face);
+  }
+  for (const auto& [name, m] : meshes) {
+    INFO(name);
+    const auto index = mesh::SurfaceIndex::build(m);
+    REQUIRE(index.ok());
+    const Eigen::Vector3d lo = m.positions.cast<double>().rowwise().minCoeff(), hi = m.positions.cast<double>().rowwise().maxCoeff();
+    for (int q = 0; q < 600; ++q) {
+      // Points inside the mesh's box and up to ten times its size away; a radius half the time.
+      const double scale = std::pow(10.0, rng.uniform() * 3 - 2);
+      Vector3d p;
+      for (int k = 0; k < 3; ++k) p[k] = 0.5 * (hi[k] + lo[k]) + scale * (hi - lo).norm() * (2 * rng.uniform() - 1);
+      const double radius = q % 2 == 0 ? std::numeric_limits<double>::infinity() : scale * (hi - lo).norm() * rng.uniform();
+      const auto [d, t] = brute_closest(m, p, radius);
+      const mesh::ClosestPoint cp = index->closest(p, radius);
+      if (t < 0) {
+        CHECK(cp.triangle == -1);
+        CHECK(std::isinf(cp.distance));
+        continue;
+      }
+      REQUIRE(cp.triangle >= 0);
+      CHECK(cp.distance == Approx(d).margin(1e-12));
+      CHECK((cp.point - p).norm() == Approx(cp.distance).margin(1e-12));
+    }
+  }
+  // A query that is not finite is at no finite distance from anything.
+  const auto index = mesh::SurfaceIndex::build(meshes[0].second);
+  REQUIRE(index.ok());
+  for (const double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    const mesh::ClosestPoint cp = index->closest(Vector3d(0.2, bad, 0.1));
+    CHECK(cp.triangle == -1);
+    CHECK(std::isinf(cp.distance));
+  }
+}
+
 TEST_CASE("the surface index answers concurrent queries as it answers them one by one", "[eval]") {
-  // Queries keep no state in the index (the visit stamps are per thread): four threads querying one
-  // index, and two indices alternating in each, give the serial answers bit for bit.
+  // Queries keep no state in the index: four threads querying one index, and two indices alternating in
+  // each, give the serial answers bit for bit.
   synth::SimpleFaceOptions fo;
   fo.columns = 24;
   fo.rows = 24;
@@ -131,7 +229,7 @@ TEST_CASE("the surface index answers concurrent queries as it answers them one b
   const int n = 4000;
   Eigen::Matrix3Xd q(3, n);
   for (int i = 0; i < n; ++i) {
-    const double spread = i % 4 == 0 ? 1.0 : 0.12;  // near and far (grid shells and hierarchy)
+    const double spread = i % 4 == 0 ? 1.0 : 0.12;  // near and far
     q.col(i) = Vector3d(2 * rng.uniform() - 1, 2 * rng.uniform() - 1, 2 * rng.uniform() - 1) * spread;
   }
   std::vector<double> serial(2 * n), parallel(2 * n);

@@ -1,48 +1,21 @@
 // Point-to-triangle distance: the closest point by Voronoi regions of the triangle (Ericson, "Real-Time
-// Collision Detection", 2005, sec. 5.1.5), accelerated by a uniform grid searched in growing Chebyshev
-// shells until the best distance is below the shell's lower bound.
+// Collision Detection", 2005, sec. 5.1.5), accelerated by a four-way bounding-volume hierarchy searched
+// nearest child first.
 #include "rmorph/mesh/surface_index.hpp"
 
 #include <algorithm>
-#include <array>
-#include <atomic>
 #include <cstdint>
 #include <cmath>
 #include <limits>
 #include <numeric>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#elif defined(__wasm_simd128__)
+#include <wasm_simd128.h>
+#endif
+
 namespace rmorph::mesh {
-
-namespace {
-
-/// Visit stamps of one thread's queries, so that a triangle listed in several grid cells is tested once
-/// per query: per thread (no state in the index, so concurrent queries share nothing), for the last four
-/// indices the thread queried (a fit alternates between the model's and the scan's). 4 bytes per
-/// triangle, kept until the thread ends or it has queried four other indices (0.4 MB for a
-/// 50,000-vertex scan; parallel_for's workers end with their loop).
-struct Stamps {
-  std::uint64_t owner = 0;  // SurfaceIndex id; 0: unused
-  std::uint32_t query = 0;
-  std::vector<std::uint32_t> stamp;
-};
-
-std::atomic<std::uint64_t> next_index_id{1};
-
-/// The stamps of index `id` (unique per build; copies share it and their triangles) in this thread.
-Stamps& stamps_for(std::uint64_t id, std::size_t triangles) {
-  thread_local std::array<Stamps, 4> cache;
-  thread_local std::size_t victim = 0;
-  for (Stamps& s : cache)
-    if (s.owner == id) return s;
-  Stamps& s = cache[victim];
-  victim = (victim + 1) % cache.size();
-  s.owner = id;
-  s.query = 0;
-  s.stamp.assign(triangles, 0);
-  return s;
-}
-
-}  // namespace
 
 namespace {
 
@@ -107,6 +80,64 @@ inline double closest_on_triangle(const double* p, const double* a, const double
   return out(1 - v - t, v, t);
 }
 
+// The squared distances from p to the four child boxes of a node, d[k] = Σ_axes max(lo − p, p − hi, 0)²
+// summed x, y, z in that order; the corners are floats, widened exactly, and the arithmetic is double.
+// Two children at a time with SSE2 or SIMD128, one at a time otherwise: the same operations in the same
+// order, so the same bits.
+inline void box_distances(const float (&nlo)[3][4], const float (&nhi)[3][4], const double* p, double* d) {
+#if defined(__SSE2__) || defined(__wasm_simd128__)
+#if defined(__SSE2__)
+  using V = __m128d;
+  const auto widen = [](const float* f, V& low, V& high) {
+    const __m128 v = _mm_loadu_ps(f);
+    low = _mm_cvtps_pd(v);
+    high = _mm_cvtps_pd(_mm_movehl_ps(v, v));
+  };
+  const auto splat = [](double x) { return _mm_set1_pd(x); };
+  const auto gap = [](V lo, V hi, V x) {  // max(lo − x, x − hi, 0)
+    return _mm_max_pd(_mm_max_pd(_mm_sub_pd(lo, x), _mm_sub_pd(x, hi)), _mm_setzero_pd());
+  };
+  const auto sq_sum = [](V ex, V ey, V ez) {
+    return _mm_add_pd(_mm_add_pd(_mm_mul_pd(ex, ex), _mm_mul_pd(ey, ey)), _mm_mul_pd(ez, ez));
+  };
+  const auto store = [](double* out, V v) { _mm_storeu_pd(out, v); };
+#else
+  using V = v128_t;
+  const auto widen = [](const float* f, V& low, V& high) {
+    const v128_t v = wasm_v128_load(f);
+    low = wasm_f64x2_promote_low_f32x4(v);
+    high = wasm_f64x2_promote_low_f32x4(wasm_i32x4_shuffle(v, v, 2, 3, 0, 1));
+  };
+  const auto splat = [](double x) { return wasm_f64x2_splat(x); };
+  const auto gap = [](V lo, V hi, V x) {
+    return wasm_f64x2_pmax(wasm_f64x2_pmax(wasm_f64x2_sub(lo, x), wasm_f64x2_sub(x, hi)), wasm_f64x2_splat(0.0));
+  };
+  const auto sq_sum = [](V ex, V ey, V ez) {
+    return wasm_f64x2_add(wasm_f64x2_add(wasm_f64x2_mul(ex, ex), wasm_f64x2_mul(ey, ey)), wasm_f64x2_mul(ez, ez));
+  };
+  const auto store = [](double* out, V v) { wasm_v128_store(out, v); };
+#endif
+  V lo[3][2], hi[3][2], e[3][2];
+  for (int a = 0; a < 3; ++a) {
+    widen(nlo[a], lo[a][0], lo[a][1]);
+    widen(nhi[a], hi[a][0], hi[a][1]);
+    const V x = splat(p[a]);
+    e[a][0] = gap(lo[a][0], hi[a][0], x);
+    e[a][1] = gap(lo[a][1], hi[a][1], x);
+  }
+  store(d, sq_sum(e[0][0], e[1][0], e[2][0]));
+  store(d + 2, sq_sum(e[0][1], e[1][1], e[2][1]));
+#else
+  for (int k = 0; k < 4; ++k) {
+    double e[3];
+    for (int a = 0; a < 3; ++a) {
+      e[a] = std::max(std::max(static_cast<double>(nlo[a][k]) - p[a], p[a] - static_cast<double>(nhi[a][k])), 0.0);
+    }
+    d[k] = (e[0] * e[0] + e[1] * e[1]) + e[2] * e[2];
+  }
+#endif
+}
+
 }  // namespace
 
 Vector3d closest_point_on_triangle(const Vector3d& p, const Vector3d& a, const Vector3d& b, const Vector3d& c,
@@ -118,130 +149,139 @@ Vector3d closest_point_on_triangle(const Vector3d& p, const Vector3d& a, const V
 }
 
 StatusOr<SurfaceIndex> SurfaceIndex::build(const mesh::Mesh& mesh) {
-  SurfaceIndex s;
-  s.positions_ = mesh.positions;
-  Vector3d lo = Vector3d::Constant(std::numeric_limits<double>::max()), hi = -lo;
-  double edge = 0.0;
+  // The triangles with three observed, finite corners: their boxes and box centres.
+  std::vector<std::int32_t> tris;
+  std::vector<Eigen::Vector3f> lo, hi;
   for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
-    const Eigen::Vector3i c = mesh.triangles.col(t).cast<int>();
+    const auto c = mesh.triangles.col(t);
     bool ok = true;
     for (int k = 0; k < 3; ++k) {
       ok = ok && c[k] >= 0 && c[k] < mesh.num_vertices() && mesh.is_valid(c[k]) && mesh.positions.col(c[k]).allFinite();
     }
     if (!ok) continue;
-    s.tris_.push_back(c);
-    s.source_.push_back(static_cast<std::int32_t>(t));
-    for (int k = 0; k < 3; ++k) {
-      const Vector3d p = mesh.positions.col(c[k]).cast<double>();
-      lo = lo.cwiseMin(p);
-      hi = hi.cwiseMax(p);
-    }
-    edge += (mesh.positions.col(c[0]) - mesh.positions.col(c[1])).cast<double>().norm();
+    tris.push_back(static_cast<std::int32_t>(t));
+    const auto a = mesh.positions.col(c[0]), b = mesh.positions.col(c[1]), d = mesh.positions.col(c[2]);
+    lo.emplace_back(a.cwiseMin(b).cwiseMin(d));
+    hi.emplace_back(a.cwiseMax(b).cwiseMax(d));
   }
-  if (s.tris_.empty()) return invalid_argument("surface distance: the mesh has no triangle with three observed vertices");
-  edge /= static_cast<double>(s.tris_.size());
-  const Vector3d ext = (hi - lo).cwiseMax(1e-12);
-  // Cells of about two mean edges, at most 2^21 cells.
-  double cell = std::max(2.0 * edge, 1e-12);
-  while ((ext / cell).array().ceil().prod() > (1 << 21)) cell *= 1.25;
-  s.cell_ = cell;
-  s.lo_ = lo;
-  s.nx_ = std::max(1, static_cast<int>(std::ceil(ext.x() / cell)));
-  s.ny_ = std::max(1, static_cast<int>(std::ceil(ext.y() / cell)));
-  s.nz_ = std::max(1, static_cast<int>(std::ceil(ext.z() / cell)));
-  const std::size_t ncell = static_cast<std::size_t>(s.nx_) * s.ny_ * s.nz_;
-  std::vector<int> count(ncell + 1, 0);
-  auto cellof = [&](double x, double l, int n) { return std::clamp(static_cast<int>((x - l) / cell), 0, n - 1); };
-  auto each_cell = [&](std::size_t t, auto&& fn) {
-    Vector3d a = Vector3d::Constant(std::numeric_limits<double>::max()), b = -a;
-    for (int k = 0; k < 3; ++k) {
-      const Vector3d p = s.positions_.col(s.tris_[t][k]).cast<double>();
-      a = a.cwiseMin(p);
-      b = b.cwiseMax(p);
-    }
-    for (int z = cellof(a.z(), lo.z(), s.nz_); z <= cellof(b.z(), lo.z(), s.nz_); ++z)
-      for (int y = cellof(a.y(), lo.y(), s.ny_); y <= cellof(b.y(), lo.y(), s.ny_); ++y)
-        for (int x = cellof(a.x(), lo.x(), s.nx_); x <= cellof(b.x(), lo.x(), s.nx_); ++x)
-          fn((static_cast<std::size_t>(z) * s.ny_ + y) * s.nx_ + x);
-  };
-  for (std::size_t t = 0; t < s.tris_.size(); ++t) each_cell(t, [&](std::size_t c) { ++count[c + 1]; });
-  std::partial_sum(count.begin(), count.end(), count.begin());
-  s.start_ = count;
-  s.items_.resize(static_cast<std::size_t>(count.back()));
-  for (std::size_t t = 0; t < s.tris_.size(); ++t) {
-    each_cell(t, [&](std::size_t c) { s.items_[static_cast<std::size_t>(count[c]++)] = static_cast<std::int32_t>(t); });
-  }
-  s.id_ = next_index_id++;
-  s.build_bvh();
-  return s;
-}
+  if (tris.empty()) return invalid_argument("surface distance: the mesh has no triangle with three observed vertices");
+  const std::size_t nt = tris.size();
 
-void SurfaceIndex::build_bvh() {
-  const std::size_t nt = tris_.size();
-  std::vector<Eigen::Vector3f> lo(nt), hi(nt), mid(nt);
-  for (std::size_t t = 0; t < nt; ++t) {
-    const auto& c = tris_[t];
-    lo[t] = positions_.col(c[0]).cwiseMin(positions_.col(c[1])).cwiseMin(positions_.col(c[2]));
-    hi[t] = positions_.col(c[0]).cwiseMax(positions_.col(c[1])).cwiseMax(positions_.col(c[2]));
-    mid[t] = 0.5f * (lo[t] + hi[t]);
-  }
-  bvh_tris_.resize(nt);
-  std::iota(bvh_tris_.begin(), bvh_tris_.end(), 0);
-  nodes_.clear();
-  nodes_.reserve(2 * nt);
-  constexpr std::int32_t kLeaf = 4;  // triangles per leaf at most
+  // A binary hierarchy first: median splits on the longest axis of the box centres, one triangle per leaf.
+  struct BNode {
+    Eigen::Vector3f lo, hi;
+    std::int32_t left = -1, right = -1;  // children (−1: a leaf)
+    std::int32_t tri = -1;               // a leaf's triangle (index into tris)
+  };
+  std::vector<BNode> bn;
+  bn.reserve(2 * nt);
+  std::vector<std::int32_t> order(nt);
+  std::iota(order.begin(), order.end(), 0);
   struct Task {
     std::int32_t node, first, count;
   };
-  std::vector<Task> todo;
-  nodes_.push_back({});
-  todo.push_back({0, 0, static_cast<std::int32_t>(nt)});
+  std::vector<Task> todo{{0, 0, static_cast<std::int32_t>(nt)}};
+  bn.emplace_back();
   while (!todo.empty()) {
     const Task task = todo.back();
     todo.pop_back();
-    Eigen::Vector3f a = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), b = -a;
-    Eigen::Vector3f ca = a, cb = b;  // bounds of the centroids
+    Eigen::Vector3f a = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), b = -a, ca = a, cb = b;
     for (std::int32_t i = task.first; i < task.first + task.count; ++i) {
-      const auto t = static_cast<std::size_t>(bvh_tris_[static_cast<std::size_t>(i)]);
+      const auto t = static_cast<std::size_t>(order[static_cast<std::size_t>(i)]);
       a = a.cwiseMin(lo[t]);
       b = b.cwiseMax(hi[t]);
-      ca = ca.cwiseMin(mid[t]);
-      cb = cb.cwiseMax(mid[t]);
+      ca = ca.cwiseMin(lo[t] + hi[t]);  // twice the centre: only the order matters
+      cb = cb.cwiseMax(lo[t] + hi[t]);
     }
-    Node& node = nodes_[static_cast<std::size_t>(task.node)];
-    for (int k = 0; k < 3; ++k) {
-      node.lo[k] = a[k];
-      node.hi[k] = b[k];
-    }
-    Eigen::Index axis = 0;
-    const float extent = (cb - ca).maxCoeff(&axis);
-    if (task.count <= kLeaf || !(extent > 0.0f)) {
-      node.first = task.first;
-      node.count = task.count;
+    bn[static_cast<std::size_t>(task.node)].lo = a;
+    bn[static_cast<std::size_t>(task.node)].hi = b;
+    if (task.count == 1) {
+      bn[static_cast<std::size_t>(task.node)].tri = order[static_cast<std::size_t>(task.first)];
       continue;
     }
-    // Median split on the longest axis of the centroids.
+    Eigen::Index axis = 0;
+    (cb - ca).maxCoeff(&axis);
     const std::int32_t half = task.count / 2;
-    auto* base = bvh_tris_.data() + task.first;
+    auto* base = order.data() + task.first;
     std::nth_element(base, base + half, base + task.count, [&](std::int32_t x, std::int32_t y) {
-      return mid[static_cast<std::size_t>(x)][axis] < mid[static_cast<std::size_t>(y)][axis];
+      const auto ux = static_cast<std::size_t>(x), uy = static_cast<std::size_t>(y);
+      return lo[ux][axis] + hi[ux][axis] < lo[uy][axis] + hi[uy][axis];
     });
-    const auto child = static_cast<std::int32_t>(nodes_.size());
-    node.first = child;
-    node.count = 0;
-    nodes_.push_back({});
-    nodes_.push_back({});
+    const auto child = static_cast<std::int32_t>(bn.size());
+    bn[static_cast<std::size_t>(task.node)].left = child;
+    bn[static_cast<std::size_t>(task.node)].right = child + 1;
+    bn.emplace_back();
+    bn.emplace_back();
     todo.push_back({child, task.first, half});
     todo.push_back({child + 1, task.first + half, task.count - half});
   }
+
+  // Collapsed to four-way nodes: a node's two children, then the internal one of largest box area
+  // replaced by its two children, until there are four or all are leaves. Triangles are numbered in the
+  // order the depth-first collapse meets them, so a subtree's corners lie together in memory.
+  SurfaceIndex s;
+  s.nodes_.reserve(nt / 2 + 1);
+  s.corners_.reserve(9 * nt);
+  s.source_.reserve(nt);
+  const auto area = [&](std::int32_t i) {
+    const Eigen::Vector3f e = bn[static_cast<std::size_t>(i)].hi - bn[static_cast<std::size_t>(i)].lo;
+    return e.x() * e.y() + e.y() * e.z() + e.z() * e.x();
+  };
+  const auto collapse = [&](const auto& self, std::int32_t root) -> std::int32_t {
+    std::int32_t kids[4];
+    int nk = 0;
+    const BNode& r = bn[static_cast<std::size_t>(root)];
+    if (r.tri >= 0) {
+      kids[nk++] = root;
+    } else {
+      kids[nk++] = r.left;
+      kids[nk++] = r.right;
+    }
+    while (nk < 4) {
+      int pick = -1;
+      for (int k = 0; k < nk; ++k) {
+        if (bn[static_cast<std::size_t>(kids[k])].tri < 0 && (pick < 0 || area(kids[k]) > area(kids[pick]))) pick = k;
+      }
+      if (pick < 0) break;
+      const BNode& x = bn[static_cast<std::size_t>(kids[pick])];
+      kids[pick] = x.left;
+      kids[nk++] = x.right;
+    }
+    const auto id = static_cast<std::int32_t>(s.nodes_.size());
+    s.nodes_.emplace_back();
+    for (int k = 0; k < 4; ++k) {
+      Node& n = s.nodes_[static_cast<std::size_t>(id)];
+      for (int a = 0; a < 3; ++a) {
+        n.lo[a][k] = k < nk ? bn[static_cast<std::size_t>(kids[k])].lo[a] : std::numeric_limits<float>::infinity();
+        n.hi[a][k] = k < nk ? bn[static_cast<std::size_t>(kids[k])].hi[a] : -std::numeric_limits<float>::infinity();
+      }
+      n.child[k] = -1;  // empty (its box is infinitely far, so it is never taken)
+    }
+    for (int k = 0; k < nk; ++k) {
+      const BNode& x = bn[static_cast<std::size_t>(kids[k])];
+      std::int32_t c;
+      if (x.tri >= 0) {
+        const auto t = static_cast<std::int32_t>(s.source_.size());
+        const std::int32_t m = tris[static_cast<std::size_t>(x.tri)];
+        s.source_.push_back(m);
+        for (int v = 0; v < 3; ++v) {
+          for (int a = 0; a < 3; ++a) s.corners_.push_back(mesh.positions(a, mesh.triangles(v, m)));
+        }
+        c = ~t;
+      } else {
+        c = self(self, kids[k]);
+      }
+      s.nodes_[static_cast<std::size_t>(id)].child[k] = c;  // (the vector may have grown: index again)
+    }
+    return id;
+  };
+  collapse(collapse, 0);
+  return s;
 }
 
 void SurfaceIndex::test_triangle(const Vector3d& p, std::int32_t t, double& best2, ClosestPoint& best) const {
-  const Eigen::Vector3i& tri = tris_[static_cast<std::size_t>(t)];
-  const float* fa = positions_.col(tri[0]).data();
-  const float* fb = positions_.col(tri[1]).data();
-  const float* fc = positions_.col(tri[2]).data();
-  const double a[3] = {fa[0], fa[1], fa[2]}, b[3] = {fb[0], fb[1], fb[2]}, c[3] = {fc[0], fc[1], fc[2]};
+  const float* f = corners_.data() + 9 * static_cast<std::size_t>(t);
+  const double a[3] = {f[0], f[1], f[2]}, b[3] = {f[3], f[4], f[5]}, c[3] = {f[6], f[7], f[8]};
   double q[3], w[3];
   const double d2 = closest_on_triangle(p.data(), a, b, c, q, w);
   if (d2 < best2) {
@@ -252,119 +292,55 @@ void SurfaceIndex::test_triangle(const Vector3d& p, std::int32_t t, double& best
   }
 }
 
-void SurfaceIndex::bvh_closest(const Vector3d& p, double& best2, ClosestPoint& best) const {
-  const auto box2 = [&](const Node& n) {
-    double d = 0.0;
-    for (int k = 0; k < 3; ++k) {
-      const double e = std::max({static_cast<double>(n.lo[k]) - p[k], 0.0, p[k] - static_cast<double>(n.hi[k])});
-      d += e * e;
-    }
-    return d;
-  };
-  // Depth-first, nearer child first; a box no nearer than the best found is skipped. Median splits halve
-  // the count, so the depth is at most log2(triangles) < 32 and the stack (one entry more per level)
-  // holds at most 33 entries.
-  constexpr int kStack = 64;
-  std::int32_t stack[kStack];
-  int top = 0;
-  stack[top++] = 0;
-  while (top > 0) {
-    const Node& n = nodes_[static_cast<std::size_t>(stack[--top])];
-    if (box2(n) >= best2) continue;
-    if (n.count > 0) {
-      for (std::int32_t i = n.first; i < n.first + n.count; ++i) test_triangle(p, bvh_tris_[static_cast<std::size_t>(i)], best2, best);
-      continue;
-    }
-    const double d0 = box2(nodes_[static_cast<std::size_t>(n.first)]);
-    const double d1 = box2(nodes_[static_cast<std::size_t>(n.first + 1)]);
-    // Push the farther first so the nearer is visited next.
-    if (d0 <= d1) {
-      if (d1 < best2) stack[top++] = n.first + 1;
-      if (d0 < best2) stack[top++] = n.first;
-    } else {
-      if (d0 < best2) stack[top++] = n.first;
-      if (d1 < best2) stack[top++] = n.first + 1;
-    }
-  }
-}
-
 ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const {
-  Stamps& visit = stamps_for(id_, tris_.size());
-  if (++visit.query == 0) {
-    std::fill(visit.stamp.begin(), visit.stamp.end(), 0);
-    visit.query = 1;
-  }
-  std::uint32_t* const stamp = visit.stamp.data();
-  const std::uint32_t query = visit.query;
-  const int cx = std::clamp(static_cast<int>(std::floor((p.x() - lo_.x()) / cell_)), 0, nx_ - 1);
-  const int cy = std::clamp(static_cast<int>(std::floor((p.y() - lo_.y()) / cell_)), 0, ny_ - 1);
-  const int cz = std::clamp(static_cast<int>(std::floor((p.z() - lo_.z()) / cell_)), 0, nz_ - 1);
   ClosestPoint best;
   best.distance = std::numeric_limits<double>::infinity();
-  double best2 = best.distance;
-  const int kmax = std::max({nx_, ny_, nz_});
-  for (int k = 0; k <= kmax; ++k) {
-    for (int z = std::max(0, cz - k); z <= std::min(nz_ - 1, cz + k); ++z) {
-      for (int y = std::max(0, cy - k); y <= std::min(ny_ - 1, cy + k); ++y) {
-        const bool yz_inner = std::abs(z - cz) < k && std::abs(y - cy) < k;
-        for (int x = std::max(0, cx - k); x <= std::min(nx_ - 1, cx + k); ++x) {
-          if (yz_inner && std::abs(x - cx) < k) {
-            x = cx + k - 1;  // skip the inside of the shell
-            continue;
-          }
-          const std::size_t c = (static_cast<std::size_t>(z) * ny_ + y) * nx_ + x;
-          if (start_[c] == start_[c + 1]) continue;
-          // Skip a cell whose box is no nearer than the best so far (most of a shell, near the surface).
-          if (best2 < std::numeric_limits<double>::infinity()) {
-            const auto gap = [&](double pa, double loa, int ca) {
-              const double a = loa + ca * cell_, b = a + cell_;
-              return pa < a ? a - pa : (pa > b ? pa - b : 0.0);
-            };
-            const double gx = gap(p.x(), lo_.x(), x), gy = gap(p.y(), lo_.y(), y), gz = gap(p.z(), lo_.z(), z);
-            if (gx * gx + gy * gy + gz * gz >= best2) continue;
-          }
-          for (int i = start_[c]; i < start_[c + 1]; ++i) {
-            const std::int32_t t = items_[static_cast<std::size_t>(i)];
-            if (stamp[t] == query) continue;
-            stamp[t] = query;
-            test_triangle(p, t, best2, best);
-          }
-        }
-      }
-    }
-    // Any surface point nearer to p than `margin` lies inside the block of cells searched so far (the
-    // (2k+1)³ block around (cx, cy, cz), unbounded where it reaches the grid's side, beyond which there is
-    // no triangle); a triangle is listed in every cell its bounding box touches, so the best found so far
-    // is final once it is within the margin. Most queries near the surface stop after the first cell.
-    double margin = std::numeric_limits<double>::infinity();
-    const auto side = [&](double pa, double loa, int ca, int na) {
-      if (ca - k > 0) margin = std::min(margin, pa - (loa + (ca - k) * cell_));
-      if (ca + k < na - 1) margin = std::min(margin, loa + (ca + k + 1) * cell_ - pa);
+  if (!p.allFinite()) return best;  // no surface point is at a finite distance
+  // Only what is strictly nearer than sqrt(best2) is taken: a finite radius starts one ulp above its
+  // square, so a surface exactly at max_distance is found.
+  const double bound = max_distance * max_distance;
+  double best2 = std::isinf(bound) ? bound : std::nextafter(bound, std::numeric_limits<double>::infinity());
+  // Depth first with the squared box distance kept on the stack; a node no nearer than the best found so
+  // far is skipped. Each node pops one entry and pushes at most four, and the depth is that of the binary
+  // hierarchy (below 32 for median splits of fewer than 2³¹ triangles), so 3 · 32 + 1 entries suffice.
+  struct Entry {
+    std::int32_t node;
+    double d2;
+  };
+  constexpr int kStack = 128;
+  Entry stack[kStack];
+  int top = 0;
+  stack[top++] = {0, 0.0};
+  while (top > 0) {
+    const Entry e = stack[--top];
+    if (!(e.d2 < best2)) continue;
+    const Node& n = nodes_[static_cast<std::size_t>(e.node)];
+    double d[4];
+    box_distances(n.lo, n.hi, p.data(), d);
+    // The children by box distance, nearest first: a sorting network of five compare-exchanges, branch
+    // free (equal distances keep their slot order).
+    int ord[4] = {0, 1, 2, 3};
+    const auto exchange = [&](int i, int j) {
+      const bool swap = d[ord[j]] < d[ord[i]];
+      const int a = ord[i], b = ord[j];
+      ord[i] = swap ? b : a;
+      ord[j] = swap ? a : b;
     };
-    side(p.x(), lo_.x(), cx, nx_);
-    side(p.y(), lo_.y(), cy, ny_);
-    side(p.z(), lo_.z(), cz, nz_);
-    if (best2 < std::numeric_limits<double>::infinity() && std::sqrt(best2) <= margin) break;
-    if (margin >= max_distance) break;
-    // Not settled within the first shells: the point is farther from the surface than about a cell, where
-    // the shells grow as (2k+1)³; the hierarchy finishes the search (from the best found so far).
-    if (k >= 1) {
-      const double bound = max_distance * max_distance;
-      if (!(best2 <= bound)) {
-        // Nothing yet: search within max_distance (inclusive, as the shells are).
-        best2 = std::nextafter(bound, std::numeric_limits<double>::infinity());
-        best.triangle = -1;
-      }
-      bvh_closest(p, best2, best);
-      if (best.triangle < 0) best2 = std::numeric_limits<double>::infinity();
-      break;
+    exchange(0, 1);
+    exchange(2, 3);
+    exchange(0, 2);
+    exchange(1, 3);
+    exchange(1, 2);
+    // Triangles now, nearest first (each found narrows the rest); nodes pushed farthest first, so the
+    // nearest is searched next.
+    for (int i = 0; i < 4 && d[ord[i]] < best2; ++i) {
+      if (n.child[ord[i]] < 0) test_triangle(p, ~n.child[ord[i]], best2, best);
+    }
+    for (int i = 3; i >= 0; --i) {
+      if (n.child[ord[i]] >= 0 && d[ord[i]] < best2) stack[top++] = {n.child[ord[i]], d[ord[i]]};
     }
   }
-  if (best2 > max_distance * max_distance) {
-    best = ClosestPoint{};
-    best.distance = std::numeric_limits<double>::infinity();
-    return best;
-  }
+  if (best.triangle < 0) return best;  // nothing within max_distance: triangle −1, distance +inf
   best.distance = std::sqrt(best2);
   return best;
 }

@@ -1,8 +1,7 @@
 // Closest points on a triangle mesh: exact point-to-triangle distance (Ericson, Real-Time Collision
-// Detection, 2005, sec. 5.1.5) accelerated by a uniform grid of the triangles (cells of two mean edge
-// lengths) for queries near the surface, and a bounding-volume hierarchy (axis-aligned boxes, median
-// splits, nearest child first) for queries farther than the grid's first shells, whose shell search would
-// visit (2k+1)³ mostly empty cells.
+// Detection, 2005, sec. 5.1.5) accelerated by a bounding-volume hierarchy of four-way nodes (axis-aligned
+// boxes from median splits; every triangle is a child of its own, so a child's box test is the triangle's
+// cheap rejection), searched nearest child first with the best distance found so far as the bound.
 // Used by alignment (ICP), fitting (point-to-surface residuals) and evaluation.
 #pragma once
 
@@ -25,8 +24,8 @@ struct ClosestPoint {
 };
 
 /// A reusable index of a mesh's triangles (those whose three vertices are observed) for closest-point
-/// queries. Build once, query many times; queries are const and safe to run concurrently (the visit
-/// stamps that keep a query from testing a triangle twice are per thread).
+/// queries. Build once, query many times; queries are const, keep no state and are safe to run
+/// concurrently. Memory: about 77 bytes per triangle (the corners as floats, the nodes).
 class SurfaceIndex {
  public:
   /// Errors: kInvalidArgument when the mesh has no triangle with three observed, finite vertices.
@@ -39,28 +38,18 @@ class SurfaceIndex {
 
  private:
   SurfaceIndex() = default;
-  Matrix3Xf positions_;
-  std::vector<Eigen::Vector3i> tris_;
-  std::vector<std::int32_t> source_;  // original triangle index
-  Vector3d lo_ = Vector3d::Zero();
-  double cell_ = 1.0;
-  int nx_ = 1, ny_ = 1, nz_ = 1;
-  std::vector<int> start_;
-  std::vector<std::int32_t> items_;
-  /// BVH node: box [lo, hi]; count > 0: a leaf of bvh_tris_[first, first + count); count == 0: children
-  /// at first and first + 1.
+  /// A four-way node: the boxes [lo, hi] of its children, structure of arrays (lo[axis][child]), and the
+  /// children: child >= 0 a node index, child < 0 the triangle ~child (index into corners_ / source_).
+  /// An empty slot has lo = +inf, hi = −inf: its box is infinitely far.
   struct Node {
-    float lo[3], hi[3];
-    std::int32_t first, count;
+    float lo[3][4], hi[3][4];
+    std::int32_t child[4];
   };
-  std::vector<Node> nodes_;
-  std::vector<std::int32_t> bvh_tris_;  // indices into tris_
-  void build_bvh();
-  /// Refines (best2, best) with the BVH: only triangles strictly nearer than sqrt(best2) are taken.
-  void bvh_closest(const Vector3d& p, double& best2, ClosestPoint& best) const;
-  /// Takes triangle t (index into tris_) as `best` when it is strictly nearer to p than sqrt(best2).
+  std::vector<Node> nodes_;             // nodes_[0] is the root
+  std::vector<float> corners_;          // 9 per triangle, in the hierarchy's order: a, b, c (x, y, z each)
+  std::vector<std::int32_t> source_;    // the mesh's triangle index of each
+  /// Takes triangle t (index into source_) as `best` when it is strictly nearer to p than sqrt(best2).
   void test_triangle(const Vector3d& p, std::int32_t t, double& best2, ClosestPoint& best) const;
-  std::uint64_t id_ = 0;  // unique per build (copies share it): the key of the per-thread visit stamps
 };
 
 /// Closest point of triangle (a, b, c) to p; `bary` receives its barycentric coordinates.
