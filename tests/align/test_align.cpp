@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 
@@ -373,6 +374,12 @@ TEST_CASE("initial alignment of scans of random faces finds the best similarity 
                  << rms_ideal * 1000 << " mm), overlap " << r->overlap << ", start "
                  << r->start_names[static_cast<std::size_t>(r->start)]);
     CHECK(rms_found <= rms_ideal * 1.02);
+    // Searched first within a smaller radius (cheaper), the trimmed RMS is the same number, bit for bit,
+    // whether most points lie within that radius or few do.
+    for (const double radius : {1e-4, 1e-3, 0.01, 0.05}) {
+      CHECK(aligner->trimmed_rms(pts, r->transform, radius * aligner->reference_diagonal()) == rms_found);
+      CHECK(aligner->trimmed_rms(pts, ideal * truth.inverse(), radius * aligner->reference_diagonal()) == rms_ideal);
+    }
     CHECK(e.rotation_deg < 2.0);
     CHECK(e.translation_mm < 10.0);
     CHECK(e.scale_rel < 0.05);
@@ -536,6 +543,25 @@ TEST_CASE("alignment of a head-and-shoulders scan: the region search finds the f
       CHECK(e.rotation_deg < 0.5);
       CHECK(e.translation_mm < 1.0);
       CHECK(e.scale_rel < 0.005);
+      if (seed == 21) {
+        // ICP's first search radius (IcpOptions::first_radius) changes the cost only: searching every step
+        // within its gate at once (0), or first within half the last trim distance (0.5, so that most
+        // steps search again within the gate), gives the default's alignment, bit for bit, the
+        // screening's RMS included.
+        for (const double first : {0.0, 0.5}) {
+          INFO("first radius " << first);
+          align::AlignOptions other;
+          other.icp.first_radius = first;
+          auto w = aligner->align(s.mesh, other);
+          REQUIRE(w.ok());
+          CHECK(w->transform.rotation == r->transform.rotation);
+          CHECK(w->transform.translation == r->transform.translation);
+          CHECK(w->transform.scale == r->transform.scale);
+          CHECK(w->start_rms == r->start_rms);
+          CHECK(w->rms == r->rms);
+          CHECK(w->start == r->start);
+        }
+      }
     }
   }
 }
@@ -597,8 +623,10 @@ TEST_CASE("alignment with landmarks, progress, cancel and bad options", "[align]
   bad = {};
   bad.icp.max_scale_change = 0.5;
   CHECK(align::Aligner::create(fc.reference, bad).status().code() == StatusCode::kInvalidArgument);
-  for (int k = 0; k < 7; ++k) {
+  for (int k = 0; k < 9; ++k) {
     bad = {};
+    if (k == 7) bad.icp.first_radius = -1.0;
+    if (k == 8) bad.icp.first_radius = std::numeric_limits<double>::infinity();
     if (k == 5) bad.prescreen_iterations = -1;
     if (k == 6) bad.prescreen_keep = 0;
     if (k == 0) bad.region_size_ratio = -1.0;

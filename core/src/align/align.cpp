@@ -207,6 +207,9 @@ Status check_align_options(const AlignOptions& options) {
   if (!(o.adaptive_gate >= 0.0) || !std::isfinite(o.adaptive_gate) || !(o.min_gate > 0.0) || !std::isfinite(o.min_gate)) {
     return invalid_argument("align: adaptive gate must be >= 0 and min gate > 0");
   }
+  if (!(o.first_radius >= 0.0) || !std::isfinite(o.first_radius)) {
+    return invalid_argument("align: first radius must be >= 0 and finite");
+  }
   if (!(o.max_scale_change >= 1.0) || !std::isfinite(o.max_scale_change)) {
     return invalid_argument("align: max scale change must be >= 1");
   }
@@ -245,20 +248,36 @@ StatusOr<Aligner> Aligner::create(const mesh::Mesh& reference, const AlignOption
   return a;
 }
 
-double Aligner::trimmed_rms(const Eigen::Matrix3Xd& points, const Similarity& t) const {
-  return trimmed_rms(options_.icp, points, t);
+double Aligner::trimmed_rms(const Eigen::Matrix3Xd& points, const Similarity& t, double radius) const {
+  return trimmed_rms(options_.icp, points, t, radius);
 }
 
-double Aligner::trimmed_rms(const IcpOptions& o, const Eigen::Matrix3Xd& points, const Similarity& t) const {
+double Aligner::trimmed_rms(const IcpOptions& o, const Eigen::Matrix3Xd& points, const Similarity& t,
+                            double radius) const {
   const double dmax = o.max_distance * diagonal_;
-  std::vector<double> d2(static_cast<std::size_t>(points.cols()));
-  for (Eigen::Index i = 0; i < points.cols(); ++i) {
-    const mesh::ClosestPoint cp = index_->closest(t.apply(Vector3d(points.col(i))), dmax);
-    d2[static_cast<std::size_t>(i)] = cp.triangle < 0 ? dmax * dmax : cp.distance * cp.distance;
+  const auto n = static_cast<std::size_t>(points.cols());
+  const std::size_t keep = std::max<std::size_t>(1, static_cast<std::size_t>(std::floor(o.trim_fraction * static_cast<double>(n))));
+  // The mean of the `keep` smallest squared distances, a pair farther than dmax counted at dmax. Searched
+  // first within `radius` (ICP's last gate, far below dmax once it is near, where a far query is cheap to
+  // reject); only if fewer than `keep` points lie within it are the others searched to dmax. Either way the
+  // `keep` smallest are the same numbers, summed in ascending order, so the radius changes only the cost.
+  const double r = radius > 0.0 && radius < dmax ? radius : dmax;
+  std::vector<double> d2(n);
+  std::size_t found = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const mesh::ClosestPoint cp = index_->closest(t.apply(Vector3d(points.col(static_cast<Eigen::Index>(i)))), r);
+    found += cp.triangle >= 0;
+    d2[i] = cp.triangle < 0 ? std::numeric_limits<double>::infinity() : cp.distance * cp.distance;
   }
-  const std::size_t keep = std::max<std::size_t>(
-      1, static_cast<std::size_t>(std::floor(o.trim_fraction * static_cast<double>(d2.size()))));
+  // With `keep` found, the others (+inf) are farther than all of them and not among the kept.
+  for (std::size_t i = 0; i < n && found < keep; ++i) {
+    if (!std::isinf(d2[i])) continue;
+    const mesh::ClosestPoint cp =
+        r < dmax ? index_->closest(t.apply(Vector3d(points.col(static_cast<Eigen::Index>(i)))), dmax) : mesh::ClosestPoint{};
+    d2[i] = cp.triangle < 0 ? dmax * dmax : cp.distance * cp.distance;
+  }
   std::nth_element(d2.begin(), d2.begin() + static_cast<std::ptrdiff_t>(keep - 1), d2.end());
+  std::sort(d2.begin(), d2.begin() + static_cast<std::ptrdiff_t>(keep));
   double s = 0.0;
   for (std::size_t i = 0; i < keep; ++i) s += d2[i];
   return std::sqrt(s / static_cast<double>(keep));
@@ -281,46 +300,70 @@ StatusOr<IcpResult> Aligner::refine(const IcpOptions& o, const Eigen::Matrix3Xd&
   struct Pair {
     Vector3d y, q, n;
     double d2;
+    Eigen::Index sample;
   };
   std::vector<Pair> pairs(static_cast<std::size_t>(m));
   std::vector<std::uint8_t> paired(static_cast<std::size_t>(m));
   const double wp = o.point_weight;
-  // Each step's pairs: every sample matched alone (in blocks of 256 on `threads` workers), then the paired
-  // ones moved up in sample order, so the step does not depend on the thread count.
+  // Each step keeps the `want` nearest pairs within the gate (by distance, then sample index: a unique
+  // set). They are searched first within first_radius × the last step's trim distance when that is below
+  // the gate; if `want` are found there, the nearest `want` are all among them (the others are farther),
+  // else the samples not found are searched again within the gate. The kept pairs are summed in sample
+  // order, so the step is the same with or without the first search, on any thread count (every sample is
+  // matched alone, in blocks of 256 on `threads` workers).
+  const auto want = static_cast<std::size_t>(std::ceil(o.trim_fraction * static_cast<double>(m)));
   constexpr Eigen::Index kBlock = 256;
   const int blocks = static_cast<int>((m + kBlock - 1) / kBlock);
+  double trim_distance = std::numeric_limits<double>::infinity();  // of the last step
   for (int it = 0; it < iterations; ++it) {
     if (is_cancelled(cancel)) return cancelled();
     const Similarity& t = res.transform;
     pairs.resize(static_cast<std::size_t>(m));
-    parallel_for(blocks, threads, [&](int b) {
-      for (Eigen::Index i = b * kBlock; i < std::min(m, (b + 1) * kBlock); ++i) {
-        const auto u = static_cast<std::size_t>(i);
-        paired[u] = 0;
-        const Vector3d y = t.apply(Vector3d(points.col(i)));
-        const mesh::ClosestPoint cp = index_->closest(y, gate);
-        if (cp.triangle < 0) continue;
-        Vector3d n = Vector3d::Zero();
-        for (int k = 0; k < 3; ++k) n += cp.barycentric[k] * normals_.col(reference_.triangles(k, cp.triangle)).cast<double>();
-        if (!(n.norm() > 1e-12)) n = face_normals_.col(cp.triangle).cast<double>();
-        if (!(n.norm() > 1e-12)) continue;
-        pairs[u] = {y, cp.point, n.normalized(), cp.distance * cp.distance};
-        paired[u] = 1;
-      }
-    });
+    const auto match = [&](double radius, bool all) {
+      parallel_for(blocks, threads, [&](int b) {
+        for (Eigen::Index i = b * kBlock; i < std::min(m, (b + 1) * kBlock); ++i) {
+          const auto u = static_cast<std::size_t>(i);
+          if (!all && paired[u] != 2) continue;
+          paired[u] = 0;
+          const Vector3d y = t.apply(Vector3d(points.col(i)));
+          const mesh::ClosestPoint cp = index_->closest(y, radius);
+          if (cp.triangle < 0) {
+            paired[u] = 2;  // not within the radius
+            continue;
+          }
+          Vector3d n = Vector3d::Zero();
+          for (int k = 0; k < 3; ++k) n += cp.barycentric[k] * normals_.col(reference_.triangles(k, cp.triangle)).cast<double>();
+          if (!(n.norm() > 1e-12)) n = face_normals_.col(cp.triangle).cast<double>();
+          if (!(n.norm() > 1e-12)) continue;
+          pairs[u] = {y, cp.point, n.normalized(), cp.distance * cp.distance, i};
+          paired[u] = 1;
+        }
+      });
+    };
+    const double first = o.first_radius > 0.0 ? o.first_radius * trim_distance : gate;
+    if (first < gate) {
+      match(first, true);
+      const auto found = static_cast<std::size_t>(std::count(paired.begin(), paired.end(), std::uint8_t{1}));
+      if (found < want) match(gate, false);
+    } else {
+      match(gate, true);
+    }
     std::size_t np = 0;
     for (std::size_t i = 0; i < pairs.size(); ++i) {
-      if (paired[i]) pairs[np++] = pairs[i];
+      if (paired[i] == 1) pairs[np++] = pairs[i];
     }
     pairs.resize(np);
     // Trim: keep the trim_fraction of all m samples that pair nearest (unpaired ones count as farthest).
-    const std::size_t keep = std::min(pairs.size(), static_cast<std::size_t>(std::ceil(o.trim_fraction * static_cast<double>(m))));
+    const std::size_t keep = std::min(pairs.size(), want);
     if (keep < 7) break;
-    std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(keep - 1), pairs.end(),
-                     [](const Pair& a, const Pair& b) { return a.d2 < b.d2; });
+    const auto nearer = [](const Pair& a, const Pair& b) { return a.d2 < b.d2 || (a.d2 == b.d2 && a.sample < b.sample); };
+    std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(keep - 1), pairs.end(), nearer);
+    trim_distance = std::sqrt(pairs[keep - 1].d2);
+    pairs.resize(keep);
+    std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.sample < b.sample; });
     // The next step searches within adaptive_gate × this step's trim distance (the step moves points by
     // far less than that once it is near; a point beyond it would be trimmed).
-    if (o.adaptive_gate > 0.0) gate = std::clamp(o.adaptive_gate * std::sqrt(pairs[keep - 1].d2), gmin, dmax);
+    if (o.adaptive_gate > 0.0) gate = std::clamp(o.adaptive_gate * trim_distance, gmin, dmax);
     Vector3d c = Vector3d::Zero();
     for (std::size_t i = 0; i < keep; ++i) c += pairs[i].y;
     c /= static_cast<double>(keep);
@@ -375,7 +418,7 @@ StatusOr<IcpResult> Aligner::refine(const IcpOptions& o, const Eigen::Matrix3Xd&
       break;
     }
   }
-  res.rms = trimmed_rms(o, points, res.transform);
+  res.rms = trimmed_rms(o, points, res.transform, gate);
   res.gate = gate;
   return res;
 }
@@ -585,7 +628,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
       report_progress(progress, "align", at(steps - 1.0), "refining " + names[res.best]);
       const Eigen::Matrix3Xd& fine = *fine_set[res.best];
       res.fin = results[res.best];
-      res.fin.rms = trimmed_rms(icp, fine, res.fin.transform);
+      res.fin.rms = trimmed_rms(icp, fine, res.fin.transform, res.fin.gate);
       if (refine_all) {
         RMORPH_ASSIGN_OR_RETURN(res.fin, refine(icp, fine, results[res.best].transform, icp.max_iterations, slo, shi,
                                                 cancel, results[res.best].gate, workers));

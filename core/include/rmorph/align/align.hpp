@@ -76,6 +76,11 @@ struct IcpOptions {
   /// Lower bound of the adaptive gate, fraction of the reference's diagonal (default 0.01: 3 mm on a 0.3 m
   /// face, over ten times scanner noise).
   double min_gate = 0.01;
+  /// From a step's second on, closest points are searched first within this multiple of the previous
+  /// step's trim distance, and within the gate only if fewer than the trimmed count were found there
+  /// (default 1.25; 0: the gate at once). It changes no result, only the cost: a point beyond the first
+  /// radius is rejected early instead of searched for across the gate.
+  double first_radius = 1.25;
 };
 
 /// Corresponding landmark points, when a user has them: 3×k each, k >= 3, same order.
@@ -230,8 +235,10 @@ class Aligner {
                              double gate = 0.0) const;
 
   /// The trimmed RMS distance (reference units) of the points under `transform` (pairs beyond
-  /// max_distance counted at max_distance).
-  [[nodiscard]] double trimmed_rms(const Eigen::Matrix3Xd& points, const Similarity& transform) const;
+  /// max_distance counted at max_distance). `radius` (reference units; 0: max_distance) is where the
+  /// search looks first: it changes the cost, not the result (the same bits).
+  [[nodiscard]] double trimmed_rms(const Eigen::Matrix3Xd& points, const Similarity& transform,
+                                   double radius = 0.0) const;
 
   [[nodiscard]] double reference_diagonal() const { return diagonal_; }
   [[nodiscard]] const AlignOptions& options() const { return options_; }
@@ -243,7 +250,7 @@ class Aligner {
                              int iterations, double scale_lo, double scale_hi, const CancelToken* cancel,
                              double gate, int threads = 1) const;
   [[nodiscard]] double trimmed_rms(const IcpOptions& icp, const Eigen::Matrix3Xd& points,
-                                   const Similarity& transform) const;
+                                   const Similarity& transform, double radius = 0.0) const;
   Aligner() = default;
   AlignOptions options_;
   mesh::Mesh reference_;
