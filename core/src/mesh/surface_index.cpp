@@ -317,28 +317,21 @@ ClosestPoint SurfaceIndex::closest(const Vector3d& p, double max_distance) const
     const Node& n = nodes_[static_cast<std::size_t>(e.node)];
     double d[4];
     box_distances(n.lo, n.hi, p.data(), d);
-    // The children by box distance, nearest first: a sorting network of five compare-exchanges, branch
-    // free (equal distances keep their slot order).
-    int ord[4] = {0, 1, 2, 3};
-    const auto exchange = [&](int i, int j) {
-      const bool swap = d[ord[j]] < d[ord[i]];
-      const int a = ord[i], b = ord[j];
-      ord[i] = swap ? b : a;
-      ord[j] = swap ? a : b;
-    };
-    exchange(0, 1);
-    exchange(2, 3);
-    exchange(0, 2);
-    exchange(1, 3);
-    exchange(1, 2);
-    // Triangles now, nearest first (each found narrows the rest); nodes pushed farthest first, so the
-    // nearest is searched next.
-    for (int i = 0; i < 4 && d[ord[i]] < best2; ++i) {
-      if (n.child[ord[i]] < 0) test_triangle(p, ~n.child[ord[i]], best2, best);
+    // The nearest child first: a triangle tested now, a node pushed last (so searched next); the other
+    // children in slot order, triangles tested now, nodes pushed. (Sorting all four cost more than it
+    // saved: a sibling popped later is mostly skipped by its stored distance.)
+    int near = 0;
+    for (int k = 1; k < 4; ++k) near = d[k] < d[near] ? k : near;
+    if (n.child[near] < 0 && d[near] < best2) test_triangle(p, ~n.child[near], best2, best);
+    for (int k = 0; k < 4; ++k) {
+      if (k == near || !(d[k] < best2)) continue;
+      if (n.child[k] < 0) {
+        test_triangle(p, ~n.child[k], best2, best);
+      } else {
+        stack[top++] = {n.child[k], d[k]};
+      }
     }
-    for (int i = 3; i >= 0; --i) {
-      if (n.child[ord[i]] >= 0 && d[ord[i]] < best2) stack[top++] = {n.child[ord[i]], d[ord[i]]};
-    }
+    if (n.child[near] >= 0 && d[near] < best2) stack[top++] = {n.child[near], d[near]};
   }
   if (best.triangle < 0) return best;  // nothing within max_distance: triangle −1, distance +inf
   best.distance = std::sqrt(best2);

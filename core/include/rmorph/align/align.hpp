@@ -54,8 +54,7 @@ struct IcpOptions {
   /// reference's bounding-box diagonal (default 5e-5: 15 µm on a 0.3 m face, well below scanner noise).
   double tolerance = 5e-5;
   /// Scan vertices sampled, evenly over the vertex list (default 1500), >= 10; the fit refines the pose
-  /// anyway. With 3000 the final refinements of Demosthenes (8,394 vertices) took 0.69 s of a 2.0 s fit;
-  /// at 1500 the fits' RMS on the five real scans moved by at most 0.05 mm (marble bust 2.28 → 2.33).
+  /// anyway. The final refinements cost in proportion (README, "On real scans").
   int max_points = 1500;
   bool estimate_scale = true;    ///< similarity (default) or rigid
   /// The scale stays within [s₀ / f, s₀ · f] of the starting scale s₀ (default f = 1.6): without a bound a
