@@ -25,7 +25,8 @@ struct ClosestPoint {
 
 /// A reusable index of a mesh's triangles (those whose three vertices are observed) for closest-point
 /// queries. Build once, query many times; queries are const, keep no state and are safe to run
-/// concurrently. Memory: about 77 bytes per triangle (the corners as floats, the nodes).
+/// concurrently. Memory per triangle: its corners as floats (36 bytes) and its index in the mesh (4), and
+/// one node (112 bytes) per two to three triangles.
 class SurfaceIndex {
  public:
   /// Errors: kInvalidArgument when the mesh has no triangle with three observed, finite vertices.
