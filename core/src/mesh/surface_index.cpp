@@ -149,7 +149,7 @@ Vector3d closest_point_on_triangle(const Vector3d& p, const Vector3d& a, const V
 }
 
 StatusOr<SurfaceIndex> SurfaceIndex::build(const mesh::Mesh& mesh) {
-  // The triangles with three observed, finite corners: their boxes and box centres.
+  // The triangles with three observed, finite corners, and their boxes.
   std::vector<std::int32_t> tris;
   std::vector<Eigen::Vector3f> lo, hi;
   for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
