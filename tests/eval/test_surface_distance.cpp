@@ -186,7 +186,14 @@ TEST_CASE("the surface index equals brute force on awkward meshes: one triangle,
     INFO(name);
     const auto index = mesh::SurfaceIndex::build(m);
     REQUIRE(index.ok());
-    const Eigen::Vector3d lo = m.positions.cast<double>().rowwise().minCoeff(), hi = m.positions.cast<double>().rowwise().maxCoeff();
+    // The box of the finite vertices (the NaN corner would make any bound NaN, and every query with it).
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    for (Eigen::Index v = 0; v < m.num_vertices(); ++v) {
+      if (!m.positions.col(v).allFinite()) continue;
+      lo = lo.cwiseMin(m.positions.col(v).cast<double>());
+      hi = hi.cwiseMax(m.positions.col(v).cast<double>());
+    }
+    int found = 0;
     for (int q = 0; q < 600; ++q) {
       // Points inside the mesh's box and up to ten times its size away; a radius half the time.
       const double scale = std::pow(10.0, rng.uniform() * 3 - 2);
@@ -201,9 +208,11 @@ TEST_CASE("the surface index equals brute force on awkward meshes: one triangle,
         continue;
       }
       REQUIRE(cp.triangle >= 0);
+      ++found;
       CHECK(cp.distance == Approx(d).margin(1e-12));
       CHECK((cp.point - p).norm() == Approx(cp.distance).margin(1e-12));
     }
+    CHECK(found > 300);  // every query without a radius, and some with one
   }
   // A query that is not finite is at no finite distance from anything.
   const auto index = mesh::SurfaceIndex::build(meshes[0].second);
