@@ -115,6 +115,15 @@ synth::ScanOptions issue_scan_options(double unit) {
   return o;
 }
 
+
+// Two alignments are the same to the last bit: transform and every start's screening RMS.
+void check_same_alignment(const align::AlignReport& a, const align::AlignReport& b) {
+  CHECK(a.transform.rotation == b.transform.rotation);
+  CHECK(a.transform.translation == b.transform.translation);
+  CHECK(a.transform.scale == b.transform.scale);
+  CHECK(a.start_rms == b.start_rms);
+}
+
 }  // namespace
 
 TEST_CASE("similarity: apply, compose, inverse and the 4×4 matrix agree", "[align]") {
@@ -458,10 +467,7 @@ TEST_CASE("alignment from any orientation: the starts find a scan turned upside 
     auto r1 = aligner->align(s.mesh, one), r4 = aligner->align(s.mesh, four);
     REQUIRE(r1.ok());
     REQUIRE(r4.ok());
-    CHECK(r1->transform.rotation == r4->transform.rotation);
-    CHECK(r1->transform.translation == r4->transform.translation);
-    CHECK(r1->transform.scale == r4->transform.scale);
-    CHECK(r1->start_rms == r4->start_rms);
+    check_same_alignment(*r1, *r4);
     CHECK(r1->start == r->start);
   }
 }
@@ -554,10 +560,7 @@ TEST_CASE("alignment of a head-and-shoulders scan: the region search finds the f
           other.icp.first_radius = first;
           auto w = aligner->align(s.mesh, other);
           REQUIRE(w.ok());
-          CHECK(w->transform.rotation == r->transform.rotation);
-          CHECK(w->transform.translation == r->transform.translation);
-          CHECK(w->transform.scale == r->transform.scale);
-          CHECK(w->start_rms == r->start_rms);
+          check_same_alignment(*w, *r);
           CHECK(w->rms == r->rms);
           CHECK(w->start == r->start);
         }

@@ -303,6 +303,9 @@ StatusOr<IcpResult> Aligner::refine(const IcpOptions& o, const Eigen::Matrix3Xd&
     Eigen::Index sample;
   };
   std::vector<Pair> pairs(static_cast<std::size_t>(m));
+  // Each sample's state in a step: paired, not within the radius searched (to search again within the
+  // gate), or found but with no usable normal.
+  enum : std::uint8_t { kUnusable = 0, kPaired = 1, kBeyond = 2 };
   std::vector<std::uint8_t> paired(static_cast<std::size_t>(m));
   const double wp = o.point_weight;
   // Each step keeps the `want` nearest pairs within the gate (by distance, then sample index: a unique
@@ -323,12 +326,12 @@ StatusOr<IcpResult> Aligner::refine(const IcpOptions& o, const Eigen::Matrix3Xd&
       parallel_for(blocks, threads, [&](int b) {
         for (Eigen::Index i = b * kBlock; i < std::min(m, (b + 1) * kBlock); ++i) {
           const auto u = static_cast<std::size_t>(i);
-          if (!all && paired[u] != 2) continue;
-          paired[u] = 0;
+          if (!all && paired[u] != kBeyond) continue;
+          paired[u] = kUnusable;
           const Vector3d y = t.apply(Vector3d(points.col(i)));
           const mesh::ClosestPoint cp = index_->closest(y, radius);
           if (cp.triangle < 0) {
-            paired[u] = 2;  // not within the radius
+            paired[u] = kBeyond;
             continue;
           }
           Vector3d n = Vector3d::Zero();
@@ -336,21 +339,21 @@ StatusOr<IcpResult> Aligner::refine(const IcpOptions& o, const Eigen::Matrix3Xd&
           if (!(n.norm() > 1e-12)) n = face_normals_.col(cp.triangle).cast<double>();
           if (!(n.norm() > 1e-12)) continue;
           pairs[u] = {y, cp.point, n.normalized(), cp.distance * cp.distance, i};
-          paired[u] = 1;
+          paired[u] = kPaired;
         }
       });
     };
     const double first = o.first_radius > 0.0 ? o.first_radius * trim_distance : gate;
     if (first < gate) {
       match(first, true);
-      const auto found = static_cast<std::size_t>(std::count(paired.begin(), paired.end(), std::uint8_t{1}));
+      const auto found = static_cast<std::size_t>(std::count(paired.begin(), paired.end(), std::uint8_t{kPaired}));
       if (found < want) match(gate, false);
     } else {
       match(gate, true);
     }
     std::size_t np = 0;
     for (std::size_t i = 0; i < pairs.size(); ++i) {
-      if (paired[i] == 1) pairs[np++] = pairs[i];
+      if (paired[i] == kPaired) pairs[np++] = pairs[i];
     }
     pairs.resize(np);
     // Trim: keep the trim_fraction of all m samples that pair nearest (unpaired ones count as farthest).

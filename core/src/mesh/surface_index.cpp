@@ -248,14 +248,15 @@ StatusOr<SurfaceIndex> SurfaceIndex::build(const mesh::Mesh& mesh) {
       kids[nk++] = x.right;
     }
     const auto id = static_cast<std::int32_t>(s.nodes_.size());
-    s.nodes_.emplace_back();
-    for (int k = 0; k < 4; ++k) {
-      Node& n = s.nodes_[static_cast<std::size_t>(id)];
-      for (int a = 0; a < 3; ++a) {
-        n.lo[a][k] = k < nk ? bn[static_cast<std::size_t>(kids[k])].lo[a] : std::numeric_limits<float>::infinity();
-        n.hi[a][k] = k < nk ? bn[static_cast<std::size_t>(kids[k])].hi[a] : -std::numeric_limits<float>::infinity();
+    {
+      Node& n = s.nodes_.emplace_back();  // (valid until the recursion below grows the vector)
+      for (int k = 0; k < 4; ++k) {
+        for (int a = 0; a < 3; ++a) {
+          n.lo[a][k] = k < nk ? bn[static_cast<std::size_t>(kids[k])].lo[a] : std::numeric_limits<float>::infinity();
+          n.hi[a][k] = k < nk ? bn[static_cast<std::size_t>(kids[k])].hi[a] : -std::numeric_limits<float>::infinity();
+        }
+        n.child[k] = -1;  // empty (its box is infinitely far, so it is never taken)
       }
-      n.child[k] = -1;  // empty (its box is infinitely far, so it is never taken)
     }
     for (int k = 0; k < nk; ++k) {
       const BNode& x = bn[static_cast<std::size_t>(kids[k])];
