@@ -129,6 +129,62 @@ TEST_CASE("fit: a head-and-shoulders scan, Z-up and far from the origin, fits li
   CHECK(r->matched_fraction >= 0.9 * alone->matched_fraction);
 }
 
+TEST_CASE("fit: a face crop in no unit fits at its own scale without a misplacement warning", "[fit]") {
+  // A face-only scan in no unit (photogrammetry of a face): the scan cut to a ball about the nose tip,
+  // about 0.6 times the size of the model's face, in units that no standard unit reads as a face. The size rule's
+  // hypothesis ("as large as the face") is then 1.6-1.7 times off; the alignment finds the scale from
+  // it, and the fit must land on the true scale and not be warned as misplaced (the drift is measured
+  // from the alignment's scale when the start came from the size rule, not from the size rule itself).
+  const auto& model = noisy_model();
+  const auto scan = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.2, 10, 1000), 61);
+  const Matrix3Xf& face = scan.face.positions;  // metres, face frame
+  Eigen::Index tip = 0;
+  face.row(2).maxCoeff(&tip);  // the nose tip: the face's frontmost vertex (+Z out of the face)
+  const double size = (face.rowwise().maxCoeff() - face.rowwise().minCoeff()).maxCoeff();
+  const auto to_scan = [&](const Vector3d& x) { return scan.unit_factor * (scan.scale * (scan.rotation * x) + scan.translation); };
+  const Vector3d nose = to_scan(face.col(tip).cast<double>());
+  const double radius = 0.32 * size * scan.unit_factor * scan.scale;  // scan units (mm)
+  // Coordinates divided by 1000 / sqrt(39.37): the face's size is about 6.3 times off from 0.2 m in
+  // metres and in inches, so no unit guess covers it and the size rule decides.
+  const double per_mm = std::sqrt(39.37) / 1000.0;
+  std::vector<int> map(static_cast<std::size_t>(scan.mesh.num_vertices()), -1);
+  int kept = 0;
+  for (Eigen::Index i = 0; i < scan.mesh.num_vertices(); ++i)
+    if ((scan.mesh.positions.col(i).cast<double>() - nose).norm() <= radius) map[static_cast<std::size_t>(i)] = kept++;
+  mesh::Mesh crop;
+  crop.positions.resize(3, kept);
+  for (Eigen::Index i = 0; i < scan.mesh.num_vertices(); ++i)
+    if (const int j = map[static_cast<std::size_t>(i)]; j >= 0) crop.positions.col(j) = scan.mesh.positions.col(i) * static_cast<float>(per_mm);
+  std::vector<Eigen::Vector3i> tris;
+  for (Eigen::Index t = 0; t < scan.mesh.num_triangles(); ++t) {
+    const auto c = scan.mesh.triangles.col(t);
+    const Eigen::Vector3i m(map[static_cast<std::size_t>(c[0])], map[static_cast<std::size_t>(c[1])], map[static_cast<std::size_t>(c[2])]);
+    if (m.minCoeff() >= 0) tris.push_back(m);
+  }
+  crop.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
+  for (std::size_t t = 0; t < tris.size(); ++t) crop.triangles.col(static_cast<Eigen::Index>(t)) = tris[t];
+  const auto r = fit::fit(model, crop);
+  REQUIRE(r.ok());
+  REQUIRE(r->alignment);
+  const double hypothesis_off = 1.0 / (r->pose.scale * r->alignment->hypothesis_scale);  // fitted ÷ size rule's
+  const double scale_ratio = r->pose.scale / (scan.scale * scan.unit_factor * per_mm);
+  const double rot = rotation_error_deg(r->pose.rotation, scan.rotation);
+  std::string warnings;
+  for (const std::string& w : r->warnings) warnings += w + "; ";
+  std::printf("fit face crop in no unit (%lld of %lld vertices): scale from %s, fitted scale %.3f times its hypothesis, "
+              "scale ratio to the truth %.4f, rotation error %.3f deg, matched %.2f, warnings: %s\n",
+              static_cast<long long>(crop.num_vertices()), static_cast<long long>(scan.mesh.num_vertices()),
+              r->alignment->scale_source.c_str(), hypothesis_off, scale_ratio, rot, r->matched_fraction,
+              warnings.empty() ? "none" : warnings.c_str());
+  CHECK(r->alignment->scale_source == "size x1");
+  CHECK(r->alignment->scale_from_size);
+  CHECK(std::abs(std::log(hypothesis_off)) > std::log(r->alignment->max_scale_change));  // the case the old rule warned
+  CHECK(std::abs(scale_ratio - 1) < 0.02);
+  CHECK(rot < 2.0);
+  // It covers a small part of this model's grid, so "little overlap" is due; a misplacement is not.
+  CHECK(warnings.find("fitted scale") == std::string::npos);
+}
+
 TEST_CASE("fit: the sigma2 trade-off on the missing part: over-fitting at 0, the mean at large sigma2", "[fit]") {
   const auto& model = noisy_model();
   const auto scan = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.5, 10, 1000), 31);

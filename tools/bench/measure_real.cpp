@@ -105,6 +105,93 @@ std::vector<std::uint8_t> render(const std::vector<mesh::Mesh>& meshes, double e
   return rgb;
 }
 
+/// Distances scan → fit, in mm (`mm_per_scan_unit` converts the scan's unit): the RMS over the scan's valid
+/// vertices within 10 mm of the fitted surface and their fraction, and the same on the overlap only (scan
+/// vertices whose closest point on the fit is within 10 mm and not on the fit's boundary: its rim, the
+/// neck cut, the eye and mouth openings, as a registration counts them, mesh::ScanMatcher, Turk & Levoy
+/// 1994), which leaves out what lies beyond the model's surface. With `error_map`, the worst overlap
+/// distance per fit vertex (−1 where no scan point lands) for --png.
+struct Distances {
+  Eigen::Index used = 0;        ///< valid scan vertices
+  double rms = NAN;             ///< mm, over those within 10 mm (NaN when none)
+  double within = 0.0;          ///< fraction of `used` within 10 mm
+  eval::DistanceStats overlap;  ///< mm, over the overlap
+  std::vector<double> vertex_err;
+};
+
+Distances scan_to_fit(const mesh::Mesh& scan, const mesh::Mesh& fitted, double mm_per_scan_unit, bool error_map) {
+  Distances out;
+  for (Eigen::Index i = 0; i < scan.num_vertices(); ++i) out.used += scan.is_valid(i) ? 1 : 0;
+  Matrix3Xf pts(3, out.used);
+  Eigen::Index n = 0;
+  for (Eigen::Index i = 0; i < scan.num_vertices(); ++i)
+    if (scan.is_valid(i)) pts.col(n++) = scan.positions.col(i);
+  auto d = eval::point_to_surface(pts, fitted);
+  double sum2 = 0.0;
+  Eigen::Index within = 0;
+  if (d.ok()) {
+    for (Eigen::Index i = 0; i < d->size(); ++i) {
+      const double mm = (*d)[i] * mm_per_scan_unit;
+      if (mm <= 10.0) {
+        sum2 += mm * mm;
+        ++within;
+      }
+    }
+  }
+  out.rms = within > 0 ? std::sqrt(sum2 / static_cast<double>(within)) : NAN;
+  out.within = static_cast<double>(within) / static_cast<double>(std::max<Eigen::Index>(1, out.used));
+  std::vector<double> overlap_mm;
+  out.vertex_err.assign(static_cast<std::size_t>(fitted.num_vertices()), -1.0);
+  if (auto fit_matcher = mesh::ScanMatcher::build(fitted); fit_matcher.ok()) {
+    for (Eigen::Index i = 0; i < pts.cols(); ++i) {
+      const mesh::ScanMatch m = fit_matcher->match(pts.col(i).cast<double>(), Eigen::Vector3d::UnitZ(),
+                                                   10.0 / mm_per_scan_unit, -2.0);
+      if (!m.ok) continue;
+      const double mm = m.distance * mm_per_scan_unit;
+      overlap_mm.push_back(mm);
+      if (!error_map) continue;
+      // The error map's vertex: the nearest corner of the closest triangle (ScanMatch does not carry it).
+      const mesh::ClosestPoint cp = fit_matcher->index().closest(pts.col(i).cast<double>(), 10.0 / mm_per_scan_unit);
+      if (cp.triangle >= 0) {
+        int k = 0;
+        cp.barycentric.maxCoeff(&k);
+        const auto v = static_cast<std::size_t>(fitted.triangles(k, cp.triangle));
+        out.vertex_err[v] = std::max(out.vertex_err[v], mm);
+      }
+    }
+  }
+  out.overlap = eval::summarize(overlap_mm);
+  return out;
+}
+
+/// The scan's valid vertices within `radius` (scan units) of `centre` (scan frame) and the triangles whose
+/// three corners are all kept, as a mesh of its own (its own tessellation, holes and colours): the face
+/// crop that 3D face recognition cuts from a head scan, a sphere about the nose tip (FRGC's 100 mm).
+mesh::Mesh crop_sphere(const mesh::Mesh& scan, const Eigen::Vector3d& centre, double radius) {
+  std::vector<int> map(static_cast<std::size_t>(scan.num_vertices()), -1);
+  int kept = 0;
+  for (Eigen::Index i = 0; i < scan.num_vertices(); ++i)
+    if (scan.is_valid(i) && (scan.positions.col(i).cast<double>() - centre).norm() <= radius) map[static_cast<std::size_t>(i)] = kept++;
+  mesh::Mesh out;
+  out.positions.resize(3, kept);
+  if (scan.has_colors()) out.colors.resize(3, kept);
+  for (Eigen::Index i = 0; i < scan.num_vertices(); ++i) {
+    const int j = map[static_cast<std::size_t>(i)];
+    if (j < 0) continue;
+    out.positions.col(j) = scan.positions.col(i);
+    if (scan.has_colors()) out.colors.col(j) = scan.colors.col(i);
+  }
+  std::vector<Eigen::Vector3i> tris;
+  for (Eigen::Index t = 0; t < scan.num_triangles(); ++t) {
+    const auto c = scan.triangles.col(t);
+    const Eigen::Vector3i m(map[static_cast<std::size_t>(c[0])], map[static_cast<std::size_t>(c[1])], map[static_cast<std::size_t>(c[2])]);
+    if (m.minCoeff() >= 0) tris.push_back(m);
+  }
+  out.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
+  for (std::size_t t = 0; t < tris.size(); ++t) out.triangles.col(static_cast<Eigen::Index>(t)) = tris[t];
+  return out;
+}
+
 StatusOr<nlohmann::json> read_json(const std::string& path) {
   RMORPH_ASSIGN_OR_RETURN(std::vector<std::uint8_t> bytes, io::read_file(path));
   nlohmann::json j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
@@ -118,6 +205,7 @@ int main(int argc, char** argv) {
   std::string model_path, model_landmarks, json_out, png_dir;
   std::vector<std::string> scans;
   fit::FitOptions fit_options;
+  double face_crop_mm = 0.0;  // --face-crop MM (needs --model-landmarks)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--model-landmarks" && i + 1 < argc) {
@@ -128,6 +216,8 @@ int main(int argc, char** argv) {
       fit_options.components_first = std::stoi(argv[++i]);
     } else if (a == "--refuse" && i + 1 < argc) {
       fit_options.refuse_mean_alpha2 = std::stod(argv[++i]);
+    } else if (a == "--face-crop" && i + 1 < argc) {
+      face_crop_mm = std::stod(argv[++i]);
     } else if (a == "--png" && i + 1 < argc) {
       png_dir = argv[++i];
     } else if (a == "--json" && i + 1 < argc) {
@@ -165,7 +255,7 @@ int main(int argc, char** argv) {
   nlohmann::json out = nlohmann::json::array();
   std::printf("%-28s %8s %9s %9s %8s %8s %9s %8s %8s %8s %9s %7s  %s\n", "scan", "unit", "mm/unit", "start", "matched",
               "RMS mm", "within10", "ovl RMS", "ovl med", "overlap", "lm51 mm", "time s", "warnings");
-  std::vector<double> rms_all;
+  std::vector<double> rms_all, crop_rms_all;
   for (const std::string& path : scans) {
     nlohmann::json row;
     row["scan"] = path;
@@ -189,51 +279,13 @@ int main(int argc, char** argv) {
     // Scan units → model mm through the fitted scale (x_scan = s·R·x_model + t).
     const double mm_per_scan_unit = model_mm / r->pose.scale;
     const mesh::Mesh fitted = fit::to_scan_frame(r->approximation, r->pose);
-    Eigen::Index used = 0;
-    for (Eigen::Index i = 0; i < scan->num_vertices(); ++i) used += scan->is_valid(i) ? 1 : 0;
-    Matrix3Xf pts(3, used);
-    used = 0;
-    for (Eigen::Index i = 0; i < scan->num_vertices(); ++i)
-      if (scan->is_valid(i)) pts.col(used++) = scan->positions.col(i);
-    auto d = eval::point_to_surface(pts, fitted);
-    double sum2 = 0.0;
-    Eigen::Index within = 0;
-    if (d.ok()) {
-      for (Eigen::Index i = 0; i < d->size(); ++i) {
-        const double mm = (*d)[i] * mm_per_scan_unit;
-        if (mm <= 10.0) {
-          sum2 += mm * mm;
-          ++within;
-        }
-      }
-    }
-    const double rms = within > 0 ? std::sqrt(sum2 / static_cast<double>(within)) : NAN;
+    const Distances dist = scan_to_fit(*scan, fitted, mm_per_scan_unit, !png_dir.empty());
+    const Eigen::Index used = dist.used;
+    const double rms = dist.rms;
     rms_all.push_back(rms);
-    // The same on the overlap only: scan vertices whose closest point on the fit is within 10 mm and not
-    // on the fit's boundary (its rim: the neck cut, the eye and mouth openings), as a registration counts
-    // them (mesh::ScanMatcher, Turk & Levoy 1994). What lies beyond the model's surface is left out.
-    std::vector<double> overlap_mm;
-    std::vector<double> vertex_err(static_cast<std::size_t>(fitted.num_vertices()), -1.0);  // worst overlap mm per fit vertex (--png)
-    if (auto fit_matcher = mesh::ScanMatcher::build(fitted); fit_matcher.ok()) {
-      for (Eigen::Index i = 0; i < pts.cols(); ++i) {
-        const mesh::ScanMatch m = fit_matcher->match(pts.col(i).cast<double>(), Eigen::Vector3d::UnitZ(),
-                                                     10.0 / mm_per_scan_unit, -2.0);
-        if (!m.ok) continue;
-        const double mm = m.distance * mm_per_scan_unit;
-        overlap_mm.push_back(mm);
-        if (png_dir.empty()) continue;
-        // The error map's vertex: the nearest corner of the closest triangle (ScanMatch does not carry it).
-        const mesh::ClosestPoint cp = fit_matcher->index().closest(pts.col(i).cast<double>(), 10.0 / mm_per_scan_unit);
-        if (cp.triangle >= 0) {
-          int k = 0;
-          cp.barycentric.maxCoeff(&k);
-          const auto v = static_cast<std::size_t>(fitted.triangles(k, cp.triangle));
-          vertex_err[v] = std::max(vertex_err[v], mm);
-        }
-      }
-    }
-    const eval::DistanceStats overlap_stats = eval::summarize(overlap_mm);
+    const eval::DistanceStats& overlap_stats = dist.overlap;
     const double rms_overlap = overlap_stats.rms;  // NaN when nothing overlaps
+    const std::vector<double>& vertex_err = dist.vertex_err;
     row["rms_overlap_mm"] = rms_overlap;
     row["median_overlap_mm"] = overlap_stats.median;
     row["p95_overlap_mm"] = overlap_stats.p95;
@@ -246,7 +298,7 @@ int main(int argc, char** argv) {
     row["mean_alpha2"] = r->alpha.size() > 0 ? r->alpha.squaredNorm() / static_cast<double>(r->alpha.size()) : 0.0;
     row["alignment_uncovered"] = r->alignment ? r->alignment->uncovered : -1.0;
     row["rms_mm"] = rms;
-    row["within_10mm"] = static_cast<double>(within) / static_cast<double>(std::max<Eigen::Index>(1, used));
+    row["within_10mm"] = dist.within;
     row["warnings"] = r->warnings;
     std::string start = "-";
     if (r->alignment) {
@@ -284,6 +336,44 @@ int main(int argc, char** argv) {
         row["landmarks68_mm"] = lm68;
       }
     }
+    // --face-crop MM: the scan cut to a sphere of MM about the nose tip that this fit found (iBUG 30 of the
+    // model's landmarks), as a face-only scan in its own tessellation, fitted again from nothing (its own
+    // unit guess, alignment and fit) and measured the same way.
+    std::string crop_line;
+    if (face_crop_mm > 0.0 && lm_vertices.size() > 30 && lm_vertices[30] >= 0 && lm_vertices[30] < fitted.num_vertices()) {
+      const Eigen::Vector3d nose = fitted.positions.col(lm_vertices[30]).cast<double>();
+      const mesh::Mesh crop = crop_sphere(*scan, nose, face_crop_mm / mm_per_scan_unit);
+      nlohmann::json c;
+      c["radius_mm"] = face_crop_mm;
+      c["vertices"] = crop.num_vertices();
+      char buf[512];
+      const auto c0 = Clock::now();
+      auto rc = fit::fit(*prepared, crop, fit_options, path + " (face crop)");
+      c["seconds"] = std::chrono::duration<double>(Clock::now() - c0).count();
+      if (!rc.ok()) {
+        c["error"] = rc.status().message();
+        std::snprintf(buf, sizeof buf, "  face crop %.0f mm: %lld vertices, error: %s", face_crop_mm,
+                      static_cast<long long>(crop.num_vertices()), rc.status().message().c_str());
+      } else {
+        // The crop's own scale, so that a crop misplaced at another size shows in its figures.
+        const double crop_mm = model_mm / rc->pose.scale;
+        const Distances cd = scan_to_fit(crop, fit::to_scan_frame(rc->approximation, rc->pose), crop_mm, false);
+        c["mm_per_scan_unit"] = crop_mm;
+        c["matched_fraction"] = rc->matched_fraction;
+        c["rms_mm"] = cd.rms;
+        c["within_10mm"] = cd.within;
+        c["rms_overlap_mm"] = cd.overlap.rms;
+        c["median_overlap_mm"] = cd.overlap.median;
+        c["warnings"] = rc->warnings;
+        crop_rms_all.push_back(cd.rms);
+        std::snprintf(buf, sizeof buf, "  face crop %.0f mm: %lld vertices, %.4g mm/unit, matched %.0f%%, RMS %.3f mm (%.0f%% within 10), ovl %.3f (median %.3f), %.2f s%s",
+                      face_crop_mm, static_cast<long long>(crop.num_vertices()), crop_mm, 100.0 * rc->matched_fraction,
+                      cd.rms, 100.0 * cd.within, cd.overlap.rms, cd.overlap.median, c["seconds"].get<double>(),
+                      rc->warnings.empty() ? "" : (", warning: " + rc->warnings.front()).c_str());
+      }
+      crop_line = buf;
+      row["face_crop"] = c;
+    }
     if (!png_dir.empty()) {
       // The scan in the model frame (the fitted pose undone) beside the fit.
       mesh::Mesh in_model = *scan;
@@ -320,8 +410,19 @@ int main(int argc, char** argv) {
                 100.0 * r->matched_fraction, rms, 100.0 * row["within_10mm"].get<double>(), rms_overlap, overlap_stats.median,
                 100.0 * row["overlap_fraction"].get<double>(), lm51, seconds,
                 warnings.c_str());
+    if (!crop_line.empty()) std::printf("%s\n", crop_line.c_str());
     out.push_back(row);
   }
+  const auto median = [](std::vector<double> v) -> double {
+    std::erase_if(v, [](double x) { return !std::isfinite(x); });
+    if (v.empty()) return NAN;
+    std::sort(v.begin(), v.end());
+    const std::size_t h = v.size() / 2;
+    return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
+  };
+  std::printf("median RMS %.3f mm over %zu scans", median(rms_all), rms_all.size());
+  if (!crop_rms_all.empty()) std::printf("; face crops %.3f mm over %zu", median(crop_rms_all), crop_rms_all.size());
+  std::printf("\n");
   if (!json_out.empty()) {
     if (const Status s = io::write_file_atomic(json_out, out.dump(2) + "\n"); !s.ok()) {
       std::fprintf(stderr, "%s\n", s.message().c_str());

@@ -392,11 +392,17 @@ std::vector<std::string> quality_warnings(const FitResult& r, double model_diago
     }
     // The fit's own scale (pose: model → scan, so 1 / pose.scale is scan → model) far from the one its
     // start came from: the fit estimates the scale too and can drift with it (seen: a forehead-only scan
-    // aligned upside down at about its size, then grown sixfold by the fit to a small residual).
-    const double moved = 1.0 / (r.pose.scale * a.hypothesis_scale);
+    // aligned upside down at about its size, then grown sixfold by the fit to a small residual). A unit is
+    // a strong prior (adult faces differ in size by some 10 %), so the drift is measured from the unit's
+    // scale; a size rule only says "about as large as the face", so it is measured from the scale the
+    // alignment found from it (seen: a face crop in no unit, 0.6 times the model's size, aligned and
+    // fitted right at 1.66 times off the size rule's scale).
+    const double from = a.scale_from_size ? a.transform.scale : a.hypothesis_scale;
+    const double moved = 1.0 / (r.pose.scale * from);
     if (a.max_scale_change > 1.0 && std::abs(std::log(moved)) > std::log(a.max_scale_change)) {
-      std::snprintf(line, sizeof line, "the fitted scale is %.3g times the %s's: the scan may be misplaced (a small part "
-                    "of a face?); give its unit or landmarks", moved, a.scale_source.c_str());
+      const std::string of = a.scale_from_size ? "alignment's (from " + a.scale_source + ")" : a.scale_source + "'s";
+      std::snprintf(line, sizeof line, "the fitted scale is %.3g times the %s: the scan may be misplaced (a small part "
+                    "of a face?); give its unit or landmarks", moved, of.c_str());
       w.emplace_back(line);
     }
   }

@@ -177,6 +177,10 @@ struct AlignReport {
   /// The winning hypothesis' own starting scale (reference units per scan unit) before any recentring:
   /// what scale_source names (the unit's scale, or the size rule's).
   double hypothesis_scale = 1.0;
+  /// The winning hypothesis is a size rule ("size x1", "size x2.5"), not a unit: a weak prior on the
+  /// scale (a face crop is smaller than the reference, a bust larger), so the scale found from it
+  /// (transform.scale) is the one a later drift is measured from (fit's warnings).
+  bool scale_from_size = false;
   double max_scale_change = 1.6;  ///< that f
   /// The truncated chamfer distance reference → scan of the result (0: the scan covers every reference
   /// vertex closely, 1: none within overlap_distance); 1 − uncovered is the reference's weighted cover.

@@ -91,7 +91,8 @@ struct FitOptions {
   /// residual over the matched vertices above warn_rms (default 0.01, 3 mm on a 0.3 m face) of the mean
   /// face's diagonal; the initial alignment's scale within 2 % of the bound of its search; the fitted
   /// scale farther than the alignment's bound (AlignReport::max_scale_change) from the scale of the
-  /// hypothesis its start came from (AlignReport::hypothesis_scale).
+  /// unit its start came from (AlignReport::hypothesis_scale), or from the alignment's scale where that
+  /// came from the size rule (AlignReport::scale_from_size).
   double warn_matched = 0.3;
   double warn_rms = 0.01;
   /// finish() refuses the scan as not a face (kInvalidData) when the mean squared shape coefficient
