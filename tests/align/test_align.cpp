@@ -12,6 +12,7 @@
 #include "rmorph/align/similarity.hpp"
 #include "rmorph/synth/face_class.hpp"
 #include "rmorph/synth/scan.hpp"
+#include "synth/face_crop.hpp"
 #include "synth/shoulders.hpp"
 
 using namespace rmorph;
@@ -515,6 +516,41 @@ TEST_CASE("alignment of face-sized scans in other scanners' axes and in no unit"
   }
 }
 
+TEST_CASE("alignment of a face crop in its unit: the size hypotheses are skipped when the whole scan lies on the face", "[align]") {
+  // A face-only scan in mm covers a small part of the reference (uncovered above scale_search_cover), which
+  // used to send it through the size hypotheses too (three searches for one answer). Lying whole on the
+  // reference at the unit's scale, inside the scale bound, it keeps the unit guess's result; with the skip
+  // off (scale_search_overlap above 1) the same start wins, at the same transform.
+  const synth::FaceClass& fc = mean_only_class();
+  auto aligner = align::Aligner::create(fc.reference);
+  REQUIRE(aligner.ok());
+  const auto scan = synth::make_scan(fc, small_scans(0.1, 10), 31);
+  REQUIRE(scan.ok());
+  const mesh::Mesh crop = test::face_crop(*scan, 0.3);
+  align::AlignOptions always;
+  always.scale_search_overlap = 2.0;
+  auto skipped = aligner->align(crop);
+  auto searched = aligner->align(crop, always);
+  REQUIRE(skipped.ok());
+  REQUIRE(searched.ok());
+  const Errors e = errors(skipped->transform, *scan);
+  INFO("crop of " << crop.num_vertices() << " vertices: uncovered " << skipped->uncovered << ", overlap "
+                  << skipped->overlap << ", rotation " << e.rotation_deg << "°, translation " << e.translation_mm
+                  << " mm, scale " << e.scale_rel << "; searched " << searched->hypotheses << " hypotheses ("
+                  << searched->scale_source << ")");
+  CHECK(skipped->uncovered >= align::AlignOptions{}.scale_search_cover);  // the case the size search ran for
+  CHECK(skipped->overlap >= 0.95);
+  CHECK(skipped->hypotheses == 1);
+  CHECK(skipped->scale_source == "unit guess");
+  CHECK(searched->hypotheses >= 2);
+  CHECK(searched->scale_source == "unit guess");
+  CHECK(searched->start == skipped->start);
+  CHECK((searched->transform.matrix() - skipped->transform.matrix()).norm() < 1e-12);
+  CHECK(e.rotation_deg < 0.5);
+  CHECK(e.translation_mm < 1.0);
+  CHECK(e.scale_rel < 0.005);
+}
+
 TEST_CASE("alignment of a head-and-shoulders scan: the region search finds the face in any axes", "[align]") {
   // A body larger than the face pulls the whole scan's centroid and axes, and scan → reference ICP keeps
   // 80 % of the scan's points: without the region search (region_size_ratio = 0) these scans came out
@@ -626,8 +662,10 @@ TEST_CASE("alignment with landmarks, progress, cancel and bad options", "[align]
   bad = {};
   bad.icp.max_scale_change = 0.5;
   CHECK(align::Aligner::create(fc.reference, bad).status().code() == StatusCode::kInvalidArgument);
-  for (int k = 0; k < 9; ++k) {
+  for (int k = 0; k < 11; ++k) {
     bad = {};
+    if (k == 9) bad.scale_search_overlap = -0.5;
+    if (k == 10) bad.scale_search_overlap = std::nan("");
     if (k == 7) bad.icp.first_radius = -1.0;
     if (k == 8) bad.icp.first_radius = std::numeric_limits<double>::infinity();
     if (k == 5) bad.prescreen_iterations = -1;

@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 
 #include "fit/fit_fixture.hpp"
+#include "synth/face_crop.hpp"
 #include "synth/shoulders.hpp"
 #include "rmorph/fit/completion.hpp"
 #include "rmorph/fit/fit.hpp"
@@ -137,32 +138,10 @@ TEST_CASE("fit: a face crop in no unit fits at its own scale without a misplacem
   // from the alignment's scale when the start came from the size rule, not from the size rule itself).
   const auto& model = noisy_model();
   const auto scan = *synth::make_scan(test::fit_class(), test::fit_scan_options(0.2, 10, 1000), 61);
-  const Matrix3Xf& face = scan.face.positions;  // metres, face frame
-  Eigen::Index tip = 0;
-  face.row(2).maxCoeff(&tip);  // the nose tip: the face's frontmost vertex (+Z out of the face)
-  const double size = (face.rowwise().maxCoeff() - face.rowwise().minCoeff()).maxCoeff();
-  const auto to_scan = [&](const Vector3d& x) { return scan.unit_factor * (scan.scale * (scan.rotation * x) + scan.translation); };
-  const Vector3d nose = to_scan(face.col(tip).cast<double>());
-  const double radius = 0.32 * size * scan.unit_factor * scan.scale;  // scan units (mm)
   // Coordinates divided by 1000 / sqrt(39.37): the face's size is about 6.3 times off from 0.2 m in
   // metres and in inches, so no unit guess covers it and the size rule decides.
   const double per_mm = std::sqrt(39.37) / 1000.0;
-  std::vector<int> map(static_cast<std::size_t>(scan.mesh.num_vertices()), -1);
-  int kept = 0;
-  for (Eigen::Index i = 0; i < scan.mesh.num_vertices(); ++i)
-    if ((scan.mesh.positions.col(i).cast<double>() - nose).norm() <= radius) map[static_cast<std::size_t>(i)] = kept++;
-  mesh::Mesh crop;
-  crop.positions.resize(3, kept);
-  for (Eigen::Index i = 0; i < scan.mesh.num_vertices(); ++i)
-    if (const int j = map[static_cast<std::size_t>(i)]; j >= 0) crop.positions.col(j) = scan.mesh.positions.col(i) * static_cast<float>(per_mm);
-  std::vector<Eigen::Vector3i> tris;
-  for (Eigen::Index t = 0; t < scan.mesh.num_triangles(); ++t) {
-    const auto c = scan.mesh.triangles.col(t);
-    const Eigen::Vector3i m(map[static_cast<std::size_t>(c[0])], map[static_cast<std::size_t>(c[1])], map[static_cast<std::size_t>(c[2])]);
-    if (m.minCoeff() >= 0) tris.push_back(m);
-  }
-  crop.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
-  for (std::size_t t = 0; t < tris.size(); ++t) crop.triangles.col(static_cast<Eigen::Index>(t)) = tris[t];
+  const mesh::Mesh crop = test::face_crop(scan, 0.32, per_mm);
   const auto r = fit::fit(model, crop);
   REQUIRE(r.ok());
   REQUIRE(r->alignment);

@@ -220,9 +220,10 @@ Status check_align_options(const AlignOptions& options) {
   if (!(options.region_size_ratio >= 0.0) || !std::isfinite(options.region_size_ratio) || options.max_regions < 1 ||
       !(options.region_spacing > 0.0) || !std::isfinite(options.region_spacing) || options.region_coarse_points < 10 ||
       !std::isfinite(options.region_margin) || !(options.scale_search_cover >= 0.0) ||
+      !(options.scale_search_overlap >= 0.0) || !std::isfinite(options.scale_search_overlap) ||
       !(options.scale_search_ratio > 0.0) || !std::isfinite(options.scale_search_ratio)) {
     return invalid_argument("align: region size ratio must be >= 0, max regions >= 1, region spacing > 0, region "
-                            "coarse points >= 10, region margin finite, scale search cover >= 0 and ratio > 0");
+                            "coarse points >= 10, region margin finite, scale search cover >= 0, overlap >= 0 and ratio > 0");
   }
   RMORPH_RETURN_IF_ERROR(check_unit_options(options.scan_unit, "align: scan unit:"));
   RMORPH_RETURN_IF_ERROR(check_unit_options(options.reference_unit, "align: reference unit:"));
@@ -745,8 +746,9 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
 
   // Scale hypotheses. First the unit guess's (s0 = u_ref / u_scan). A scan in no standard unit
   // (photogrammetry, a unitless bust) or in one the size rule misreads gets the scale from its size too,
-  // unless its unit was given or the unit scale already covers the reference well (uncovered below
-  // scale_search_cover): the scan as large as the reference (a face) and scale_search_ratio times as large
+  // unless its unit was given, or the unit scale already covers the reference well (uncovered below
+  // scale_search_cover), or the whole scan lies on the reference at the unit scale inside its bound
+  // (scale_search_overlap): the scan as large as the reference (a face) and scale_search_ratio times as large
   // (a head and shoulders, searched by region). Each hypothesis is searched within [s / f, s · f] (f =
   // max_scale_change); hypotheses within a factor sqrt(f) of one already tried are skipped. The one that
   // covers the reference best (smallest truncated chamfer distance) wins; another beats the unit guess
@@ -772,7 +774,17 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   const auto at_bound = [&](const Attempt& a, double s) {
     return std::abs(std::log(a.fin.transform.scale / s)) > 0.98 * std::log(icp.max_scale_change);
   };
-  if (scale_search && (best.uncovered >= options.scale_search_cover || at_bound(best, s_unit))) {
+  // The fraction of the scan's samples within the overlap distance of the reference under t.
+  const auto overlap_of = [&](const Similarity& t) {
+    Eigen::Index near = 0;
+    for (Eigen::Index i = 0; i < m; ++i) near += index_->closest(t.apply(Vector3d(pts.col(i))), od).triangle >= 0;
+    return static_cast<double>(near) / static_cast<double>(m);
+  };
+  const bool unit_at_bound = at_bound(best, s_unit);
+  const bool search_sizes = scale_search && (unit_at_bound || (best.uncovered >= options.scale_search_cover &&
+                                                               overlap_of(best.fin.transform) < options.scale_search_overlap));
+  if (search_sizes) {
+    rep.hypotheses = static_cast<int>(hypotheses.size());
     for (std::size_t h = 1; h < hypotheses.size(); ++h) {
       RMORPH_ASSIGN_OR_RETURN(Attempt a, attempt(hypotheses[h].first, static_cast<double>(h) / parts,
                                                  static_cast<double>(h + 1) / parts));
@@ -812,11 +824,7 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   rep.rms = fin.rms;
   rep.iterations = fin.iterations;
   rep.converged = fin.converged;
-  Eigen::Index near = 0;
-  for (Eigen::Index i = 0; i < m; ++i) {
-    near += index_->closest(fin.transform.apply(Vector3d(pts.col(i))), od).triangle >= 0;
-  }
-  rep.overlap = static_cast<double>(near) / static_cast<double>(m);
+  rep.overlap = overlap_of(fin.transform);
   report_progress(progress, "align", 1.0);
   return rep;
 }

@@ -152,6 +152,13 @@ struct AlignOptions {
   /// tried. The best cover wins; it beats the unit guess only by more than region_margin.
   double scale_search_cover = 0.6;
   double scale_search_ratio = 2.5;
+  /// ... but not when the unit guess's scale ended inside its bound with at least scale_search_overlap
+  /// (default 0.95; above 1 = never skip) of the scan's samples within overlap_distance of the reference:
+  /// the whole scan then lies on the face at that scale, and it covers little of the reference because it
+  /// is a small part of a face (a face crop in mm covers 40-60 % of the default model), not because of its
+  /// scale. A scan in the wrong unit ends at the bound (seen: Demosthenes, 2.7 units tall, read as inches,
+  /// lay whole on the face at the bound) or mostly off the reference.
+  double scale_search_overlap = 0.95;
 };
 
 /// Result of `Aligner::align`.
@@ -181,6 +188,7 @@ struct AlignReport {
   /// scale (a face crop is smaller than the reference, a bust larger), so the scale found from it
   /// (transform.scale) is the one a later drift is measured from (fit's warnings).
   bool scale_from_size = false;
+  int hypotheses = 1;  ///< scale hypotheses searched: 1 (the unit's only) or more (AlignOptions::scale_search_cover)
   double max_scale_change = 1.6;  ///< that f
   /// The truncated chamfer distance reference → scan of the result (0: the scan covers every reference
   /// vertex closely, 1: none within overlap_distance); 1 − uncovered is the reference's weighted cover.
