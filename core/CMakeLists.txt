@@ -4,6 +4,7 @@ add_library(rmorph_core STATIC
   src/mesh/mesh.cpp
   src/mesh/surface_index.cpp
   src/mesh/scan_matcher.cpp
+  src/mesh/submesh.cpp
   src/fit/fit.cpp
   src/fit/completion.cpp
   src/fit/correspond.cpp

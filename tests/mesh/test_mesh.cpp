@@ -2,9 +2,13 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <string>
+#include <vector>
 
 #include "rmorph/mesh/mesh.hpp"
+#include "rmorph/mesh/submesh.hpp"
 #include "rmorph/synth/simple_face.hpp"
 
 using namespace rmorph;
@@ -157,4 +161,49 @@ TEST_CASE("the generated face is closed under the CCW convention: normals point 
     outward += n.col(i).dot(radial) > 0.0f ? 1 : 0;
   }
   CHECK(outward > 0.97 * face.num_vertices());
+}
+
+TEST_CASE("keep_vertices: the kept vertices renumbered in order, the triangles between them, colours kept", "[mesh]") {
+  // A 3 × 2 strip of vertices 0 1 2 / 3 4 5 and its four CCW triangles; vertex 4 is missing (mask).
+  Mesh m;
+  m.positions.resize(3, 6);
+  m.positions << 0, 1, 2, 0, 1, 2,  //
+      0, 0, 0, 1, 1, 1,             //
+      0, 0, 0, 0, 0, 0;
+  m.colors = Matrix3Xf::Zero(3, 6);
+  for (Eigen::Index i = 0; i < 6; ++i) m.colors(0, i) = 0.1f * static_cast<float>(i);
+  m.triangles.resize(3, 4);
+  m.triangles << 0, 0, 1, 1,  //
+      1, 4, 2, 5,             //
+      4, 3, 5, 4;
+  m.valid = MaskX::Ones(6);
+  m.valid[4] = 0;
+  // Keep everything but vertex 0: vertex 4 is dropped too (missing); only triangle 2 (1, 2, 5) survives.
+  const std::vector<std::uint8_t> keep{0, 1, 1, 1, 1, 1};
+  const auto part = mesh::keep_vertices(m, keep);
+  REQUIRE(part.ok());
+  REQUIRE(part->num_vertices() == 4);  // old 1, 2, 3, 5
+  CHECK(!part->has_mask());
+  CHECK(part->positions.col(0) == m.positions.col(1));
+  CHECK(part->positions.col(1) == m.positions.col(2));
+  CHECK(part->positions.col(2) == m.positions.col(3));
+  CHECK(part->positions.col(3) == m.positions.col(5));
+  CHECK(part->colors(0, 3) == m.colors(0, 5));
+  REQUIRE(part->num_triangles() == 1);
+  CHECK(part->triangles.col(0) == Eigen::Vector3i(0, 1, 3));  // (1, 2, 5) renumbered, same orientation
+  CHECK(mesh::validate(*part).ok());
+  // Keeping all of a mesh without a mask gives it back.
+  Mesh whole = m;
+  whole.valid.resize(0);
+  const auto same = mesh::keep_vertices(whole, std::vector<std::uint8_t>(6, 1));
+  REQUIRE(same.ok());
+  CHECK(same->positions == whole.positions);
+  CHECK(same->triangles == whole.triangles);
+  CHECK(same->colors == whole.colors);
+  // Nothing kept: an empty mesh; flags of another size: refused.
+  CHECK(mesh::keep_vertices(m, std::vector<std::uint8_t>(6, 0))->num_vertices() == 0);
+  const auto wrong = mesh::keep_vertices(m, std::vector<std::uint8_t>(5, 1));
+  REQUIRE(!wrong.ok());
+  CHECK(wrong.status().code() == StatusCode::kInvalidArgument);
+  CHECK(wrong.status().message().find("5 flags for 6 vertices") != std::string::npos);
 }

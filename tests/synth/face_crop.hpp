@@ -4,9 +4,11 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <vector>
 
 #include "rmorph/mesh/mesh.hpp"
+#include "rmorph/mesh/submesh.hpp"
 #include "rmorph/synth/scan.hpp"
 
 namespace rmorph::test {
@@ -24,23 +26,12 @@ inline mesh::Mesh face_crop(const synth::Scan& scan, double radius_fraction, dou
       scan.unit_factor * (scan.scale * (scan.rotation * face.col(tip).cast<double>()) + scan.translation);
   const double radius = radius_fraction * size * scan.unit_factor * scan.scale;
   const mesh::Mesh& m = scan.mesh;
-  std::vector<int> map(static_cast<std::size_t>(m.num_vertices()), -1);
-  int kept = 0;
+  std::vector<std::uint8_t> keep(static_cast<std::size_t>(m.num_vertices()));
   for (Eigen::Index i = 0; i < m.num_vertices(); ++i)
-    if ((m.positions.col(i).cast<double>() - nose).norm() <= radius) map[static_cast<std::size_t>(i)] = kept++;
-  mesh::Mesh crop;
-  crop.positions.resize(3, kept);
-  for (Eigen::Index i = 0; i < m.num_vertices(); ++i)
-    if (const int j = map[static_cast<std::size_t>(i)]; j >= 0) crop.positions.col(j) = m.positions.col(i) * static_cast<float>(factor);
-  std::vector<Eigen::Vector3i> tris;
-  for (Eigen::Index t = 0; t < m.num_triangles(); ++t) {
-    const auto c = m.triangles.col(t);
-    const Eigen::Vector3i k(map[static_cast<std::size_t>(c[0])], map[static_cast<std::size_t>(c[1])],
-                            map[static_cast<std::size_t>(c[2])]);
-    if (k.minCoeff() >= 0) tris.push_back(k);
-  }
-  crop.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
-  for (std::size_t t = 0; t < tris.size(); ++t) crop.triangles.col(static_cast<Eigen::Index>(t)) = tris[t];
+    keep[static_cast<std::size_t>(i)] = (m.positions.col(i).cast<double>() - nose).norm() <= radius;
+  mesh::Mesh crop = *mesh::keep_vertices(m, keep);  // keep has the mesh's size
+  crop.positions *= static_cast<float>(factor);
+  crop.colors.resize(3, 0);
   return crop;
 }
 

@@ -28,6 +28,7 @@
 #include "rmorph/io/mesh_io.hpp"
 #include "rmorph/io/model_file.hpp"
 #include "rmorph/mesh/scan_matcher.hpp"
+#include "rmorph/mesh/submesh.hpp"
 #include <Eigen/Geometry>
 #define STB_IMAGE_WRITE_IMPLEMENTATION
 #include <stb/stb_image_write.h>
@@ -166,30 +167,12 @@ Distances scan_to_fit(const mesh::Mesh& scan, const mesh::Mesh& fitted, double m
 
 /// The scan's valid vertices within `radius` (scan units) of `centre` (scan frame) and the triangles whose
 /// three corners are all kept, as a mesh of its own (its own tessellation, holes and colours): the face
-/// crop that 3D face recognition cuts from a head scan, a sphere about the nose tip (FRGC's 100 mm).
-mesh::Mesh crop_sphere(const mesh::Mesh& scan, const Eigen::Vector3d& centre, double radius) {
-  std::vector<int> map(static_cast<std::size_t>(scan.num_vertices()), -1);
-  int kept = 0;
+/// crop that 3D face recognition cuts from a head scan, a ball about the nose tip (FRGC's 100 mm).
+StatusOr<mesh::Mesh> crop_ball(const mesh::Mesh& scan, const Eigen::Vector3d& centre, double radius) {
+  std::vector<std::uint8_t> keep(static_cast<std::size_t>(scan.num_vertices()));
   for (Eigen::Index i = 0; i < scan.num_vertices(); ++i)
-    if (scan.is_valid(i) && (scan.positions.col(i).cast<double>() - centre).norm() <= radius) map[static_cast<std::size_t>(i)] = kept++;
-  mesh::Mesh out;
-  out.positions.resize(3, kept);
-  if (scan.has_colors()) out.colors.resize(3, kept);
-  for (Eigen::Index i = 0; i < scan.num_vertices(); ++i) {
-    const int j = map[static_cast<std::size_t>(i)];
-    if (j < 0) continue;
-    out.positions.col(j) = scan.positions.col(i);
-    if (scan.has_colors()) out.colors.col(j) = scan.colors.col(i);
-  }
-  std::vector<Eigen::Vector3i> tris;
-  for (Eigen::Index t = 0; t < scan.num_triangles(); ++t) {
-    const auto c = scan.triangles.col(t);
-    const Eigen::Vector3i m(map[static_cast<std::size_t>(c[0])], map[static_cast<std::size_t>(c[1])], map[static_cast<std::size_t>(c[2])]);
-    if (m.minCoeff() >= 0) tris.push_back(m);
-  }
-  out.triangles.resize(3, static_cast<Eigen::Index>(tris.size()));
-  for (std::size_t t = 0; t < tris.size(); ++t) out.triangles.col(static_cast<Eigen::Index>(t)) = tris[t];
-  return out;
+    keep[static_cast<std::size_t>(i)] = (scan.positions.col(i).cast<double>() - centre).norm() <= radius;
+  return mesh::keep_vertices(scan, keep);
 }
 
 StatusOr<nlohmann::json> read_json(const std::string& path) {
@@ -342,7 +325,7 @@ int main(int argc, char** argv) {
     std::string crop_line;
     if (face_crop_mm > 0.0 && lm_vertices.size() > 30 && lm_vertices[30] >= 0 && lm_vertices[30] < fitted.num_vertices()) {
       const Eigen::Vector3d nose = fitted.positions.col(lm_vertices[30]).cast<double>();
-      const mesh::Mesh crop = crop_sphere(*scan, nose, face_crop_mm / mm_per_scan_unit);
+      const mesh::Mesh crop = *crop_ball(*scan, nose, face_crop_mm / mm_per_scan_unit);  // keep flags of its size
       nlohmann::json c;
       c["radius_mm"] = face_crop_mm;
       c["vertices"] = crop.num_vertices();
