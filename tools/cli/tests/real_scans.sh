@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every command on the real scans of ../shared/data/scans (issue 17): info, convert, fit, fit --complete,
 # correspond, and train on three of them, each in its own unit and axes, with the default model; then the
-# figures (rmorph_measure_real): distance scan → fit and, for james, the 51 landmarks off the jaw line.
+# figures (rmorph_measure_real): distance scan → fit and, for james, the 51 landmarks off the jaw line, and
+# the same for each scan's face crop (a 100 mm ball about the nose tip) fitted as a face-only scan.
 # Thresholds are the figures measured when this was written, with a margin (stated per check).
 # Usage: real_scans.sh RMORPH MEASURE MODEL.glb SCANS_DIR ICT_LANDMARKS.json WORKDIR [quick]
 # "quick" (the sanitizer build, ten times slower): every scan through info and convert (the readers on
@@ -66,7 +67,9 @@ fi
 
 # The figures: RMS scan → fit over the scan's vertices within 10 mm (model mm), the median on the overlap,
 # the landmarks of james.
-"$measure" "$model" "${files[@]/#/$scans/}" --model-landmarks "$landmarks" --json "$work/measure.json" \
+# Each scan's 100 mm ball about the nose tip its fit found (the face crop of 3D face recognition) is also
+# fitted again from nothing as a face-only scan (--face-crop).
+"$measure" "$model" "${files[@]/#/$scans/}" --model-landmarks "$landmarks" --face-crop 100 --json "$work/measure.json" \
   | tee "$work/measure.txt" || fail "measure exited $?"
 node -e '
 const rows = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
@@ -78,6 +81,8 @@ const rows = JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"));
 // mm when written (21 December); the bound is 1.3 times that too.
 const bound = { james: 3.7, fran_cut: 1.3, DemoFace_10K: 3.2, marble_bust_01_1k: 3.0, "demosthenes-low-res": 4.0 };
 const median_bound = { james: 1.16, fran_cut: 0.72, DemoFace_10K: 0.96, marble_bust_01_1k: 1.14, "demosthenes-low-res": 1.43 };
+const crop_bound = { james: 0.86, fran_cut: 1.13, DemoFace_10K: 0.9, marble_bust_01_1k: 1.03, "demosthenes-low-res": 1.5 };
+const crops = [];
 let bad = 0;
 for (const r of rows) {
   const stem = r.scan.split("/").pop().replace(/\.[^.]+$/, "");
@@ -88,7 +93,18 @@ for (const r of rows) {
   }
   if (!(r.matched_fraction >= 0.3)) { console.error(`FAIL: ${stem}: matched ${r.matched_fraction}`); bad++; }
   if (stem === "james" && !(r.landmarks51_mm <= 5.0)) { console.error(`FAIL: james landmarks ${r.landmarks51_mm} mm`); bad++; }
+  // The face crop: fitted with no warning (before 21 December the unitless Demosthenes crop was warned as
+  // misplaced), its RMS within 1.3 times what was measured then (0.66, 0.87, 0.69, 0.79, 1.15 mm).
+  const c = r.face_crop;
+  if (!c || c.error) { console.error(`FAIL: ${stem} face crop: ${c ? c.error : "not measured"}`); bad++; continue; }
+  if (c.warnings.length) { console.error(`FAIL: ${stem} face crop warned: ${c.warnings.join("; ")}`); bad++; }
+  if (!(c.rms_mm <= crop_bound[stem])) { console.error(`FAIL: ${stem} face crop: RMS ${c.rms_mm} mm > ${crop_bound[stem]}`); bad++; }
+  crops.push(c.rms_mm);
 }
+// The target of issue 17 for real faces, on the five face-only crops: median RMS at most 1.0 mm.
+crops.sort((a, b) => a - b);
+const crop_median = crops.length === 5 ? crops[2] : NaN;
+if (!(crop_median <= 1.0)) { console.error(`FAIL: face crops: median RMS ${crop_median} mm > 1.0`); bad++; }
 process.exit(bad ? 1 : 0);' "$work/measure.json" || fail "figures out of bounds (see above)"
 
 [ $failures = 0 ] && echo "real scans: all checks passed"
