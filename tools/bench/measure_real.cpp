@@ -1,4 +1,4 @@
-// rmorph_measure_real MODEL.glb SCAN... [--model-landmarks LANDMARKS.json] [--json OUT.json]
+// rmorph_measure_real MODEL.glb SCAN... [--model-landmarks LANDMARKS.json] [--face-crop MM] [--json OUT.json]
 //
 // How a model fits real scans (issue 17), the figures of its table: for every scan the unit and scale the
 // alignment found, the fraction of the model matched, the distance scan → fit (RMS over the scan's
@@ -11,8 +11,10 @@
 // closest point on the fit is not on the fit's rim; RMS, median, fraction), which leaves out what lies
 // beyond the model's surface (shoulders, the back of the head) but not hair over the scalp. --png DIR
 // writes per scan the scan, the fit and the fit coloured by its worst overlap distance (white 0, red
-// ≥ 5 mm, blue where no scan point lands), front and turned. Not a timing benchmark: a measurement,
-// printed as a table.
+// ≥ 5 mm, blue where no scan point lands), front and turned. --face-crop MM (with --model-landmarks) also
+// cuts each scan to a ball of MM about the nose tip its fit found (iBUG 30; the face crop of 3D face
+// recognition, FRGC's 100 mm), fits that face-only scan again from nothing and measures it the same way
+// (row "face_crop" of --json). Not a timing benchmark: a measurement, printed as a table.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -212,7 +214,11 @@ int main(int argc, char** argv) {
     }
   }
   if (model_path.empty() || scans.empty()) {
-    std::fprintf(stderr, "usage: rmorph_measure_real MODEL.glb SCAN... [--model-landmarks L.json] [--json OUT]\n");
+    std::fprintf(stderr, "usage: rmorph_measure_real MODEL.glb SCAN... [--model-landmarks L.json] [--face-crop MM] [--json OUT]\n");
+    return 2;
+  }
+  if (face_crop_mm != 0.0 && (model_landmarks.empty() || !(face_crop_mm > 0.0) || !std::isfinite(face_crop_mm))) {
+    std::fprintf(stderr, "--face-crop takes a radius in mm > 0 and needs --model-landmarks (the nose tip)\n");
     return 2;
   }
   auto model = io::read_model(model_path);

@@ -812,7 +812,6 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   }
   rep.scale_source = hypotheses[chosen].second;
   rep.scale_from_size = chosen > 0;  // hypotheses after the first are the size rule's
-  rep.scale_from_size = chosen > 0;  // hypotheses after the first are the size rule's
   rep.max_scale_change = icp.max_scale_change;
   rep.uncovered = best.uncovered;
   rep.start_names = std::move(best.names);
