@@ -20,7 +20,8 @@ inline nlohmann::json similarity_json(const align::Similarity& p) {
 
 /// The initial alignment for a report: the similarity scan → model, its trimmed RMS (model units), the
 /// fraction of scan samples near the model, the truncated chamfer distance model → scan ("uncovered"),
-/// the winning start, the unit guess and where the scale came from, and every start's screening RMS.
+/// the winning start, the unit guess and where the scale came from (and how many scale hypotheses were
+/// searched), and every start's screening RMS.
 inline nlohmann::json alignment_json(const align::AlignReport& a) {
   nlohmann::json starts = nlohmann::json::array();
   for (std::size_t k = 0; k < a.start_names.size() && k < a.start_rms.size(); ++k) {
@@ -30,7 +31,8 @@ inline nlohmann::json alignment_json(const align::AlignReport& a) {
           {"uncovered", a.uncovered},
           {"start", a.start >= 0 ? a.start_names[static_cast<std::size_t>(a.start)] : ""},
           {"scan_unit", a.scan_unit.unit}, {"scan_size", a.scan_unit.size}, {"scale_source", a.scale_source},
-          {"start_scale", a.start_scale}, {"starts", starts}};
+          {"start_scale", a.start_scale}, {"scale_from_size", a.scale_from_size}, {"hypotheses", a.hypotheses},
+          {"starts", starts}};
 }
 
 }  // namespace rmorph::cli

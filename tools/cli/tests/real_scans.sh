@@ -50,6 +50,12 @@ for f in "${files[@]}"; do
   # The warnings: a good fit of a real face has none (stderr and the report agree).
   if grep -q "warning" "$work/$stem.fit.err"; then fail "fit $f warned: $(grep warning "$work/$stem.fit.err")"; fi
   grep -q '"warnings": \[\]' "$work/$stem.fit.json" || fail "fit $f report has warnings"
+  # How many scale hypotheses the alignment searched: the unit guess alone for the scans in a unit, all
+  # three for Demosthenes (no unit: 2.7 units tall).
+  want=1; [ "$stem" = demosthenes-low-res ] && want=3
+  node -e 'const a = JSON.parse(require("fs").readFileSync(process.argv[1])).alignment;
+    if (a.hypotheses !== Number(process.argv[2])) { console.error(`${a.hypotheses} hypotheses (${a.scale_source})`); process.exit(1); }' \
+    "$work/$stem.fit.json" "$want" || fail "fit $f: not $want scale hypotheses searched"
 done
 # Colour from textures in separate files: james (OBJ + MTL + JPG) and the bust (glTF + .bin + JPG).
 grep -q "colours    yes" "$work/james.info" || fail "james: no colour from its MTL texture"
