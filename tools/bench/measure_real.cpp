@@ -1,4 +1,4 @@
-// rmorph_measure_real MODEL.glb SCAN... [--model-landmarks LANDMARKS.json] [--face-crop MM] [--json OUT.json]
+// rmorph_measure_real MODEL.glb SCAN... [--model-landmarks LANDMARKS.json] [--face-crop MM [--face-crop-unitless]] [--json OUT.json]
 //
 // How a model fits real scans (issue 17), the figures of its table: for every scan the unit and scale the
 // alignment found, the fraction of the model matched, the distance scan → fit (RMS over the scan's
@@ -14,7 +14,7 @@
 // ≥ 5 mm, blue where no scan point lands), front and turned. --face-crop MM (with --model-landmarks) also
 // cuts each scan to a ball of MM about the nose tip its fit found (iBUG 30; the face crop of 3D face
 // recognition, FRGC's 100 mm), fits that face-only scan again from nothing and measures it the same way
-// (row "face_crop" of --json). Not a timing benchmark: a measurement, printed as a table.
+// (row "face_crop" of --json); with --face-crop-unitless rescaled into no standard unit first. Not a timing benchmark: a measurement, printed as a table.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -191,6 +191,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> scans;
   fit::FitOptions fit_options;
   double face_crop_mm = 0.0;  // --face-crop MM (needs --model-landmarks)
+  bool face_crop_unitless = false;  // --face-crop-unitless
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--model-landmarks" && i + 1 < argc) {
@@ -201,6 +202,8 @@ int main(int argc, char** argv) {
       fit_options.components_first = std::stoi(argv[++i]);
     } else if (a == "--refuse" && i + 1 < argc) {
       fit_options.refuse_mean_alpha2 = std::stod(argv[++i]);
+    } else if (a == "--face-crop-unitless") {
+      face_crop_unitless = true;
     } else if (a == "--face-crop" && i + 1 < argc) {
       face_crop_mm = std::stod(argv[++i]);
     } else if (a == "--png" && i + 1 < argc) {
@@ -331,7 +334,10 @@ int main(int argc, char** argv) {
     std::string crop_line;
     if (face_crop_mm > 0.0 && lm_vertices.size() > 30 && lm_vertices[30] >= 0 && lm_vertices[30] < fitted.num_vertices()) {
       const Eigen::Vector3d nose = fitted.positions.col(lm_vertices[30]).cast<double>();
-      const mesh::Mesh crop = *crop_ball(*scan, nose, face_crop_mm / mm_per_scan_unit);  // keep flags of its size
+      mesh::Mesh crop = *crop_ball(*scan, nose, face_crop_mm / mm_per_scan_unit);  // keep flags of its size
+      // --face-crop-unitless: the crop rescaled so that 200 mm become 1.25 units, about 6.3 times off from
+      // 0.2 m read in metres and in inches: a face-only scan in no unit (photogrammetry).
+      if (face_crop_unitless) crop.positions *= static_cast<float>(1.25 * mm_per_scan_unit / 200.0);
       nlohmann::json c;
       c["radius_mm"] = face_crop_mm;
       c["vertices"] = crop.num_vertices();

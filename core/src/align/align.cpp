@@ -780,9 +780,14 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
     for (Eigen::Index i = 0; i < m; ++i) near += index_->closest(t.apply(Vector3d(pts.col(i))), od).triangle >= 0;
     return static_cast<double>(near) / static_cast<double>(m);
   };
+  // The skip needs the scan, at the scale found, at least 1 / scale_search_ratio of the reference's size:
+  // a scan in no unit read as one that makes it small can also lie whole on the face, shrunk inside its
+  // bound (seen: a 120 mm face crop in no unit read as inches, 0.12 of the face's size, 96 % uncovered).
   const bool unit_at_bound = at_bound(best, s_unit);
-  const bool search_sizes = scale_search && (unit_at_bound || (best.uncovered >= options.scale_search_cover &&
-                                                               overlap_of(best.fin.transform) < options.scale_search_overlap));
+  const bool face_part = rep.scan_unit.size * best.fin.transform.scale >= unit_.size / options.scale_search_ratio;
+  const bool search_sizes =
+      scale_search && (unit_at_bound || (best.uncovered >= options.scale_search_cover &&
+                                         !(face_part && overlap_of(best.fin.transform) >= options.scale_search_overlap)));
   if (search_sizes) {
     rep.hypotheses = static_cast<int>(hypotheses.size());
     for (std::size_t h = 1; h < hypotheses.size(); ++h) {

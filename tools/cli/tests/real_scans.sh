@@ -113,5 +113,21 @@ const crop_median = crops.length === 5 ? crops[2] : NaN;
 if (!(crop_median <= 1.0)) { console.error(`FAIL: face crops: median RMS ${crop_median} mm > 1.0`); bad++; }
 process.exit(bad ? 1 : 0);' "$work/measure.json" || fail "figures out of bounds (see above)"
 
+# The same scans' 120 mm face crops rescaled into no standard unit (200 mm become 1.25 units), as
+# photogrammetry writes a face: each fits, with no warning. The skip of the size hypotheses
+# (AlignOptions::scale_search_overlap) must not take them: read as inches, three lie whole on the face at
+# 0.12 of its size, and a first form of the skip kept that placement (the fit then matched nothing).
+"$measure" "$model" "${files[@]/#/$scans/}" --model-landmarks "$landmarks" --face-crop 120 --face-crop-unitless \
+  --json "$work/measure_unitless.json" >"$work/measure_unitless.txt" || fail "measure (unitless crops) exited $?"
+node -e '
+let bad = 0;
+for (const r of JSON.parse(require("fs").readFileSync(process.argv[1], "utf8"))) {
+  const stem = r.scan.split("/").pop(), c = r.face_crop;
+  if (!c || c.error) { console.error(`FAIL: ${stem} unitless crop: ${c ? c.error : "not measured"}`); bad++; continue; }
+  if (c.warnings.length) { console.error(`FAIL: ${stem} unitless crop warned: ${c.warnings.join("; ")}`); bad++; }
+  if (!(c.rms_mm <= 1.5)) { console.error(`FAIL: ${stem} unitless crop: RMS ${c.rms_mm} mm`); bad++; }
+}
+process.exit(bad ? 1 : 0);' "$work/measure_unitless.json" || fail "unitless face crops (see above)"
+
 [ $failures = 0 ] && echo "real scans: all checks passed"
 exit $((failures > 0))

@@ -152,8 +152,9 @@ struct AlignOptions {
   /// tried. The best cover wins; it beats the unit guess only by more than region_margin.
   double scale_search_cover = 0.6;
   double scale_search_ratio = 2.5;
-  /// ... but not when the unit guess's scale ended inside its bound with at least scale_search_overlap
-  /// (default 0.95; above 1 = never skip) of the scan's samples within overlap_distance of the reference:
+  /// ... but not when the unit guess's scale ended inside its bound, the scan at that scale is at least
+  /// 1 / scale_search_ratio of the reference's size, and at least scale_search_overlap (default 0.95;
+  /// above 1 = never skip) of the scan's samples lie within overlap_distance of the reference:
   /// the whole scan then lies on the face at that scale, and it covers little of the reference because it
   /// is a small part of a face (a face crop in mm covers 40-60 % of the default model), not because of its
   /// scale. A scan in the wrong unit ends at the bound (seen: Demosthenes, 2.7 units tall, read as inches,
