@@ -747,8 +747,8 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   // Scale hypotheses. First the unit guess's (s0 = u_ref / u_scan). A scan in no standard unit
   // (photogrammetry, a unitless bust) or in one the size rule misreads gets the scale from its size too,
   // unless its unit was given, or the unit scale already covers the reference well (uncovered below
-  // scale_search_cover), or the whole scan lies on the reference at the unit scale inside its bound
-  // (scale_search_overlap): the scan as large as the reference (a face) and scale_search_ratio times as large
+  // scale_search_cover), or the whole scan lies on the reference at the unit scale inside its bound and
+  // is at least 1 / scale_search_ratio of its size (scale_search_overlap): the scan as large as the reference (a face) and scale_search_ratio times as large
   // (a head and shoulders, searched by region). Each hypothesis is searched within [s / f, s · f] (f =
   // max_scale_change); hypotheses within a factor sqrt(f) of one already tried are skipped. The one that
   // covers the reference best (smallest truncated chamfer distance) wins; another beats the unit guess
@@ -783,11 +783,11 @@ StatusOr<AlignReport> Aligner::align(const mesh::Mesh& scan, const AlignOptions&
   // The skip needs the scan, at the scale found, at least 1 / scale_search_ratio of the reference's size:
   // a scan in no unit read as one that makes it small can also lie whole on the face, shrunk inside its
   // bound (seen: a 120 mm face crop in no unit read as inches, 0.12 of the face's size, 96 % uncovered).
-  const bool unit_at_bound = at_bound(best, s_unit);
-  const bool face_part = rep.scan_unit.size * best.fin.transform.scale >= unit_.size / options.scale_search_ratio;
-  const bool search_sizes =
-      scale_search && (unit_at_bound || (best.uncovered >= options.scale_search_cover &&
-                                         !(face_part && overlap_of(best.fin.transform) >= options.scale_search_overlap)));
+  const bool covers_little = best.uncovered >= options.scale_search_cover;
+  const bool part_of_face = covers_little &&
+                            rep.scan_unit.size * best.fin.transform.scale >= unit_.size / options.scale_search_ratio &&
+                            overlap_of(best.fin.transform) >= options.scale_search_overlap;
+  const bool search_sizes = scale_search && (at_bound(best, s_unit) || (covers_little && !part_of_face));
   if (search_sizes) {
     rep.hypotheses = static_cast<int>(hypotheses.size());
     for (std::size_t h = 1; h < hypotheses.size(); ++h) {

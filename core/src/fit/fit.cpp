@@ -393,7 +393,7 @@ std::vector<std::string> quality_warnings(const FitResult& r, double model_diago
     // The fit's own scale (pose: model → scan, so 1 / pose.scale is scan → model) far from the one its
     // start came from: the fit estimates the scale too and can drift with it (seen: a forehead-only scan
     // aligned upside down at about its size, then grown sixfold by the fit to a small residual). A unit is
-    // a strong prior (adult faces differ in size by some 10 %), so the drift is measured from the unit's
+    // a strong prior (a face's size in a known unit varies little), so the drift is measured from the unit's
     // scale; a size rule only says "about as large as the face", so it is measured from the scale the
     // alignment found from it (seen: a face crop in no unit, 0.6 times the model's size, aligned and
     // fitted right at 1.66 times off the size rule's scale).

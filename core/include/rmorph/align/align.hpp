@@ -156,8 +156,8 @@ struct AlignOptions {
   /// 1 / scale_search_ratio of the reference's size, and at least scale_search_overlap (default 0.95;
   /// above 1 = never skip) of the scan's samples lie within overlap_distance of the reference:
   /// the whole scan then lies on the face at that scale, and it covers little of the reference because it
-  /// is a small part of a face (a face crop in mm covers 40-60 % of the default model), not because of its
-  /// scale. A scan in the wrong unit ends at the bound (seen: Demosthenes, 2.7 units tall, read as inches,
+  /// is a small part of a face (the 80-120 mm face crops of the real scans matched 32-56 % of the default
+  /// model), not because of its scale. A scan in the wrong unit ends at the bound (seen: Demosthenes, 2.7 units tall, read as inches,
   /// lay whole on the face at the bound), mostly off the reference, or small (seen: a 120 mm face crop in
   /// no unit read as inches lay whole on the face inside its bound at 0.12 of the face's size).
   double scale_search_overlap = 0.95;
