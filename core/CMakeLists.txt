@@ -5,6 +5,7 @@ add_library(rmorph_core STATIC
   src/mesh/surface_index.cpp
   src/mesh/scan_matcher.cpp
   src/mesh/submesh.cpp
+  src/mesh/texture.cpp
   src/fit/fit.cpp
   src/fit/completion.cpp
   src/fit/correspond.cpp

@@ -6,6 +6,7 @@ set(RMORPH_TEST_SOURCES
   common/test_status.cpp
   common/test_toolchain.cpp
   mesh/test_mesh.cpp
+  mesh/test_texture.cpp
   model/test_linear_model.cpp
   model/test_morphable_model.cpp
   model/test_synthesizer.cpp

@@ -146,6 +146,19 @@ TEST_CASE("glTF in parts: an external .bin and texture beside the file give the 
   // The texture really colours the grid: every channel runs from dark to bright over it.
   CHECK(want.colors.rowwise().maxCoeff().minCoeff() > 0.7f);
   CHECK(want.colors.rowwise().minCoeff().maxCoeff() < 0.3f);
+  // And it is kept as the surface texture: one 2 × 2 image, every triangle on it with its corners'
+  // TEXCOORD_0 (v = 0 the top row, as glTF writes it).
+  REQUIRE(want.has_texture());
+  REQUIRE(want.texture->images.size() == 1);
+  CHECK(want.texture->images[0]->width == 2);
+  CHECK((want.texture->image.array() == 0).all());
+  for (Eigen::Index t = 0; t < want.num_triangles(); ++t) {
+    for (int k = 0; k < 3; ++k) {
+      const int v = want.triangles(k, t), i = v % (kGrid + 1), j = v / (kGrid + 1);
+      const Eigen::Vector2f uv(-0.1f + 1.2f * static_cast<float>(i) / kGrid, -0.1f + 1.2f * static_cast<float>(j) / kGrid);
+      CHECK(want.texture->uv.col(3 * t + k) == uv);
+    }
+  }
 
   for (const bool through_dispatcher : {true, false}) {
     INFO((through_dispatcher ? "read_mesh" : "read_gltf_mesh"));
@@ -156,6 +169,9 @@ TEST_CASE("glTF in parts: an external .bin and texture beside the file give the 
     CHECK(got->triangles == want.triangles);
     REQUIRE(got->has_colors());
     CHECK(got->colors == want.colors);  // the same core sampling: bit-exact
+    REQUIRE(got->has_texture());
+    CHECK(got->texture->uv == want.texture->uv);
+    CHECK(got->texture->images[0]->rgb == want.texture->images[0]->rgb);
   }
 
   // Through open_related: it is asked for the percent-decoded names, nothing else.

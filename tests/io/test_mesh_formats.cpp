@@ -137,12 +137,32 @@ TEST_CASE("OBJ .mtl map_Kd texture colours the vertices (bilinear, linear RGB)",
   CHECK((r->colors.col(3) - red).norm() < 1e-6f);
   // Vertex 5 is only in a face of the untextured material: its Kd 0.5 (sRGB).
   CHECK(r->colors(0, 4) == Approx(rmorph::io::srgb_to_linear(0.5f)));
+  // The surface texture: the quad's two triangles on the image with their corners' (u, 1 − v), the
+  // grey face untextured (issue 18: colour between the vertices is read from the image itself).
+  REQUIRE(r->has_texture());
+  REQUIRE(r->texture->num_triangles() == 3);
+  REQUIRE(r->texture->images.size() == 1);
+  CHECK(r->texture->images[0]->width == 2);
+  CHECK(r->texture->images[0]->factor == Eigen::Vector3f::Ones());
+  CHECK(r->texture->image == Eigen::Vector3i(0, 0, -1));
+  for (Eigen::Index t = 0; t < 2; ++t) {
+    for (int k = 0; k < 3; ++k) {
+      const int v = r->triangles(k, t);  // vt i belongs to vertex i here
+      const Eigen::Vector2f want(v == 0 || v == 3 ? 0.25f : 0.75f, v < 2 ? 0.75f : 0.25f);
+      CHECK((r->texture->uv.col(3 * t + k) - want).norm() < 1e-7f);
+    }
+  }
+  // Read through the texture at a corner, the colour is that corner's vertex colour.
+  auto sampler = rmorph::mesh::TextureSampler::build(r->texture);
+  REQUIRE(sampler.ok());
+  CHECK((sampler->color(0, Eigen::Vector3d(1, 0, 0), 1.0).value() - r->colors.col(r->triangles(0, 0))).norm() < 1e-6f);
   // From bytes with no way to open the .mtl: no colours, same geometry.
   const auto bytes = rmorph::io::read_file(rmorph::test::data_path("textured_quad.obj"));
   REQUIRE(bytes.ok());
   const auto plain = rmorph::io::read_obj_bytes(*bytes, "textured_quad.obj");
   REQUIRE(plain.ok());
   CHECK_FALSE(plain->has_colors());
+  CHECK_FALSE(plain->has_texture());
   CHECK(plain->positions == r->positions);
   // A sample halfway between texels is the mean of their linear values.
   MeshReadOptions options;
@@ -170,6 +190,7 @@ TEST_CASE("OBJ: a missing .mtl or texture leaves the mesh uncoloured — a broke
   const auto no_tex = obj("mtllib ok.mtl\n" + body, options);
   REQUIRE(no_tex.ok());
   CHECK(no_tex->has_colors());  // the material's Kd (white by default)
+  CHECK_FALSE(no_tex->has_texture());
   const auto bad = obj("mtllib bad.mtl\n" + body, options);
   REQUIRE_FALSE(bad.ok());
   CHECK_THAT(bad.status().message(), StartsWith("scan.obj: texture bad.png: "));

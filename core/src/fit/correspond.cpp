@@ -112,7 +112,12 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
   const mesh::Mesh scan_m = out.pose.inverse().apply(scan);  // the scan in the model's frame and unit
   auto scan_param = param::Parameterization::build(scan_m, frame);
   if (!scan_param.ok()) return scan_param.status().with_context(scan_name);
-  const mesh::Mesh& target = out.fit.approximation;  // kReferenceFlow: α = 0, the mean (with β)
+  mesh::Mesh target = out.fit.approximation;  // kReferenceFlow: α = 0, the mean (with β)
+  if (options.approximation_texture) {
+    RMORPH_RETURN_IF_ERROR(mesh::validate(*options.approximation_texture, target.num_triangles()).with_context(
+        "correspond: the approximation's texture"));
+    target.texture = options.approximation_texture;
+  }
   RMORPH_ASSIGN_OR_RETURN(const param::CylImage target_image, param::rasterize(target, frame));
   report_progress(progress, "flow", 0.0, "cylindrical images");
 
@@ -134,7 +139,7 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
   out.warped.positions = Matrix3Xf::Zero(3, n);
   out.warped.triangles = model.triangles;
   out.warped.valid = MaskX::Zero(n);
-  const bool colors = scan.has_colors();
+  const bool colors = scan.has_colors() || scan.has_texture();
   if (colors) out.warped.colors = Matrix3Xf::Zero(3, n);
   const param::Image& ti = target_image.image;
   Eigen::Index found = 0;
@@ -151,12 +156,7 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
     const auto sp = scan_param->inverse(q);
     if (!sp) continue;
     out.warped.positions.col(i) = sp->point.cast<float>();
-    if (colors) {
-      const auto c = scan.triangles.col(sp->triangle);
-      Vector3d col = Vector3d::Zero();
-      for (int k = 0; k < 3; ++k) col += sp->barycentric[k] * scan.colors.col(c[k]).cast<double>();
-      out.warped.colors.col(i) = col.cast<float>();
-    }
+    if (colors) out.warped.colors.col(i) = scan_param->color(*sp).value_or(Vector3f::Zero());  // texture or vertex colours
     out.warped.valid[i] = 1;
     ++found;
   }

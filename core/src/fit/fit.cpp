@@ -434,7 +434,7 @@ StatusOr<FitResult> Fitter::finish() const {
   r.warped.positions.resize(3, n);
   r.warped.triangles = model_->triangles;
   r.warped.valid = MaskX::Zero(n);
-  const bool colors = scan_->has_colors();
+  const bool colors = scan_->has_colors() || scan_->has_texture();
   if (colors) r.warped.colors = Matrix3Xf::Zero(3, n);
   r.distance = VectorXd::Constant(n, std::numeric_limits<double>::infinity());
   double sum2 = 0.0;

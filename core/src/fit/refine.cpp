@@ -291,7 +291,7 @@ StatusOr<Refinement> refine(const mesh::Mesh& approximation, const mesh::Mesh& s
   out.warped.positions = out.deformed.positions;  // placeholders where missing
   out.warped.triangles = approximation.triangles;
   out.warped.valid = MaskX::Zero(n);
-  const bool colors = scan.has_colors();
+  const bool colors = scan.has_colors() || scan.has_texture();
   if (colors) out.warped.colors = Matrix3Xf::Zero(3, n);
   Eigen::Index found = 0;
   double sum2 = 0.0;

@@ -4,9 +4,11 @@
 // (gltf_common.hpp); this file walks the default scene and merges its triangle primitives into one mesh.
 #include "rmorph/io/gltf.hpp"
 
+#include <array>
 #include <cctype>
 #include <cmath>
 #include <map>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
@@ -33,7 +35,7 @@ constexpr int kModeFan = 6;
 struct ImageStore {
   std::vector<bool> wanted;  ///< by image index
   std::int64_t pixels_left = 2 * image_detail::kMaxTexturePixels;
-  std::map<int, image_detail::Rgba8Image> images;
+  std::map<int, std::shared_ptr<const mesh::TextureImage>> images;
   std::map<int, std::string> errors;
 };
 
@@ -63,7 +65,7 @@ void store_image(ImageStore* store, int index, std::span<const std::uint8_t> byt
   auto image = image_detail::decode_image(bytes, what);
   if (image.ok()) {
     store->pixels_left -= static_cast<std::int64_t>(image->width) * image->height;
-    store->images[index] = std::move(image).value();
+    store->images[index] = std::make_shared<const mesh::TextureImage>(std::move(image).value());
   } else {
     store->errors[index] = image.status().message();
   }
@@ -255,6 +257,12 @@ struct Builder {
   std::vector<std::int32_t> triangles;
   bool any_color = false;
   std::uint64_t max_elements = 0;
+  // The surface texture: per triangle its image (−1 none) and corners' (u, v); the images by (glTF image,
+  // baseColorFactor), each such pair one TextureImage sharing the decoded texels.
+  std::vector<std::int32_t> triangle_image;
+  std::vector<float> corner_uv;
+  std::vector<std::shared_ptr<const mesh::TextureImage>> images;
+  std::map<std::pair<const mesh::TextureImage*, std::array<float, 3>>, int> image_index;
 };
 
 /// Reads the index list of a primitive, or 0..n−1 when it has none.
@@ -300,12 +308,12 @@ Status read_indices(const tinygltf::Model& g, const AccessorReader& reader, cons
   return ok_status();
 }
 
-/// The base colour texture's decoded image and its TEXCOORD set, or nullptr.
-StatusOr<const image_detail::Rgba8Image*> base_color_image(const tinygltf::Model& g, const ImageStore& store,
-                                                           const tinygltf::Material& mat, const std::string& where,
-                                                           int* texcoord) {
+/// The base colour texture's decoded image and its TEXCOORD set, or null.
+StatusOr<std::shared_ptr<const mesh::TextureImage>> base_color_image(const tinygltf::Model& g, const ImageStore& store,
+                                                                     const tinygltf::Material& mat,
+                                                                     const std::string& where, int* texcoord) {
   const int tex = mat.pbrMetallicRoughness.baseColorTexture.index;
-  if (tex < 0) return static_cast<const image_detail::Rgba8Image*>(nullptr);
+  if (tex < 0) return std::shared_ptr<const mesh::TextureImage>();
   if (static_cast<std::size_t>(tex) >= g.textures.size()) {
     return invalid_data(where + ": the base colour texture " + num(tex) + " does not exist");
   }
@@ -319,7 +327,7 @@ StatusOr<const image_detail::Rgba8Image*> base_color_image(const tinygltf::Model
     return invalid_data(where + ": image " + num(source) + " of the base colour texture has no data");
   }
   *texcoord = mat.pbrMetallicRoughness.baseColorTexture.texCoord;
-  return &it->second;
+  return it->second;
 }
 
 Status add_primitive(const tinygltf::Model& g, const AccessorReader& reader, const ImageStore& store,
@@ -346,7 +354,7 @@ Status add_primitive(const tinygltf::Model& g, const AccessorReader& reader, con
 
   // Colour: COLOR_0 × base colour texture × baseColorFactor.
   Vector3f factor = Vector3f::Ones();
-  const image_detail::Rgba8Image* image = nullptr;
+  std::shared_ptr<const mesh::TextureImage> image;
   int texcoord = 0;
   if (prim.material >= 0) {
     if (static_cast<std::size_t>(prim.material) >= g.materials.size()) {
@@ -368,15 +376,16 @@ Status add_primitive(const tinygltf::Model& g, const AccessorReader& reader, con
     RMORPH_RETURN_IF_ERROR(reader.read_vec3(col, count, true, color.data(), where + ": COLOR_0"));
     has_color = true;
   }
+  std::vector<float> uv;  // 2 per vertex when the primitive is textured
   if (image != nullptr) {
     const std::string tc_name = "TEXCOORD_" + std::to_string(texcoord);
     const int tc = attribute(prim.attributes, tc_name.c_str());
     if (tc >= 0) {
       RMORPH_RETURN_IF_ERROR(reader.check_fits(tc, where + ": " + tc_name));
-      std::vector<float> uv(2 * n);
+      uv.resize(2 * n);
       RMORPH_RETURN_IF_ERROR(reader.read_vec2(tc, count, uv.data(), where + ": " + tc_name));
       for (std::size_t i = 0; i < n; ++i) {
-        const Vector3f s = image_detail::sample_linear_rgb(*image, uv[2 * i], uv[2 * i + 1], /*v_up=*/false);
+        const Vector3f s = mesh::sample_bilinear(*image, uv[2 * i], uv[2 * i + 1]);
         for (int c = 0; c < 3; ++c) color[3 * i + static_cast<std::size_t>(c)] *= s[c];
       }
       has_color = true;
@@ -432,6 +441,26 @@ Status add_primitive(const tinygltf::Model& g, const AccessorReader& reader, con
     b->colors.insert(b->colors.end(), color.begin(), color.end());
   }
   b->triangles.insert(b->triangles.end(), tris.begin(), tris.end());
+  // The surface texture: the image times baseColorFactor (COLOR_0 under a texture is not carried there).
+  int image_id = -1;
+  if (!uv.empty()) {
+    const auto key = std::make_pair(image.get(), std::array<float, 3>{factor[0], factor[1], factor[2]});
+    const auto [it, inserted] = b->image_index.try_emplace(key, static_cast<int>(b->images.size()));
+    if (inserted) {
+      auto im = std::make_shared<mesh::TextureImage>(*image);  // (texels copied once per factor)
+      im->factor = factor;
+      b->images.push_back(std::move(im));
+    }
+    image_id = it->second;
+  }
+  for (std::size_t t = 0; t < tris.size(); t += 3) {
+    b->triangle_image.push_back(image_id);
+    for (std::size_t k = 0; k < 3; ++k) {
+      const std::size_t v = static_cast<std::size_t>(tris[t + k]) - first;
+      b->corner_uv.push_back(image_id >= 0 ? uv[2 * v] : 0.0f);
+      b->corner_uv.push_back(image_id >= 0 ? uv[2 * v + 1] : 0.0f);
+    }
+  }
   return ok_status();
 }
 
@@ -490,6 +519,13 @@ StatusOr<mesh::Mesh> extract_mesh(const tinygltf::Model& g, const ImageStore& st
   m.positions = Eigen::Map<const Matrix3Xf>(b.positions.data(), 3, n);
   m.triangles = Eigen::Map<const Matrix3Xi>(b.triangles.data(), 3, static_cast<Eigen::Index>(b.triangles.size() / 3));
   if (b.any_color) m.colors = Eigen::Map<const Matrix3Xf>(b.colors.data(), 3, n);
+  if (!b.images.empty()) {
+    auto tex = std::make_shared<mesh::SurfaceTexture>();
+    tex->images = std::move(b.images);
+    tex->uv = Eigen::Map<const Matrix2Xf>(b.corner_uv.data(), 2, static_cast<Eigen::Index>(b.corner_uv.size() / 2));
+    tex->image = Eigen::Map<const Eigen::VectorXi>(b.triangle_image.data(), static_cast<Eigen::Index>(b.triangle_image.size()));
+    m.texture = std::move(tex);
+  }
   RMORPH_RETURN_IF_ERROR(mesh::validate(m, options.validate));
   return m;
 }

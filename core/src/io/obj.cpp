@@ -182,6 +182,7 @@ struct Parsed {
   std::vector<float> uvs;        // 2 per vt
   std::vector<std::int32_t> triangles;
   std::vector<Corner> corners;   // every face corner, for texture colours
+  std::vector<Corner> triangle_corners;  // 3 per triangle, for the surface texture
   std::vector<std::string> mtllibs;
   std::vector<std::string> material_names;  // usemtl names, index = Corner::mat
   bool any_color = false;
@@ -317,7 +318,10 @@ Status parse_obj(std::string_view text, const MeshReadOptions& options, Parsed* 
         return invalid_data(where + "more than " + std::to_string(max) + " triangles (MeshReadOptions::max_elements)");
       }
       for (const auto& t : tris) {
-        for (std::size_t k = 0; k < 3; ++k) p->triangles.push_back(face[t[k]].v);
+        for (std::size_t k = 0; k < 3; ++k) {
+          p->triangles.push_back(face[t[k]].v);
+          p->triangle_corners.push_back(face[t[k]]);
+        }
       }
       p->corners.insert(p->corners.end(), face.begin(), face.end());
     } else if (key == "usemtl") {
@@ -335,10 +339,13 @@ Status parse_obj(std::string_view text, const MeshReadOptions& options, Parsed* 
   return ok_status();
 }
 
-/// Colours from the materials' textures, or their Kd where a vertex has no texture sample (both linear).
-/// Leaves `colors` empty when no .mtl could be opened or no face uses a material it defines.
+/// Colours from the materials' textures, or their Kd where a vertex has no texture sample (both linear),
+/// and the surface texture: every triangle whose material has a texture that could be read and whose
+/// three corners have texture coordinates gets that image and their (u, 1 − v). Leaves `colors` empty
+/// when no .mtl could be opened or no face uses a material it defines, and `texture` null when no
+/// triangle is textured.
 Status texture_colors(const Parsed& p, const std::string& name, const OpenRelatedFile& open, Eigen::Index n,
-                      Matrix3Xf* colors) {
+                      Matrix3Xf* colors, std::shared_ptr<const mesh::SurfaceTexture>* texture) {
   std::map<std::string, Material> materials;
   bool loaded = false;
   for (const std::string& lib : p.mtllibs) {
@@ -359,7 +366,7 @@ Status texture_colors(const Parsed& p, const std::string& name, const OpenRelate
   }
   if (!loaded) return ok_status();
   std::vector<const Material*> by_index(p.material_names.size(), nullptr);
-  std::map<std::string, image_detail::Rgba8Image> textures;
+  std::map<std::string, std::shared_ptr<const mesh::TextureImage>> textures;  // null: could not be opened
   for (std::size_t i = 0; i < p.material_names.size(); ++i) {
     const auto it = materials.find(p.material_names[i]);
     if (it == materials.end()) continue;
@@ -368,11 +375,11 @@ Status texture_colors(const Parsed& p, const std::string& name, const OpenRelate
     if (tex.empty() || textures.count(tex) != 0) continue;
     auto bytes = open(tex);
     if (!bytes.ok()) {
-      textures[tex] = {};  // missing texture: Kd colours the faces
+      textures[tex] = nullptr;  // missing texture: Kd colours the faces
       continue;
     }
     RMORPH_ASSIGN_OR_RETURN(auto image, image_detail::decode_image(*bytes, name + ": texture " + printable(tex)));
-    textures[tex] = std::move(image);
+    textures[tex] = std::make_shared<const mesh::TextureImage>(std::move(image));
   }
   Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(3, n);
   Eigen::VectorXd count = Eigen::VectorXd::Zero(n);
@@ -385,11 +392,11 @@ Status texture_colors(const Parsed& p, const std::string& name, const OpenRelate
     any = true;
     flat.col(c.v) = m->kd;
     if (m->texture.empty() || c.vt < 0) continue;
-    const image_detail::Rgba8Image& img = textures[m->texture];
-    if (img.width == 0) continue;
+    const auto& img = textures[m->texture];
+    if (!img) continue;
     const float u = p.uvs[2 * static_cast<std::size_t>(c.vt)];
     const float v = p.uvs[2 * static_cast<std::size_t>(c.vt) + 1];
-    const Vector3f s = image_detail::sample_linear_rgb(img, u, v, /*v_up=*/true);
+    const Vector3f s = mesh::sample_bilinear(*img, u, 1.0f - v);  // OBJ's v grows upwards
     sum.col(c.v) += s.cast<double>();
     count[c.v] += 1.0;
   }
@@ -398,6 +405,31 @@ Status texture_colors(const Parsed& p, const std::string& name, const OpenRelate
   for (Eigen::Index i = 0; i < n; ++i) {
     if (count[i] > 0) colors->col(i) = (sum.col(i) / count[i]).cast<float>();
   }
+
+  // The surface texture, images numbered in the order the triangles first use them.
+  const auto nt = static_cast<Eigen::Index>(p.triangle_corners.size() / 3);
+  auto tex = std::make_shared<mesh::SurfaceTexture>();
+  tex->uv = Matrix2Xf::Zero(2, 3 * nt);
+  tex->image = Eigen::VectorXi::Constant(nt, -1);
+  std::map<const mesh::TextureImage*, int> image_index;
+  bool textured = false;
+  for (Eigen::Index t = 0; t < nt; ++t) {
+    const Corner* c = p.triangle_corners.data() + 3 * t;
+    if (c[0].mat < 0) continue;  // a face's corners share its material
+    const Material* m = by_index[static_cast<std::size_t>(c[0].mat)];
+    if (m == nullptr || m->texture.empty() || c[0].vt < 0 || c[1].vt < 0 || c[2].vt < 0) continue;
+    const auto& img = textures[m->texture];
+    if (!img) continue;
+    const auto [it, inserted] = image_index.try_emplace(img.get(), static_cast<int>(tex->images.size()));
+    if (inserted) tex->images.push_back(img);
+    tex->image[t] = it->second;
+    for (int k = 0; k < 3; ++k) {
+      const auto vt = static_cast<std::size_t>(c[k].vt);
+      tex->uv.col(3 * t + k) = Eigen::Vector2f(p.uvs[2 * vt], 1.0f - p.uvs[2 * vt + 1]);
+    }
+    textured = true;
+  }
+  if (textured) *texture = std::move(tex);
   return ok_status();
 }
 
@@ -422,7 +454,7 @@ StatusOr<mesh::Mesh> read_obj_bytes(std::span<const std::uint8_t> bytes, const s
     m.colors.resize(3, n);
     for (Eigen::Index i = 0; i < 3 * n; ++i) m.colors.data()[i] = srgb_to_linear(p.colors[static_cast<std::size_t>(i)]);
   } else if (options.open_related && !p.mtllibs.empty()) {
-    const Status s = texture_colors(p, name, options.open_related, n, &m.colors);
+    const Status s = texture_colors(p, name, options.open_related, n, &m.colors, &m.texture);
     if (!s.ok()) return s;
   }
   const Status valid = mesh::validate(m, options.validate);

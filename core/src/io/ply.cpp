@@ -304,34 +304,16 @@ Status assign_roles(Header& header, const PlyReadOptions& options) {
 // ---------------------------------------------------------------------------------------------------
 // Colour and number conversion
 
-double srgb_to_linear_d(double v) {
-  if (std::isnan(v)) return v;
-  v = std::clamp(v, 0.0, 1.0);
-  return v <= 0.04045 ? v / 12.92 : std::pow((v + 0.055) / 1.055, 2.4);
-}
-
-double linear_to_srgb_d(double v) {
-  if (std::isnan(v)) return v;
-  v = std::clamp(v, 0.0, 1.0);
-  return v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1.0 / 2.4) - 0.055;
-}
-
-const std::array<float, 256>& uchar_to_linear_table() {
-  static const std::array<float, 256> table = [] {
-    std::array<float, 256> t{};
-    for (int i = 0; i < 256; ++i) t[static_cast<std::size_t>(i)] = static_cast<float>(srgb_to_linear_d(i / 255.0));
-    return t;
-  }();
-  return table;
-}
+using mesh::srgb_to_linear;  // IEC 61966-2-1, on doubles
+using mesh::linear_to_srgb;
 
 /// A file colour (uchar, ushort, or float/double in [0, 1], sRGB-encoded) as linear RGB. Non-finite
 /// float values pass through unchanged so that validation names them.
 float decode_color(Type t, double v) {
   switch (t) {
-    case Type::kUint8: return uchar_to_linear_table()[static_cast<std::size_t>(v)];
-    case Type::kUint16: return static_cast<float>(srgb_to_linear_d(v / 65535.0));
-    default: return std::isfinite(v) ? static_cast<float>(srgb_to_linear_d(v)) : static_cast<float>(v);
+    case Type::kUint8: return mesh::srgb8_to_linear(static_cast<std::uint8_t>(v));
+    case Type::kUint16: return static_cast<float>(srgb_to_linear(v / 65535.0));
+    default: return std::isfinite(v) ? static_cast<float>(srgb_to_linear(v)) : static_cast<float>(v);
   }
 }
 
@@ -344,7 +326,7 @@ float to_float(double v) {
 }
 
 std::uint8_t linear_to_uchar(float v) {
-  const double s = linear_to_srgb_d(v);
+  const double s = linear_to_srgb(v);
   if (!(s > 0.0)) return 0;  // also NaN (a missing vertex's colour may be anything)
   return static_cast<std::uint8_t>(std::lround(std::min(s, 1.0) * 255.0));
 }
@@ -831,8 +813,8 @@ class LittleEndianWriter {
 
 }  // namespace
 
-float srgb_to_linear(float v) { return static_cast<float>(srgb_to_linear_d(v)); }
-float linear_to_srgb(float v) { return static_cast<float>(linear_to_srgb_d(v)); }
+float srgb_to_linear(float v) { return static_cast<float>(mesh::srgb_to_linear(static_cast<double>(v))); }
+float linear_to_srgb(float v) { return static_cast<float>(mesh::linear_to_srgb(static_cast<double>(v))); }
 
 StatusOr<mesh::Mesh> read_ply_bytes(std::span<const std::uint8_t> bytes, const std::string& name,
                                     const PlyReadOptions& options) {

@@ -250,6 +250,12 @@ StatusOr<IterationReport> Learner::step(ProgressSink* progress, const CancelToke
       fit::CorrespondOptions co = options_.correspond;
       co.method = method;
       co.fit.seed = example_seed(options_.seed, j, i);
+      // The first step's model is the reference scan: its approximation is drawn with the reference's
+      // own texture image where it has one (the model holds only its vertex colours).
+      if (first_model && scans_[static_cast<std::size_t>(reference_)].has_texture() &&
+          scans_[static_cast<std::size_t>(reference_)].num_triangles() == model_.triangles.cols()) {
+        co.approximation_texture = scans_[static_cast<std::size_t>(reference_)].texture;
+      }
       if (thread_count(options_.threads) > 1) {  // the examples run in parallel
         co.fit.align.threads = 1;
         co.fit.threads = 1;

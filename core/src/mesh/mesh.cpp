@@ -68,6 +68,7 @@ Status validate(const Mesh& mesh, const ValidateOptions& options) {
   }
   RMORPH_RETURN_IF_ERROR(check_finite_columns(mesh.positions, mesh, "coordinate"));
   if (mesh.has_colors()) RMORPH_RETURN_IF_ERROR(check_finite_columns(mesh.colors, mesh, "colour"));
+  if (mesh.has_texture()) RMORPH_RETURN_IF_ERROR(validate(*mesh.texture, mesh.num_triangles()));
 
   // Duplicates: the sorted vertex triples, sorted, compared with their neighbours (an unordered_set was
   // 2.5 s on 2M triangles, seen by the PLY benchmark; the sort is O(f log f) on 16-byte records).

@@ -45,6 +45,25 @@ StatusOr<ScanMatcher> ScanMatcher::build(const Mesh& scan) {
       }
     }
   }
+  if (scan.has_texture()) {
+    // Colour from the texture, averaged over the texels of one mean scan edge: what a vertex colour of
+    // the scan would hold if the scanner had filtered its texture into it.
+    RMORPH_ASSIGN_OR_RETURN(m.texture_, TextureSampler::build(scan.texture));
+    double edges = 0.0;
+    Eigen::Index count = 0;
+    const VectorXd areas = triangle_areas(scan);
+    for (Eigen::Index t = 0; t < scan.num_triangles(); ++t) {
+      if (!drawable(t)) continue;
+      const auto c = scan.triangles.col(t);
+      for (int j = 0; j < 3; ++j) edges += (scan.positions.col(c[j]) - scan.positions.col(c[(j + 1) % 3])).cast<double>().norm();
+      count += 3;
+    }
+    const double edge = count > 0 ? edges / static_cast<double>(count) : 0.0;
+    m.footprint_.assign(static_cast<std::size_t>(scan.num_triangles()), 0.0f);
+    for (Eigen::Index t = 0; t < scan.num_triangles(); ++t) {
+      m.footprint_[static_cast<std::size_t>(t)] = static_cast<float>(edge * m.texture_->texels_per_unit(t, areas[t]));
+    }
+  }
   return m;
 }
 
@@ -79,7 +98,10 @@ ScanMatch ScanMatcher::match(const Vector3d& query, const Vector3d& query_normal
   m.point = cp.point;
   m.normal = n;
   m.distance = cp.distance;
-  if (scan_->has_colors()) {
+  if (texture_ && texture_->textured(cp.triangle)) {
+    m.color = texture_->sample(texture_->texture().image[cp.triangle], texture_->uv(cp.triangle, cp.barycentric),
+                               footprint_[static_cast<std::size_t>(cp.triangle)]).cast<double>();
+  } else if (scan_->has_colors()) {
     for (int j = 0; j < 3; ++j) m.color += cp.barycentric[j] * scan_->colors.col(corners[j]).cast<double>();
   }
   return m;

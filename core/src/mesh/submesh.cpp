@@ -31,11 +31,24 @@ StatusOr<Mesh> keep_vertices(const Mesh& mesh, const std::vector<std::uint8_t>& 
   for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t)
     count += mapped(t, 0) >= 0 && mapped(t, 1) >= 0 && mapped(t, 2) >= 0;
   out.triangles.resize(3, count);
+  std::shared_ptr<SurfaceTexture> texture;
+  if (mesh.has_texture()) {  // the kept triangles' corner coordinates and images, the same images
+    texture = std::make_shared<SurfaceTexture>();
+    texture->images = mesh.texture->images;
+    texture->uv.resize(2, 3 * count);
+    texture->image.resize(count);
+  }
   count = 0;
   for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
     const Eigen::Vector3i c(mapped(t, 0), mapped(t, 1), mapped(t, 2));
-    if (c.minCoeff() >= 0) out.triangles.col(count++) = c;
+    if (c.minCoeff() < 0) continue;
+    if (texture) {
+      texture->uv.middleCols<3>(3 * count) = mesh.texture->uv.middleCols<3>(3 * t);
+      texture->image[count] = mesh.texture->image[t];
+    }
+    out.triangles.col(count++) = c;
   }
+  out.texture = std::move(texture);
   return out;
 }
 

@@ -9,6 +9,7 @@ namespace rmorph {
 
 using Matrix3Xf = Eigen::Matrix<float, 3, Eigen::Dynamic>;     ///< 3×n points or colours, float32
 using Matrix3Xi = Eigen::Matrix<std::int32_t, 3, Eigen::Dynamic>;  ///< 3×f triangle vertex indices
+using Matrix2Xf = Eigen::Matrix<float, 2, Eigen::Dynamic>;     ///< 2×m texture coordinates, float32
 using MatrixXf = Eigen::MatrixXf;
 using MatrixXd = Eigen::MatrixXd;
 using VectorXf = Eigen::VectorXf;

@@ -15,6 +15,7 @@
 // the fitted approximation, and the classic pipeline's flow against the reference (the mean) alone.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -61,6 +62,11 @@ struct CorrespondOptions {
   /// A vertex hidden behind another layer of the approximation at its own image position (its r more than
   /// this below the image's r there, millimetres; default 2) is marked missing.
   double occlusion_mm = 2.0;
+  /// A texture on the model's triangles for the approximation's cylindrical image (the flow methods),
+  /// or null (default): the model's vertex colours. The learning loop's first step, whose model is the
+  /// reference scan itself, passes the reference's own texture (issue 18 item 1). Must match the
+  /// model's triangle count.
+  std::shared_ptr<const mesh::SurfaceTexture> approximation_texture;
 };
 
 /// The flow's channel weights w_c of eq. 3 for the (r, R, G, B) images of a model whose unit is

@@ -4,10 +4,12 @@
 // vertices (the paper's sec. 3: a missing vertex removes its three coordinates).
 #pragma once
 
+#include <memory>
 #include <string>
 
 #include "rmorph/common/eigen.hpp"
 #include "rmorph/common/status.hpp"
+#include "rmorph/mesh/texture.hpp"
 
 namespace rmorph::mesh {
 
@@ -16,11 +18,16 @@ struct Mesh {
   Matrix3Xf colors;     ///< 3×n linear RGB in [0, 1], or 3×0 when the mesh has no colour
   Matrix3Xi triangles;  ///< 3×f vertex indices, counter-clockwise seen from outside (glTF's convention)
   MaskX valid;          ///< n flags (1 observed, 0 missing), or empty when every vertex is observed
+  /// Colour through texture coordinates (mesh/texture.hpp), or null. Shared and immutable: copies of a
+  /// mesh share it, so whatever changes `triangles` must give the copy a texture of its own (or none).
+  /// Where a triangle has a texture image it, not `colors`, is the surface's colour there.
+  std::shared_ptr<const SurfaceTexture> texture;
 
   [[nodiscard]] Eigen::Index num_vertices() const { return positions.cols(); }
   [[nodiscard]] Eigen::Index num_triangles() const { return triangles.cols(); }
   [[nodiscard]] bool has_colors() const { return colors.cols() != 0; }
   [[nodiscard]] bool has_mask() const { return valid.size() != 0; }
+  [[nodiscard]] bool has_texture() const { return texture != nullptr; }
   /// True when vertex `i` is observed (always true without a mask). Requires 0 <= i < n.
   [[nodiscard]] bool is_valid(Eigen::Index i) const { return valid.size() == 0 || valid[i] != 0; }
   /// Number of observed vertices (n without a mask).
@@ -40,7 +47,8 @@ struct ValidateOptions {
 /// Checks a mesh. Returns OK, or kInvalidData whose message names the element, e.g.
 /// "vertex 1021 has a NaN coordinate" or "triangle 7 refers to vertex 900 but the mesh has 512".
 /// Positions of vertices marked missing are not checked (they may be NaN in files). Colours must be
-/// finite; values outside [0, 1] are accepted (they are clamped where displayed).
+/// finite; values outside [0, 1] are accepted (they are clamped where displayed). A texture must match the
+/// triangles (mesh/texture.hpp, `validate`).
 Status validate(const Mesh& mesh, const ValidateOptions& options = {});
 
 /// Axis-aligned bounds over the observed vertices. `lo`, `hi` are 3-vectors; both NaN when no vertex is

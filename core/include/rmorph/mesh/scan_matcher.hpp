@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -21,7 +22,7 @@ struct ScanMatch {
   bool ok = false;
   Vector3d point = Vector3d::Zero();   ///< the scan's closest point, scan frame and unit
   Vector3d normal = Vector3d::Zero();  ///< the scan's unit normal there (times the matcher's normal sign)
-  Vector3d color = Vector3d::Zero();   ///< the scan's colour there (zero without colours)
+  Vector3d color = Vector3d::Zero();   ///< the scan's colour there: its texture's, else its vertex colours' (zero without either)
   double distance = 0;                 ///< |query − point|, scan unit
 };
 
@@ -54,6 +55,8 @@ class ScanMatcher {
   Matrix3Xf normals_;
   std::vector<std::uint8_t> boundary_edges_;   // per scan triangle, bit j: edge opposite corner j is on the boundary
   std::vector<std::uint8_t> boundary_vertex_;  // per scan vertex
+  std::optional<TextureSampler> texture_;      // the scan's texture, when it has one
+  std::vector<float> footprint_;               // per scan triangle: texels of one mean scan edge
   double normal_sign_ = 1.0;
 };
 

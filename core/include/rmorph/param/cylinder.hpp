@@ -11,7 +11,9 @@
 //
 // The image is the piecewise-linear interpolant, over the mesh's triangles drawn in the (φ, h) plane, of
 // the vertex values (r, R, G, B): at an image position inside a triangle with image-plane barycentric
-// coordinates λ, r = Σ λᵢ rᵢ and the surface point is Σ λᵢ xᵢ, a point exactly on the triangle. Its own
+// coordinates λ, r = Σ λᵢ rᵢ and the surface point is Σ λᵢ xᵢ, a point exactly on the triangle. Where
+// the mesh has a texture (mesh/texture.hpp) the colour is instead the texture's at Σ λᵢ uvᵢ, averaged
+// over the texels the pixel covers, so the image carries the scan's colour detail between its vertices. Its own
 // projection has the position's h exactly and its φ up to the chord–arc difference of the triangle,
 // O((edge / r)²) radians (about 1e-4 rad for a 3 mm edge at r = 8 cm).
 #pragma once
@@ -96,8 +98,8 @@ Eigen::Matrix3Xd cylinder_coordinates(const mesh::Mesh& mesh, const CylinderFram
 /// NaN for missing or non-finite vertices. Positions may fall outside the image.
 Eigen::Matrix2Xd project_vertices(const mesh::Mesh& mesh, const CylinderFrame& frame);
 
-/// A mesh drawn into a frame: the image (channel 0 r, channels 1–3 linear R, G, B — 0 when the mesh has
-/// no colour), its mask, and per pixel the triangle and barycentric coordinates under the pixel centre
+/// A mesh drawn into a frame: the image (channel 0 r, channels 1–3 linear R, G, B — from the texture
+/// where a triangle has one, else the vertex colours, 0 when the mesh has neither), its mask, and per pixel the triangle and barycentric coordinates under the pixel centre
 /// (the ψ⁻¹ samples). Pixel index i = y·width + x.
 struct CylImage {
   CylinderFrame frame;
@@ -153,6 +155,10 @@ class Parameterization {
   /// mesh, so a sliver that covers no pixel centre and touches no recorded triangle is not found.
   /// Returns nullopt where no candidate contains the position (uncovered, a hole, off the image).
   [[nodiscard]] std::optional<SurfacePoint> inverse(const Eigen::Vector2d& xy) const;
+  /// The mesh's colour at a surface point of it (linear RGB): its texture there, averaged over about one
+  /// image pixel's texels, where the triangle has a texture image; else the vertex colours interpolated;
+  /// nullopt when the mesh has neither.
+  [[nodiscard]] std::optional<Vector3f> color(const SurfacePoint& point) const;
 
   /// The drawable triangle t's corner image positions (unwrapped so the triangle is contiguous, and
   /// shifted by a whole turn to lie nearest `near`), or nullopt when t is not drawable.
@@ -165,6 +171,9 @@ class Parameterization {
 
   CylImage cyl_;
   Matrix3Xf positions_;
+  Matrix3Xf colors_;                    // the mesh's vertex colours (3×0 for none)
+  std::optional<mesh::TextureSampler> texture_;
+  std::vector<float> texels_per_pixel_;  // per triangle, for texture_
   Matrix3Xi triangles_;
   Eigen::Matrix3Xd cyl_coords_;      // per vertex φ (wrapped), h, r; NaN where missing
   std::vector<std::uint8_t> drawable_;  // per triangle
