@@ -108,6 +108,10 @@ set_target_properties(rmorph_measure_model PROPERTIES RUNTIME_OUTPUT_DIRECTORY "
 add_executable(rmorph_measure_real bench/measure_real.cpp)
 target_link_libraries(rmorph_measure_real PRIVATE rmorph::io rmorph::core rmorph::json rmorph_options)
 set_target_properties(rmorph_measure_real PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
+# What a scan's texture image gives the correspondence on real scans (issue 18 item 1).
+add_executable(rmorph_measure_texture bench/measure_texture.cpp)
+target_link_libraries(rmorph_measure_texture PRIVATE rmorph::io rmorph::core rmorph::json rmorph_options)
+set_target_properties(rmorph_measure_texture PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/bench")
 # `rmorph fit` on real scans (issue 17): its median time against the fit without the two-round screening
 # and the threaded steps, in the same process.
 add_executable(rmorph_bench_fit_real bench/bench_fit_real.cpp)

@@ -31,6 +31,7 @@
 #include "rmorph/io/model_file.hpp"
 #include "rmorph/mesh/scan_matcher.hpp"
 #include "rmorph/mesh/submesh.hpp"
+#include "real_landmarks.hpp"
 #include <Eigen/Geometry>
 #define STB_IMAGE_WRITE_IMPLEMENTATION
 #include <stb/stb_image_write.h>
@@ -38,17 +39,8 @@
 namespace {
 
 using namespace rmorph;
+using bench::read_json;
 using Clock = std::chrono::steady_clock;
-
-/// menpo's ljson grouping of the 68 iBUG points (james.ljson) → iBUG index, by the group order of the
-/// file: chin 0–16, leye 36–41, reye 42–47, leyebrow 17–21, nose 27–35, reyebrow 22–26, mouth 48–67.
-std::vector<int> menpo_to_ibug() {
-  std::vector<int> map;
-  const std::pair<int, int> groups[] = {{0, 17}, {36, 6}, {42, 6}, {17, 5}, {27, 9}, {22, 5}, {48, 20}};
-  for (const auto& [first, count] : groups)
-    for (int i = 0; i < count; ++i) map.push_back(first + i);
-  return map;
-}
 
 /// Renders meshes (model frame, model units) side by side, front and turned 0.6 rad about +Y, grey shaded
 /// (Lambert), each in a window of `extent` model units: a look at what a fit did (--png).
@@ -177,13 +169,6 @@ StatusOr<mesh::Mesh> crop_ball(const mesh::Mesh& scan, const Eigen::Vector3d& ce
   return mesh::keep_vertices(scan, keep);
 }
 
-StatusOr<nlohmann::json> read_json(const std::string& path) {
-  RMORPH_ASSIGN_OR_RETURN(std::vector<std::uint8_t> bytes, io::read_file(path));
-  nlohmann::json j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
-  if (j.is_discarded()) return invalid_data(path + ": not JSON");
-  return j;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -301,23 +286,18 @@ int main(int argc, char** argv) {
       row["start"] = start;
     }
     double lm51 = NAN, lm68 = NAN;
-    std::filesystem::path lj(path);
-    lj.replace_extension(".ljson");
-    if (!lm_vertices.empty() && std::filesystem::exists(lj)) {
-      auto j = read_json(lj.string());
-      if (j.ok()) {
-        const nlohmann::json pts_l = j->value("/groups/LJSON/landmarks/points"_json_pointer, nlohmann::json::array());
-        const std::vector<int> ibug = menpo_to_ibug();
+    const Eigen::Matrix3Xd scan_lm = bench::scan_landmarks(path);
+    if (!lm_vertices.empty() && scan_lm.cols() == 68) {
+      {
         double s51 = 0.0, s68 = 0.0;
         int n51 = 0, n68 = 0;
-        for (std::size_t k = 0; k < pts_l.size() && k < ibug.size(); ++k) {
-          const int v = lm_vertices[static_cast<std::size_t>(ibug[k])];
-          if (v < 0 || v >= fitted.num_vertices()) continue;
-          const Eigen::Vector3d p(pts_l[k][0].get<double>(), pts_l[k][1].get<double>(), pts_l[k][2].get<double>());
-          const double e = (fitted.positions.col(v).cast<double>() - p).norm() * mm_per_scan_unit;
+        for (int k = 0; k < 68 && k < static_cast<int>(lm_vertices.size()); ++k) {
+          const int v = lm_vertices[static_cast<std::size_t>(k)];
+          if (v < 0 || v >= fitted.num_vertices() || !scan_lm.col(k).allFinite()) continue;
+          const double e = (fitted.positions.col(v).cast<double>() - scan_lm.col(k)).norm() * mm_per_scan_unit;
           s68 += e;
           ++n68;
-          if (ibug[k] >= 17) {
+          if (k >= 17) {
             s51 += e;
             ++n51;
           }

@@ -61,8 +61,15 @@ Vector3f bilinear_rgb8(int w, int h, const std::uint8_t* rgb, double u, double v
   return out;
 }
 
+/// The sRGB byte nearest to a linear value, round(255 · linear_to_srgb(v)), by binary search over the
+/// linear values halfway between bytes (a pow per texel made the pyramid of a 4-Mtexel scan texture slow).
 std::uint8_t to_srgb8(double linear) {
-  return static_cast<std::uint8_t>(std::lround(255.0 * linear_to_srgb(linear)));
+  static const std::array<double, 255> upper = [] {  // upper[b]: the linear value of sRGB byte b + 0.5
+    std::array<double, 255> u{};
+    for (int b = 0; b < 255; ++b) u[static_cast<std::size_t>(b)] = srgb_to_linear((b + 0.5) / 255.0);
+    return u;
+  }();
+  return static_cast<std::uint8_t>(std::upper_bound(upper.begin(), upper.end(), linear) - upper.begin());
 }
 
 }  // namespace

@@ -272,8 +272,9 @@ namespace {
 
 /// Draws every drawable triangle into `out` (triangle ids, barycentrics) with a max-r buffer, then fills
 /// the channels. `drawable` receives one flag per triangle.
-void draw(const mesh::Mesh& mesh, const Eigen::Matrix3Xd& cc, const RasterOptions& options, CylImage& out,
-          std::vector<std::uint8_t>* drawable) {
+void draw(const mesh::Mesh& mesh, const Eigen::Matrix3Xd& cc, const RasterOptions& options,
+          const mesh::TextureSampler* sampler, CylImage& out, std::vector<std::uint8_t>* drawable,
+          std::vector<float>* texels_per_pixel) {
   const CylinderFrame& fr = out.frame;
   const int w = fr.width, ht = fr.height;
   const std::size_t npix = static_cast<std::size_t>(w) * static_cast<std::size_t>(ht);
@@ -284,15 +285,9 @@ void draw(const mesh::Mesh& mesh, const Eigen::Matrix3Xd& cc, const RasterOption
   const double turn = kTwoPi / fr.phi_step();  // one turn of φ in columns
   const double c_hi = 0.5 * (fr.phi_min + fr.phi_max) + kPi;
 
-  // A textured mesh: each pixel's colour is read from the texture, averaged over as many texels as the
-  // pixel covers (the triangle's texel area over its pixel area, mesh/texture.hpp).
-  std::optional<mesh::TextureSampler> sampler;
-  std::vector<float> texels_per_pixel;
-  if (mesh.has_texture()) {
-    auto s = mesh::TextureSampler::build(mesh.texture);
-    if (s.ok()) sampler = std::move(*s);  // (check_mesh has validated the texture)
-    texels_per_pixel.assign(static_cast<std::size_t>(mesh.num_triangles()), 0.0f);
-  }
+  // A textured mesh (`sampler`, of mesh.texture): each pixel's colour is read from the texture, averaged
+  // over as many texels as the pixel covers (the triangle's texel area over its pixel area).
+  if (sampler) texels_per_pixel->assign(static_cast<std::size_t>(mesh.num_triangles()), 0.0f);
 
   Footprint f;
   for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
@@ -302,7 +297,7 @@ void draw(const mesh::Mesh& mesh, const Eigen::Matrix3Xd& cc, const RasterOption
     const double area2 = cross2(p.col(0), p.col(1), p.col(2));
     if (!(std::abs(area2) > 2.0 * options.min_pixel_area)) continue;
     if (drawable) (*drawable)[static_cast<std::size_t>(t)] = 1;
-    if (sampler) texels_per_pixel[static_cast<std::size_t>(t)] = static_cast<float>(sampler->texels_per_unit(t, 0.5 * std::abs(area2)));
+    if (sampler) (*texels_per_pixel)[static_cast<std::size_t>(t)] = static_cast<float>(sampler->texels_per_unit(t, 0.5 * std::abs(area2)));
     const bool wraps = std::max({f.phi[0], f.phi[1], f.phi[2]}) > c_hi;
     for (int copy = 0; copy < (wraps ? 2 : 1); ++copy) {
       Eigen::Matrix<double, 2, 3> q = p;
@@ -345,7 +340,7 @@ void draw(const mesh::Mesh& mesh, const Eigen::Matrix3Xd& cc, const RasterOption
       if (colour) rgb += l[k] * mesh.colors.col(v).cast<double>();
     }
     if (sampler) {
-      if (const auto c = sampler->color(t, l, texels_per_pixel[static_cast<std::size_t>(t)])) rgb = c->cast<double>();
+      if (const auto c = sampler->color(t, l, (*texels_per_pixel)[static_cast<std::size_t>(t)])) rgb = c->cast<double>();
     }
     out.image.data[i] = static_cast<float>(r);
     for (int c = 0; c < 3; ++c) out.image.data[static_cast<std::size_t>(c + 1) * npix + i] = static_cast<float>(rgb[c]);
@@ -359,7 +354,12 @@ StatusOr<CylImage> rasterize(const mesh::Mesh& mesh, const CylinderFrame& frame,
   RMORPH_RETURN_IF_ERROR(check_mesh(mesh));
   CylImage out;
   out.frame = frame;
-  draw(mesh, cylinder_coordinates(mesh, frame), options, out, nullptr);
+  std::optional<mesh::TextureSampler> sampler;
+  std::vector<float> texels_per_pixel;
+  if (mesh.has_texture()) {
+    RMORPH_ASSIGN_OR_RETURN(sampler, mesh::TextureSampler::build(mesh.texture));
+  }
+  draw(mesh, cylinder_coordinates(mesh, frame), options, sampler ? &*sampler : nullptr, out, nullptr, &texels_per_pixel);
   return out;
 }
 
@@ -370,24 +370,18 @@ StatusOr<Parameterization> Parameterization::build(const mesh::Mesh& mesh, const
   Parameterization p;
   p.cyl_.frame = frame;
   p.cyl_coords_ = cylinder_coordinates(mesh, frame);
-  draw(mesh, p.cyl_coords_, options, p.cyl_, &p.drawable_);
+  if (mesh.has_texture()) {
+    RMORPH_ASSIGN_OR_RETURN(p.texture_, mesh::TextureSampler::build(mesh.texture));
+  }
+  draw(mesh, p.cyl_coords_, options, p.texture_ ? &*p.texture_ : nullptr, p.cyl_, &p.drawable_, &p.texels_per_pixel_);
   p.positions_ = mesh.positions;
   p.colors_ = mesh.colors;
   p.triangles_ = mesh.triangles;
   p.tri_xy_.setConstant(6, mesh.num_triangles(), kNaN);
   Footprint f;
-  if (mesh.has_texture()) {
-    RMORPH_ASSIGN_OR_RETURN(p.texture_, mesh::TextureSampler::build(mesh.texture));
-    p.texels_per_pixel_.assign(static_cast<std::size_t>(mesh.num_triangles()), 0.0f);
-  }
   for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
     if (p.drawable_[static_cast<std::size_t>(t)] == 0 || !footprint(p.cyl_coords_, p.triangles_, t, f)) continue;
     for (int k = 0; k < 3; ++k) p.tri_xy_.block<2, 1>(2 * k, t) = frame.to_image(f.phi[k], f.h[k]);
-    if (p.texture_) {
-      const auto q = p.tri_xy_.col(t);
-      const double area = 0.5 * std::abs((q[2] - q[0]) * (q[5] - q[1]) - (q[3] - q[1]) * (q[4] - q[0]));
-      p.texels_per_pixel_[static_cast<std::size_t>(t)] = static_cast<float>(p.texture_->texels_per_unit(t, area));
-    }
   }
 
   // Edge neighbours: sort (min vertex, max vertex, triangle, edge) records and pair equal keys. An edge
