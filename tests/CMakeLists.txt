@@ -22,6 +22,7 @@ set(RMORPH_TEST_SOURCES
   io/test_meshopt.cpp
   synth/test_simple_face.cpp
   synth/test_scan.cpp
+  synth/test_textured_scan.cpp
   eval/test_correspondence.cpp
   eval/test_surface_distance.cpp
   fit/test_fit.cpp

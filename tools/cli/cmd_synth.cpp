@@ -1,5 +1,5 @@
 // rmorph synth --out DIR [--count N] [--seed S] [--source procedural|ict] [--missing F] [--rotate DEG]
-// [--noise MM] [--unit U] [--vertices MIN:MAX] [--ict PATH] [--preview PNG]: ground-truth scans
+// [--noise MM] [--unit U] [--vertices MIN:MAX] [--ict PATH] [--texture N [--detail X]] [--preview PNG]: ground-truth scans
 // (core/synth/dataset.hpp documents the files). --preview renders the first scans (up to 4), put back
 // into the face frame with their true transform, with a tiny z-buffer rasterizer (Lambert shading of
 // the vertex colours; holes show the grey background) into one PNG via stb_image_write.
@@ -164,6 +164,11 @@ void add_synth(CLI::App& app, Commands& commands) {
   sub->add_option("--noise", o.scan.noise_mm, "Gaussian noise along the normal, mm")->check(CLI::Range(0.0, 100.0))->capture_default_str();
   sub->add_option("--outliers", o.scan.outlier_fraction, "fraction of outlier spikes")->check(CLI::Range(0.0, 0.1))->capture_default_str();
   sub->add_option("--color-noise", o.scan.color_noise, "colour noise (linear RGB sd)")->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  sub->add_option("--texture", o.scan.texture_size,
+                  "also write each scan textured (OBJ + MTL + PNG of this many texels a side) and grey (.grey.ply); 0: no")
+      ->check(CLI::Range(0, 8192))->capture_default_str();
+  sub->add_option("--detail", o.scan.detail, "strength of the skin detail fixed to the surface in the texture (pores, freckles, moles, brows), 0..4")
+      ->check(CLI::Range(0.0, 4.0))->capture_default_str();
   sub->add_option("--unit", o.unit, "scan unit: mm, cm or m")->check(CLI::IsMember({"mm", "cm", "m"}))->capture_default_str();
   sub->add_option("--vertices", a->vertices, "scan vertex count range MIN:MAX")->capture_default_str();
   sub->add_flag("--registered", o.registered,

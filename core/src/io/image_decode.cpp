@@ -1,7 +1,9 @@
-// Texture decoding with stb_image (Sean Barrett, public domain; Debian's libstb-dev header, compiled here
-// with rmorph's options so that the native and wasm builds are the same). Sampling is mesh/texture's.
+// Texture decoding with stb_image and PNG encoding with stb_image_write (Sean Barrett, public domain;
+// Debian's libstb-dev headers, compiled here with rmorph's options so that the native and wasm builds are
+// the same). Sampling is mesh/texture's.
 #include "image_decode.hpp"
 
+#include <cmath>
 #include <limits>
 
 #define STB_IMAGE_IMPLEMENTATION
@@ -27,6 +29,10 @@
 #pragma clang diagnostic ignored "-Wimplicit-fallthrough"
 #endif
 #include <stb/stb_image.h>
+#define STB_IMAGE_WRITE_IMPLEMENTATION
+#define STB_IMAGE_WRITE_STATIC
+#define STBI_WRITE_NO_STDIO
+#include <stb/stb_image_write.h>
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #elif defined(__clang__)
@@ -61,6 +67,33 @@ StatusOr<mesh::TextureImage> decode_image(std::span<const std::uint8_t> bytes, c
   image.rgb.assign(data, data + 3 * static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
   stbi_image_free(data);
   return image;
+}
+
+StatusOr<std::vector<std::uint8_t>> encode_png(const mesh::TextureImage& image) {
+  if (image.width <= 0 || image.height <= 0 ||
+      image.rgb.size() != 3 * static_cast<std::size_t>(image.width) * static_cast<std::size_t>(image.height)) {
+    return invalid_argument("png: " + std::to_string(image.rgb.size()) + " bytes for " + std::to_string(image.width) +
+                            "×" + std::to_string(image.height) + " texels");
+  }
+  const std::vector<std::uint8_t>* texels = &image.rgb;
+  std::vector<std::uint8_t> tinted;
+  if (image.factor != Vector3f::Ones()) {
+    tinted.resize(image.rgb.size());
+    for (std::size_t i = 0; i < image.rgb.size(); ++i) {
+      const double v = mesh::srgb8_to_linear(image.rgb[i]) * image.factor[static_cast<int>(i % 3)];
+      tinted[i] = static_cast<std::uint8_t>(std::lround(255.0 * mesh::linear_to_srgb(v)));
+    }
+    texels = &tinted;
+  }
+  std::vector<std::uint8_t> out;
+  const int ok = stbi_write_png_to_func(
+      [](void* ctx, void* data, int n) {
+        auto* o = static_cast<std::vector<std::uint8_t>*>(ctx);
+        o->insert(o->end(), static_cast<std::uint8_t*>(data), static_cast<std::uint8_t*>(data) + n);
+      },
+      &out, image.width, image.height, 3, texels->data(), 3 * image.width);
+  if (ok == 0) return internal_error("png: stb_image_write failed");
+  return out;
 }
 
 }  // namespace rmorph::io::image_detail

@@ -21,3 +21,11 @@ inline constexpr std::int64_t kMaxTexturePixels = mesh::kMaxTextureTexels;
 StatusOr<mesh::TextureImage> decode_image(std::span<const std::uint8_t> bytes, const std::string& what);
 
 }  // namespace rmorph::io::image_detail
+
+namespace rmorph::io::image_detail {
+
+/// PNG bytes of an image (8-bit RGB; a colour factor other than 1 is multiplied into the texels in
+/// linear RGB first). Errors: kInvalidArgument for an image whose size does not match its texels.
+StatusOr<std::vector<std::uint8_t>> encode_png(const mesh::TextureImage& image);
+
+}  // namespace rmorph::io::image_detail

@@ -12,6 +12,7 @@
 #include <map>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <vector>
 
 #include "image_decode.hpp"
@@ -515,9 +516,95 @@ StatusOr<std::string> write_obj_text(const mesh::Mesh& mesh) {
 }
 
 Status write_obj(const std::string& path, const mesh::Mesh& mesh) {
+  if (mesh.has_texture()) {
+    const std::size_t slash = path.find_last_of('/');
+    const std::string dir = slash == std::string::npos ? std::string() : path.substr(0, slash + 1);
+    std::string stem = file_name(path);
+    if (const std::size_t dot = stem.find_last_of('.'); dot != std::string::npos && dot > 0) stem.resize(dot);
+    auto files = textured_obj_files(mesh, stem);
+    if (!files.ok()) return files.status().with_context(file_name(path));
+    for (const NamedFile& f : *files) {
+      const std::string target = f.name == stem + ".obj" ? path : dir + f.name;
+      RMORPH_RETURN_IF_ERROR(write_file_atomic(target, std::span<const std::uint8_t>(f.bytes.data(), f.bytes.size())));
+    }
+    return ok_status();
+  }
   auto text = write_obj_text(mesh);
   if (!text.ok()) return text.status().with_context(file_name(path));
   return write_file_atomic(path, *text);
+}
+
+StatusOr<std::vector<NamedFile>> textured_obj_files(const mesh::Mesh& mesh, const std::string& stem) {
+  RMORPH_RETURN_IF_ERROR(mesh::validate(mesh));
+  if (!mesh.has_texture()) return invalid_argument("textured OBJ: the mesh has no texture");
+  const mesh::SurfaceTexture& tex = *mesh.texture;
+  std::vector<NamedFile> files;
+  std::string mtl = "# rmorph MTL: " + std::to_string(tex.images.size()) + " texture images\n";
+  for (std::size_t k = 0; k < tex.images.size(); ++k) {
+    const std::string png = stem + "_" + std::to_string(k) + ".png";
+    RMORPH_ASSIGN_OR_RETURN(std::vector<std::uint8_t> bytes, image_detail::encode_png(*tex.images[k]));
+    files.push_back({png, std::move(bytes)});
+    mtl += "newmtl texture_" + std::to_string(k) + "\nKd 1 1 1\nmap_Kd " + png + "\n";
+  }
+  mtl += "newmtl untextured\nKd 1 1 1\n";
+  files.push_back({stem + ".mtl", std::vector<std::uint8_t>(mtl.begin(), mtl.end())});
+
+  const Eigen::Index n = mesh.num_vertices();
+  Vector3f fill = Vector3f::Zero();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (mesh.is_valid(i) && mesh.positions.col(i).allFinite()) {
+      fill = mesh.positions.col(i);
+      break;
+    }
+  }
+  std::string out = "# rmorph OBJ: " + std::to_string(n) + " vertices, " + std::to_string(mesh.num_triangles()) +
+                    " triangles, textured (" + stem + ".mtl)\nmtllib " + stem + ".mtl\n";
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const bool finite = mesh.positions.col(i).allFinite();
+    out += "v";
+    for (int c = 0; c < 3; ++c) {
+      out += ' ';
+      text_detail::append_float(out, finite ? mesh.positions(c, i) : fill[c]);
+    }
+    out += '\n';
+  }
+  // One vt per distinct (vertex, texture coordinate): a vertex on a seam of the texture gets several.
+  std::map<std::tuple<std::int32_t, float, float>, std::int64_t> vt_of;
+  std::vector<std::int64_t> corner_vt(static_cast<std::size_t>(3 * mesh.num_triangles()), 0);
+  for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
+    if (tex.image[t] < 0) continue;
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector2f uv = tex.uv.col(3 * t + k);
+      const auto key = std::make_tuple(mesh.triangles(k, t), uv.x(), uv.y());
+      auto [it, inserted] = vt_of.try_emplace(key, static_cast<std::int64_t>(vt_of.size()) + 1);
+      if (inserted) {
+        out += "vt ";
+        text_detail::append_float(out, std::isfinite(uv.x()) ? uv.x() : 0.0f);
+        out += ' ';
+        text_detail::append_float(out, std::isfinite(uv.y()) ? 1.0f - uv.y() : 0.0f);
+        out += '\n';
+      }
+      corner_vt[static_cast<std::size_t>(3 * t + k)] = it->second;
+    }
+  }
+  for (int image = -1; image < static_cast<int>(tex.images.size()); ++image) {
+    bool any = false;
+    for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
+      if (tex.image[t] != image) continue;
+      const auto c = mesh.triangles.col(t);
+      if (!mesh.is_valid(c[0]) || !mesh.is_valid(c[1]) || !mesh.is_valid(c[2])) continue;
+      if (!any) out += image < 0 ? std::string("usemtl untextured\n") : "usemtl texture_" + std::to_string(image) + "\n";
+      any = true;
+      out += "f";
+      for (int k = 0; k < 3; ++k) {
+        out += ' ' + std::to_string(c[k] + 1);
+        if (image >= 0) out += '/' + std::to_string(corner_vt[static_cast<std::size_t>(3 * t + k)]);
+      }
+      out += '\n';
+    }
+  }
+  files.push_back({stem + ".obj", std::vector<std::uint8_t>(out.begin(), out.end())});
+  return files;
 }
 
 }  // namespace rmorph::io

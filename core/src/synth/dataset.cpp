@@ -46,9 +46,20 @@ StatusOr<ScanFiles> encode_scan(const Scan& scan, int index, const std::string& 
   RMORPH_ASSIGN_OR_RETURN(f.ply, io::write_ply_bytes(scan.mesh));
   RMORPH_ASSIGN_OR_RETURN(f.face_ply, io::write_ply_bytes(scan.face));
   f.truth_bin = truth_binary(scan);
+  if (scan.mesh.has_texture()) {
+    RMORPH_ASSIGN_OR_RETURN(f.textured, io::textured_obj_files(scan.mesh, f.stem));
+    mesh::Mesh grey = scan.mesh;
+    grey.colors.resize(3, 0);
+    grey.texture = nullptr;
+    RMORPH_ASSIGN_OR_RETURN(f.grey_ply, io::write_ply_bytes(grey));
+  }
   nlohmann::json j;
   j["format"] = "rmorph-synth-truth 1";
   j["scan"] = f.stem + ".ply";
+  if (scan.mesh.has_texture()) {
+    j["textured"] = f.stem + ".obj";
+    j["grey"] = f.stem + ".grey.ply";
+  }
   j["truth"] = f.stem + ".truth.bin";
   j["face"] = f.stem + ".face.ply";
   j["reference"] = "reference.ply";
@@ -107,7 +118,8 @@ Status write_dataset(const std::string& dir, const DatasetOptions& options, Prog
                          {"missing", so.missing},           {"rotate_deg", so.rotate_deg},
                          {"translate_m", so.translate_m},   {"scale_jitter", so.scale_jitter},
                          {"noise_mm", so.noise_mm},         {"outlier_fraction", so.outlier_fraction},
-                         {"outlier_mm", so.outlier_mm},     {"color_noise", so.color_noise}};
+                         {"outlier_mm", so.outlier_mm},     {"color_noise", so.color_noise},
+                         {"texture_size", so.texture_size}, {"detail", so.detail}};
   nlohmann::json scans = nlohmann::json::array();
   for (int i = 0; i < options.count; ++i) {
     if (is_cancelled(cancel)) return cancelled();
@@ -118,6 +130,8 @@ Status write_dataset(const std::string& dir, const DatasetOptions& options, Prog
     RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".truth.bin", f.truth_bin));
     RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".face.ply", f.face_ply));
     RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".truth.json", f.truth_json));
+    for (const io::NamedFile& t : f.textured) RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + t.name, t.bytes));
+    if (!f.grey_ply.empty()) RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".grey.ply", f.grey_ply));
     if (options.registered) {
       ExampleOptions eo;
       eo.missing = so.missing;
@@ -129,8 +143,13 @@ Status write_dataset(const std::string& dir, const DatasetOptions& options, Prog
       RMORPH_ASSIGN_OR_RETURN(const std::vector<std::uint8_t> bytes, io::write_ply_bytes(ex));
       RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/" + f.stem + ".example.ply", bytes));
     }
-    scans.push_back({{"scan", f.stem + ".ply"}, {"truth", f.stem + ".truth.json"},
-                     {"vertices", scan.mesh.num_vertices()}, {"missing_fraction", scan.missing_fraction}});
+    nlohmann::json entry = {{"scan", f.stem + ".ply"}, {"truth", f.stem + ".truth.json"},
+                            {"vertices", scan.mesh.num_vertices()}, {"missing_fraction", scan.missing_fraction}};
+    if (!f.textured.empty()) {
+      entry["textured"] = f.stem + ".obj";
+      entry["grey"] = f.stem + ".grey.ply";
+    }
+    scans.push_back(entry);
   }
   manifest["scans"] = scans;
   RMORPH_RETURN_IF_ERROR(io::write_file_atomic(base + "/dataset.json", manifest.dump(1) + "\n"));

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <numeric>
 
@@ -300,6 +301,119 @@ Vector3d surface_point(const Matrix3Xi& tris, const Matrix3Xf& positions, std::i
          w[2] * positions.col(c[2]).cast<double>();
 }
 
+/// The skin detail of ScanOptions::detail as a linear RGB factor at a point q of the class's (φ, h)
+/// domain (metres): pores, freckles, moles, brows. Built from a fixed seed, so every scan of the class
+/// has the same detail on the same surface points.
+class SurfaceDetail {
+ public:
+  SurfaceDetail(const FaceClass& fc, const Vector2d& lo, const Vector2d& hi, double strength)
+      : lo_(lo), strength_(strength), landmarks_(fc.landmarks) {
+    Rng rng(0xD37A11ULL);  // fixed: the detail belongs to the class, not to a scan
+    const Vector2d ext = hi - lo;
+    const auto add = [&](int count, double r0, double r1, const Vector3d& tint) {
+      for (int k = 0; k < count; ++k) {
+        const Vector2d c(lo.x() + rng.uniform() * ext.x(), lo.y() + rng.uniform() * ext.y());
+        dots_.push_back({c, r0 + (r1 - r0) * rng.uniform(), tint});
+      }
+    };
+    add(static_cast<int>(ext.x() * ext.y() / (0.008 * 0.008)), 0.6e-3, 1.4e-3, Vector3d(0.80, 0.68, 0.60));  // freckles
+    add(12, 1.5e-3, 2.5e-3, Vector3d(0.45, 0.36, 0.32));                                                    // moles
+    nx_ = std::max(1, static_cast<int>(std::ceil(ext.x() / kCell)));
+    ny_ = std::max(1, static_cast<int>(std::ceil(ext.y() / kCell)));
+    cells_.resize(static_cast<std::size_t>(nx_) * static_cast<std::size_t>(ny_));
+    for (std::size_t i = 0; i < dots_.size(); ++i) cells_[cell_of(dots_[i].centre)].push_back(static_cast<int>(i));
+  }
+
+  [[nodiscard]] Vector3d factor(const Vector2d& q) const {
+    if (strength_ <= 0.0) return Vector3d::Ones();
+    Vector3d f = Vector3d::Ones();
+    // Pores: smooth value noise on 0.8 mm cells, darkening by up to 8 % (times the strength).
+    const double px = (q.x() - lo_.x()) / kPore, py = (q.y() - lo_.y()) / kPore;
+    const double fx = std::floor(px), fy = std::floor(py);
+    const double ax = smooth(px - fx), ay = smooth(py - fy);
+    const auto ix = static_cast<std::int64_t>(fx), iy = static_cast<std::int64_t>(fy);
+    const double n = (1 - ay) * ((1 - ax) * hash01(ix, iy) + ax * hash01(ix + 1, iy)) +
+                     ay * ((1 - ax) * hash01(ix, iy + 1) + ax * hash01(ix + 1, iy + 1));
+    f *= 1.0 - 0.08 * strength_ * n;
+    // Freckles and moles: dots with a smooth rim, darkening towards their tint.
+    const int cx = cell_x(q.x()), cy = cell_y(q.y());
+    for (int y = std::max(0, cy - 1); y <= std::min(ny_ - 1, cy + 1); ++y) {
+      for (int x = std::max(0, cx - 1); x <= std::min(nx_ - 1, cx + 1); ++x) {
+        for (const int i : cells_[static_cast<std::size_t>(y) * static_cast<std::size_t>(nx_) + static_cast<std::size_t>(x)]) {
+          const Dot& d = dots_[static_cast<std::size_t>(i)];
+          const double r = (q - d.centre).norm() / d.radius;
+          if (r >= 1.0) continue;
+          const double w = std::min(1.0, strength_) * (1.0 - smooth(r));
+          f = f.cwiseProduct(Vector3d::Ones() + w * (d.tint - Vector3d::Ones()));
+        }
+      }
+    }
+    // Brows: an arch 25 mm above each eye, 50 × 12 mm, of hair-like stripes (1.2 mm period).
+    for (const Vector2d& eye : {landmarks_.eye_left, landmarks_.eye_right}) {
+      const Vector2d b = q - (eye + Vector2d(0.0, 0.025));
+      const double e = std::hypot(b.x() / 0.025, (b.y() + 0.004 * (b.x() / 0.025) * (b.x() / 0.025)) / 0.006);
+      if (e >= 1.0) continue;
+      const double hair = 0.6 + 0.4 * std::cos(2.0 * std::numbers::pi * (b.x() + 0.3 * b.y()) / 1.2e-3);
+      const double w = std::min(1.0, strength_) * (1.0 - smooth(e)) * hair;
+      f = f.cwiseProduct(Vector3d::Ones() + w * (Vector3d(0.35, 0.28, 0.24) - Vector3d::Ones()));
+    }
+    return f;
+  }
+
+ private:
+  static constexpr double kCell = 4e-3, kPore = 0.8e-3;
+  struct Dot {
+    Vector2d centre;
+    double radius;
+    Vector3d tint;
+  };
+  static double smooth(double t) { return t * t * (3.0 - 2.0 * t); }
+  static double hash01(std::int64_t x, std::int64_t y) {  // a splitmix64 of the cell, in [0, 1)
+    std::uint64_t z = static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ULL ^ static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4FULL;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return static_cast<double>((z ^ (z >> 31)) >> 11) * 0x1.0p-53;
+  }
+  int cell_x(double x) const { return std::clamp(static_cast<int>((x - lo_.x()) / kCell), 0, nx_ - 1); }
+  int cell_y(double y) const { return std::clamp(static_cast<int>((y - lo_.y()) / kCell), 0, ny_ - 1); }
+  std::size_t cell_of(const Vector2d& q) const {
+    return static_cast<std::size_t>(cell_y(q.y())) * static_cast<std::size_t>(nx_) + static_cast<std::size_t>(cell_x(q.x()));
+  }
+  Vector2d lo_;
+  double strength_;
+  FaceLandmarks landmarks_;
+  std::vector<Dot> dots_;
+  int nx_ = 1, ny_ = 1;
+  std::vector<std::vector<int>> cells_;
+};
+
+/// The texture of ScanOptions::texture_size over the locator's (φ, h) box, texel (i, j) at
+/// (lo.x + (i + ½)·ext.x / w, hi.y − (j + ½)·ext.y / h) (row 0 at the top of the face): the face's colour
+/// at the outermost surface point there, times the detail, plus colour noise; sRGB bytes.
+mesh::TextureImage face_texture(const FaceClass& fc, const UvLocator& loc, const mesh::Mesh& face, int size,
+                                double detail, double color_noise, Rng& rng) {
+  const Vector2d lo = loc.lo(), hi = loc.hi(), ext = hi - lo;
+  const SurfaceDetail skin(fc, lo, hi, detail);
+  mesh::TextureImage im;
+  im.width = im.height = size;
+  im.rgb.resize(3 * static_cast<std::size_t>(size) * static_cast<std::size_t>(size));
+  Vector3d last = Vector3d::Constant(0.5);  // texels off the surface take the colour of the last one on it
+  for (int j = 0; j < size; ++j) {
+    for (int i = 0; i < size; ++i) {
+      const Vector2d q(lo.x() + (i + 0.5) * ext.x() / size, hi.y() - (j + 0.5) * ext.y() / size);
+      Vector3d bary;
+      const std::int32_t t = loc.locate(q, face.positions, bary);
+      if (t >= 0) last = surface_point(fc.reference.triangles, face.colors, t, bary).cwiseProduct(skin.factor(q));
+      for (int c = 0; c < 3; ++c) {
+        const double v = std::clamp(last[c] + color_noise * rng.gaussian(), 0.0, 1.0);
+        im.rgb[3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(size) + static_cast<std::size_t>(i)) +
+               static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(std::lround(255.0 * mesh::linear_to_srgb(v)));
+      }
+    }
+  }
+  return im;
+}
+
 }  // namespace
 
 Status validate(const ScanOptions& o) {
@@ -317,6 +431,8 @@ Status validate(const ScanOptions& o) {
   if (!(o.outlier_mm >= 0.0 && std::isfinite(o.outlier_mm))) return invalid_argument("outlier size: must be >= 0 mm");
   if (!(o.color_noise >= 0.0 && o.color_noise <= 1.0)) return invalid_argument("colour noise: must be in [0, 1]");
   if (!(o.exaggerate >= 0.0 && o.exaggerate <= 5.0)) return invalid_argument("exaggerate: must be in [0, 5]");
+  if (o.texture_size < 0 || o.texture_size > 8192) return invalid_argument("texture size: must be in 0..8192 texels");
+  if (!(o.detail >= 0.0 && o.detail <= 4.0)) return invalid_argument("detail: must be in [0, 4]");
   return ok_status();
 }
 
@@ -457,6 +573,31 @@ StatusOr<Scan> make_scan(const FaceClass& fc, const ScanOptions& o, std::uint64_
     for (int k = 0; k < 3; ++k) out.triangles(k, static_cast<Eigen::Index>(f)) = remap[faces[f][k]];
   }
 
+  // The texture (ScanOptions::texture_size): the image, each vertex at its (φ, h) in it, and the vertex
+  // colours read from it. Its noise comes from a stream of its own, so scans without a texture are the
+  // same with or without this option.
+  if (o.texture_size > 0) {
+    Rng texture_rng(scan_seed(seed, 0x7E47ULL));
+    auto tex = std::make_shared<mesh::SurfaceTexture>();
+    auto image = std::make_shared<mesh::TextureImage>(
+        face_texture(fc, loc, scan.face, o.texture_size, o.detail, o.color_noise, texture_rng));
+    const Vector2d lo = loc.lo(), ext = loc.hi() - loc.lo();
+    Matrix2Xf vuv(2, m);
+    for (std::size_t i = 0; i < nc; ++i) {
+      if (remap[i] < 0) continue;
+      vuv.col(remap[i]) = Eigen::Vector2f(static_cast<float>((s.uv[i].x() - lo.x()) / ext.x()),
+                                          static_cast<float>((loc.hi().y() - s.uv[i].y()) / ext.y()));
+    }
+    tex->uv.resize(2, 3 * out.num_triangles());
+    for (Eigen::Index f = 0; f < out.num_triangles(); ++f) {
+      for (int k = 0; k < 3; ++k) tex->uv.col(3 * f + k) = vuv.col(out.triangles(k, f));
+    }
+    tex->image = Eigen::VectorXi::Zero(out.num_triangles());
+    for (Eigen::Index v = 0; v < m; ++v) out.colors.col(v) = mesh::sample_bilinear(*image, vuv(0, v), vuv(1, v));
+    tex->images.push_back(std::move(image));
+    out.texture = std::move(tex);
+  }
+
   // Noise along the normal, outlier spikes, colour noise (all in the face frame, metres).
   Rng noise_rng(rng.next_u64());
   scan.noise_m = o.noise_mm * 1e-3;
@@ -471,7 +612,7 @@ StatusOr<Scan> make_scan(const FaceClass& fc, const ScanOptions& o, std::uint64_
       out.positions.col(v) += static_cast<float>(shift) * normals.col(v);
     }
   }
-  if (o.color_noise > 0.0) {
+  if (o.color_noise > 0.0 && o.texture_size == 0) {  // (a texture has its noise per texel)
     for (Eigen::Index v = 0; v < m; ++v) {
       for (int c = 0; c < 3; ++c) out.colors(c, v) += static_cast<float>(o.color_noise * noise_rng.gaussian());
     }

@@ -38,9 +38,25 @@ StatusOr<mesh::Mesh> read_obj_bytes(std::span<const std::uint8_t> bytes, const s
 /// Reads an OBJ file; its .mtl and textures are looked up beside it unless `options.open_related` is set.
 StatusOr<mesh::Mesh> read_obj(const std::string& path, const MeshReadOptions& options = {});
 
-/// Serialises a mesh (see above). The mesh must pass mesh::validate. Colours are clamped to [0, 1].
+/// Serialises a mesh (see above). The mesh must pass mesh::validate. Colours are clamped to [0, 1]. A
+/// texture is not written (write_obj writes it).
 StatusOr<std::string> write_obj_text(const mesh::Mesh& mesh);
-/// Writes an OBJ file atomically.
+
+/// One file of a mesh that is written as several.
+struct NamedFile {
+  std::string name;  ///< file name, no folder
+  std::vector<std::uint8_t> bytes;
+};
+/// A textured mesh as OBJ + MTL + PNG, the way photographic scanners write them: "<stem>.obj" (v, one vt
+/// per distinct texture coordinate of a vertex with OBJ's v = 1 − ours, faces v/vt grouped by `usemtl`
+/// per image), "<stem>.mtl" (material "texture_K" with map_Kd "<stem>_K.png", Kd 1 1 1; "untextured" for
+/// triangles without an image, whose colours are then lost) and one PNG per image (its colour factor
+/// multiplied in). No vertex colours: a reader takes them for the colour and ignores the texture. The
+/// files are returned OBJ last. Errors: mesh::validate's, kInvalidArgument for a mesh without a texture.
+StatusOr<std::vector<NamedFile>> textured_obj_files(const mesh::Mesh& mesh, const std::string& stem);
+
+/// Writes an OBJ file atomically; a textured mesh as textured_obj_files beside it (each file atomically,
+/// the OBJ last, the stem that of `path`).
 Status write_obj(const std::string& path, const mesh::Mesh& mesh);
 
 }  // namespace rmorph::io

@@ -18,6 +18,7 @@
 
 #include "rmorph/common/progress.hpp"
 #include "rmorph/common/status.hpp"
+#include "rmorph/io/obj.hpp"
 #include "rmorph/synth/face_class.hpp"
 #include "rmorph/synth/scan.hpp"
 
@@ -42,11 +43,16 @@ StatusOr<double> unit_factor(const std::string& unit);
 /// io::read_file (kNotFound naming the path) and of ict_face_class.
 StatusOr<FaceClass> load_face_class(const std::string& source, const std::string& ict_path);
 
-/// The bytes of one scan's four files (names: stem + ".ply", ".truth.bin", ".truth.json", ".face.ply").
+/// The bytes of one scan's four files (names: stem + ".ply", ".truth.bin", ".truth.json", ".face.ply")
+/// and, for a textured scan (ScanOptions::texture_size), the textured OBJ + MTL + PNG (stem + ".obj",
+/// ".mtl", "_0.png"; io::textured_obj_files) and the grey variant without any colour (stem + ".grey.ply":
+/// the same geometry, as a geometry-only scanner delivers it).
 struct ScanFiles {
   std::string stem;
   std::vector<std::uint8_t> ply, truth_bin, face_ply;
   std::string truth_json;
+  std::vector<io::NamedFile> textured;
+  std::vector<std::uint8_t> grey_ply;
 };
 StatusOr<ScanFiles> encode_scan(const Scan& scan, int index, const std::string& unit);
 

@@ -35,6 +35,18 @@ struct ScanOptions {
   /// caricature of a face of the class, twice as far from its mean, which a model learnt from the
   /// class's ordinary faces represents less well.
   double exaggerate = 1.0;
+  /// Texels per side of the scan's texture image (default 0: none, vertex colours only; at most 8192).
+  /// With a texture the scan is a textured mesh as photographic scanners write it: one image over the
+  /// class's (φ, h) domain (the scan's own cylindrical texture, as a Cyberware scanner's), every vertex
+  /// at its (φ, h) in it; the image holds the face's colour, the surface detail below and colour noise
+  /// per texel, and the vertex colours are the image's at the vertices.
+  int texture_size = 0;
+  /// Strength of the surface detail in the texture (default 1; 0 none; at most 4): pores (value noise,
+  /// 0.8 mm cells), freckles (about one per 8 mm square, 0.6–1.4 mm), a dozen moles (1.5–2.5 mm) and the
+  /// brows above the eyes. The detail is fixed to the surface: a function of the point's place in the
+  /// class's (φ, h) domain, the same in every scan of the class, so the same pore lies on the same
+  /// surface point of every face (detail that lies between the vertices of any model).
+  double detail = 1.0;
 };
 
 /// Checks ranges; kInvalidArgument naming the option otherwise.
