@@ -1,14 +1,16 @@
 // Measurement of issue 9: dense correspondence by every method of core/fit/correspond on synth scans
 // with ground truth, and for the image methods the flow itself against the true flow. A plain program:
 //   rmorph_bench_correspond [source=procedural|ict] [examples=60] [scans=3] [window=4] [regularization=1e-3]
-//                           [levels=0] [ict=path|-] [exaggerate=1]
+//                           [levels=0] [ict=path|-] [exaggerate=1] [texture=0] [detail=1]
 // The model is built (plain PCA, eq. 1 without registration) from `examples` faces of the class in true
 // correspondence with 0.2 mm of isotropic noise per coordinate, σ² by eq. 9 on 6 more; the scans are
 // unseen faces, 5,000–7,000 vertices, 30 % missing, ±15°, 0.2 mm normal noise (the test's setting,
 // tests/fit/test_correspond.cpp, without its bumps); `exaggerate` multiplies their true shape
 // coefficients (synth::ScanOptions::exaggerate: 2 is a caricature, further outside a small model's
 // span). The procedural class has 12 true modes, so a model of 60 faces spans it; the ICT class
-// (../shared/data, optional) has 100, so such a model does not.
+// (../shared/data, optional) has 100, so such a model does not. `texture` > 0 gives the scans a texture
+// image of that many texels a side with skin detail of strength `detail` fixed to the surface
+// (synth::ScanOptions::texture_size, issue 18 item 2); the model's colour stays per vertex.
 //
 // Per method: the correspondence error over the claimed vertices (mean / 95 % / max, millimetres), the
 // fraction found and the seconds per scan; and the baseline the issue measures against, closest points
@@ -72,6 +74,8 @@ int main(int argc, char** argv) {
   const int levels = argc > 6 ? std::max(0, std::atoi(argv[6])) : 0;
   const std::string ict_path = argc > 7 && std::string(argv[7]) != "-" ? argv[7] : RMORPH_DEFAULT_ICT;
   const double exaggerate = argc > 8 ? std::atof(argv[8]) : 1.0;
+  const int texture = argc > 9 ? std::max(0, std::atoi(argv[9])) : 0;
+  const double detail = argc > 10 ? std::atof(argv[10]) : 1.0;
   if (source != "procedural" && source != "ict") return fail(invalid_argument("source must be procedural or ict"));
 
   StatusOr<synth::FaceClass> fc = [&]() -> StatusOr<synth::FaceClass> {
@@ -138,6 +142,9 @@ int main(int argc, char** argv) {
   so.missing = 0.3;
   so.rotate_deg = 15;
   so.exaggerate = exaggerate;
+  so.texture_size = texture;
+  so.detail = detail;
+  if (texture > 0) std::printf("scans textured: %d x %d texels, detail %.3g\n", texture, texture, detail);
   for (int s = 0; s < scans; ++s) {
     const auto scan = synth::make_scan(*fc, so, 71 + static_cast<std::uint64_t>(s));
     if (!scan.ok()) return fail(scan.status());
