@@ -33,18 +33,21 @@ add_custom_command(
   VERBATIM)
 add_custom_target(rmorph_default_model ALL DEPENDS "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}")
 # GLBs that rmorph writes, for the Khronos validator and three.js in tests/wasm/module.test.mjs: the
-# example as a coloured mesh GLB, the same Draco-compressed, and the default model Draco-compressed.
+# example as a coloured mesh GLB, the same Draco-compressed, the default model Draco-compressed, and a
+# textured OBJ (tests/data/textured_quad.obj) as a textured GLB.
 # Also the default model as statismo 0.9 (`rmorph export`), which the node and browser tests open through
 # h5wasm as a user's .h5 would be.
 set(RMORPH_WRITTEN_GLBS "${CMAKE_BINARY_DIR}/assets/example_colors.glb" "${CMAKE_BINARY_DIR}/assets/example_draco.glb"
-                        "${CMAKE_BINARY_DIR}/assets/model_draco.glb" "${CMAKE_BINARY_DIR}/assets/default_model.h5")
+                        "${CMAKE_BINARY_DIR}/assets/model_draco.glb" "${CMAKE_BINARY_DIR}/assets/default_model.h5"
+                        "${CMAKE_BINARY_DIR}/assets/textured_quad.glb")
 add_custom_command(
   OUTPUT ${RMORPH_WRITTEN_GLBS}
   COMMAND rmorph convert "${RMORPH_DEFAULT_EXAMPLE}" "${CMAKE_BINARY_DIR}/assets/example_colors.glb"
   COMMAND rmorph convert "${RMORPH_DEFAULT_EXAMPLE}" "${CMAKE_BINARY_DIR}/assets/example_draco.glb" --draco
   COMMAND rmorph convert "${RMORPH_DEFAULT_MODEL}" "${CMAKE_BINARY_DIR}/assets/model_draco.glb" --draco
   COMMAND rmorph export --model "${RMORPH_DEFAULT_MODEL}" --out "${CMAKE_BINARY_DIR}/assets/default_model.h5"
-  DEPENDS rmorph "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}"
+  COMMAND rmorph convert "${PROJECT_SOURCE_DIR}/tests/data/textured_quad.obj" "${CMAKE_BINARY_DIR}/assets/textured_quad.glb"
+  DEPENDS rmorph "${RMORPH_DEFAULT_MODEL}" "${RMORPH_DEFAULT_EXAMPLE}" "${PROJECT_SOURCE_DIR}/tests/data/textured_quad.obj"
   COMMENT "Writing the GLBs the glTF validator checks"
   VERBATIM)
 add_custom_target(rmorph_written_glbs ALL DEPENDS ${RMORPH_WRITTEN_GLBS})

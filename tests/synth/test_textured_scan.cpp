@@ -11,7 +11,9 @@
 #include <vector>
 
 #include "rmorph/io/file.hpp"
+#include "rmorph/io/gltf.hpp"
 #include "rmorph/io/mesh_io.hpp"
+#include "rmorph/io/model_file.hpp"
 #include "rmorph/io/obj.hpp"
 #include "rmorph/synth/dataset.hpp"
 #include "rmorph/synth/face_class.hpp"
@@ -157,6 +159,18 @@ TEST_CASE("textured data set: OBJ + MTL + PNG read back as the scan, and a grey 
   const std::string text(manifest->begin(), manifest->end());
   CHECK(text.find("\"textured\": \"scan_0000.obj\"") != std::string::npos);
   CHECK(text.find("\"grey\": \"scan_0000.grey.ply\"") != std::string::npos);
+  // As a GLB: the texture embedded as PNG with TEXCOORD_0, read back as the same textured mesh (the
+  // vertices in their order: each has one texture coordinate).
+  auto glb = io::mesh_to_glb(scan->mesh, 0.001);
+  REQUIRE(glb.ok());
+  const auto from_glb = io::read_gltf_mesh_bytes(*glb, "scan.glb");
+  REQUIRE(from_glb.ok());
+  REQUIRE(from_glb->has_texture());
+  CHECK(from_glb->triangles == scan->mesh.triangles);
+  CHECK((from_glb->positions * 1000.0f - scan->mesh.positions).cwiseAbs().maxCoeff() < 1e-3f);
+  CHECK(from_glb->texture->images[0]->rgb == scan->mesh.texture->images[0]->rgb);
+  CHECK(from_glb->texture->uv == scan->mesh.texture->uv);
+  CHECK((from_glb->colors - scan->mesh.colors).cwiseAbs().maxCoeff() < 1e-6f);  // the texture at the vertices
   // Without a texture the OBJ writer refuses the textured form.
   CHECK(io::textured_obj_files(*grey, "x").status().code() == StatusCode::kInvalidArgument);
 }

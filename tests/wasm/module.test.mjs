@@ -240,6 +240,15 @@ test('rmorph-written mesh GLBs (plain and Draco) pass the validator and load wit
   assert.ok(a.geometry.boundingBox.max.distanceTo(b.geometry.boundingBox.max) <= 2 * tol);
 });
 
+test('a textured mesh GLB (rmorph convert of an OBJ + MTL + PNG) passes the validator with its texture', async () => {
+  const bytes = new Uint8Array(readFileSync(join(assets, 'textured_quad.glb')));
+  const report = await validateClean(bytes, 'textured_quad.glb');
+  // One embedded PNG image used as a base colour texture; the quad's textured primitive and the grey face's.
+  assert.equal(report.info.resources.filter((r) => r.pointer.startsWith('/images/')).length, 1);
+  assert.ok(report.info.resources.some((r) => r.mimeType === 'image/png' && r.image && r.image.width === 2));
+  assert.equal(report.info.drawCallCount, 2);
+});
+
 test('a Draco model GLB keeps its morph targets as plain accessors and loads them in three.js', async () => {
   const draco = new Uint8Array(readFileSync(join(assets, 'model_draco.glb')));
   await validateClean(draco, 'model_draco.glb');

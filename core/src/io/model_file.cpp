@@ -40,6 +40,7 @@
 #endif
 
 #include "gltf_meshopt.hpp"
+#include "image_decode.hpp"
 #include "meshopt.hpp"
 #include "rmorph/io/file.hpp"
 
@@ -235,9 +236,58 @@ class GltfWriter {
 
   /// One mesh with `primitive`, one node and one scene referencing it.
   void set_mesh(tinygltf::Primitive primitive, std::vector<double> weights, const std::string& name) {
+    std::vector<tinygltf::Primitive> primitives;
+    primitives.push_back(std::move(primitive));
+    set_mesh(std::move(primitives), std::move(weights), name);
+  }
+
+  /// `count` 2-vectors (consecutive floats from `src`) as a FLOAT VEC2 accessor (texture coordinates).
+  int add_vec2(const float* src, Eigen::Index count) {
+    auto& data = model_.buffers[0].data;
+    const std::size_t bytes = static_cast<std::size_t>(count) * 2 * sizeof(float);
+    const int view = add_view(bytes, TINYGLTF_TARGET_ARRAY_BUFFER);
+    const std::size_t start = data.size();
+    data.resize(start + bytes);
+    if (bytes > 0) std::memcpy(data.data() + start, src, bytes);
+    tinygltf::Accessor a;
+    a.bufferView = view;
+    a.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
+    a.count = static_cast<std::size_t>(count);
+    a.type = TINYGLTF_TYPE_VEC2;
+    model_.accessors.push_back(std::move(a));
+    return static_cast<int>(model_.accessors.size() - 1);
+  }
+
+  /// A material whose base colour is the PNG `png` (embedded in a bufferView) times `factor`; returns
+  /// its index. Sampler: linear filtering with mipmaps, repeat.
+  int add_png_material(const std::vector<std::uint8_t>& png, const Vector3f& factor) {
+    tinygltf::Image image;
+    image.bufferView = add_raw_view(png);
+    image.mimeType = "image/png";
+    model_.images.push_back(std::move(image));
+    if (model_.samplers.empty()) {
+      tinygltf::Sampler sampler;
+      sampler.magFilter = TINYGLTF_TEXTURE_FILTER_LINEAR;
+      sampler.minFilter = TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR;
+      model_.samplers.push_back(std::move(sampler));
+    }
+    tinygltf::Texture texture;
+    texture.source = static_cast<int>(model_.images.size() - 1);
+    texture.sampler = 0;
+    model_.textures.push_back(std::move(texture));
+    tinygltf::Material material;
+    material.pbrMetallicRoughness.baseColorTexture.index = static_cast<int>(model_.textures.size() - 1);
+    material.pbrMetallicRoughness.baseColorFactor = {factor[0], factor[1], factor[2], 1.0};
+    material.pbrMetallicRoughness.metallicFactor = 0.0;
+    material.doubleSided = true;
+    model_.materials.push_back(std::move(material));
+    return static_cast<int>(model_.materials.size() - 1);
+  }
+
+  void set_mesh(std::vector<tinygltf::Primitive> primitives, std::vector<double> weights, const std::string& name) {
     tinygltf::Mesh mesh;
     mesh.name = name;
-    mesh.primitives.push_back(std::move(primitive));
+    mesh.primitives = std::move(primitives);
     mesh.weights = std::move(weights);
     model_.meshes.push_back(std::move(mesh));
     tinygltf::Node node;
@@ -1092,6 +1142,82 @@ StatusOr<model::MorphableModel> read_model(const std::string& path) {
   return model_from_glb(bytes, file_name(path));
 }
 
+namespace {
+
+/// A textured mesh's GLB (mesh_to_glb): one primitive per texture image (its material the image times its
+/// factor) and one for the untextured triangles (COLOR_0 from the vertex colours); in each, one vertex
+/// per distinct (mesh vertex, texture coordinate), numbered in mesh vertex order, so a mesh whose vertices
+/// each have one coordinate keeps its vertex order. Textured primitives carry no COLOR_0 (a reader
+/// multiplies it into the texture). `positions` and `normals` are the mesh's, prepared by mesh_to_glb.
+StatusOr<std::vector<std::uint8_t>> textured_mesh_to_glb(const mesh::Mesh& mesh, const Matrix3Xf& positions,
+                                                         const Matrix3Xf& normals, const Matrix3Xf& colors) {
+  const mesh::SurfaceTexture& tex = *mesh.texture;
+  std::uint64_t reserve = 0;
+  std::vector<std::vector<std::uint8_t>> pngs;
+  for (const auto& im : tex.images) {
+    mesh::TextureImage plain = *im;
+    plain.factor = Vector3f::Ones();  // the factor goes into the material
+    RMORPH_ASSIGN_OR_RETURN(std::vector<std::uint8_t> png, image_detail::encode_png(plain));
+    reserve += png.size();
+    pngs.push_back(std::move(png));
+  }
+  reserve += 40 * static_cast<std::uint64_t>(3 * mesh.num_triangles()) + 12 * static_cast<std::uint64_t>(mesh.num_triangles());
+  RMORPH_RETURN_IF_ERROR(check_glb_size(reserve));
+  GltfWriter w(static_cast<std::size_t>(reserve));
+  std::vector<tinygltf::Primitive> primitives;
+  for (int image = -1; image < static_cast<int>(tex.images.size()); ++image) {
+    // The group's corners as (vertex, u, v) keys; sorted, they number the primitive's vertices.
+    std::vector<std::tuple<std::int32_t, float, float>> keys;
+    std::vector<Eigen::Index> faces;
+    for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
+      if (tex.image[t] != image) continue;
+      const auto c = mesh.triangles.col(t);
+      if (!mesh.is_valid(c[0]) || !mesh.is_valid(c[1]) || !mesh.is_valid(c[2])) continue;
+      faces.push_back(t);
+      for (int k = 0; k < 3; ++k) {
+        const Eigen::Vector2f uv = image >= 0 ? Eigen::Vector2f(tex.uv.col(3 * t + k)) : Eigen::Vector2f::Zero();
+        keys.emplace_back(c[k], std::isfinite(uv.x()) ? uv.x() : 0.0f, std::isfinite(uv.y()) ? uv.y() : 0.0f);
+      }
+    }
+    if (faces.empty()) continue;
+    std::vector<std::tuple<std::int32_t, float, float>> unique = keys;
+    std::sort(unique.begin(), unique.end());
+    unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
+    const auto nv = static_cast<Eigen::Index>(unique.size());
+    Matrix3Xf p(3, nv), nrm(3, nv), col(3, nv);
+    Matrix2Xf uv(2, nv);
+    for (Eigen::Index i = 0; i < nv; ++i) {
+      const auto& [v, u, vv] = unique[static_cast<std::size_t>(i)];
+      p.col(i) = positions.col(v);
+      nrm.col(i) = normals.col(v);
+      if (colors.cols() != 0) col.col(i) = colors.col(v);
+      uv.col(i) = Eigen::Vector2f(u, vv);
+    }
+    std::vector<std::uint32_t> indices;
+    indices.reserve(keys.size());
+    for (const auto& k : keys) {
+      indices.push_back(static_cast<std::uint32_t>(std::lower_bound(unique.begin(), unique.end(), k) - unique.begin()));
+    }
+    tinygltf::Primitive prim;
+    prim.mode = TINYGLTF_MODE_TRIANGLES;
+    prim.attributes["POSITION"] = w.add_vec3(p.data(), nv, 1.0, true);
+    prim.attributes["NORMAL"] = w.add_vec3(nrm.data(), nv, 1.0, false);
+    if (image >= 0) {
+      prim.attributes["TEXCOORD_0"] = w.add_vec2(uv.data(), nv);
+      prim.material = w.add_png_material(pngs[static_cast<std::size_t>(image)], tex.images[static_cast<std::size_t>(image)]->factor);
+    } else if (colors.cols() != 0) {
+      prim.attributes["COLOR_0"] = w.add_vec3(col.data(), nv, 1.0, false);
+    }
+    prim.indices = w.add_indices(indices);
+    primitives.push_back(std::move(prim));
+  }
+  if (primitives.empty()) return invalid_argument("the textured mesh has no triangle with three observed vertices");
+  w.set_mesh(std::move(primitives), {}, "rmorph_mesh");
+  return w.write();
+}
+
+}  // namespace
+
 StatusOr<std::vector<std::uint8_t>> mesh_to_glb(const mesh::Mesh& mesh, double meters_per_unit,
                                                 const GlbWriteOptions& options) {
   if (!std::isfinite(meters_per_unit) || meters_per_unit <= 0.0) {
@@ -1149,6 +1275,7 @@ StatusOr<std::vector<std::uint8_t>> mesh_to_glb(const mesh::Mesh& mesh, double m
     fill_non_finite(&colors, Vector3f::Zero());
     colors = colors.cwiseMax(0.0f).cwiseMin(1.0f);
   }
+  if (mesh.has_texture() && !options.draco) return textured_mesh_to_glb(mesh, positions, normals, colors);
   if (options.draco && !indices.empty()) {
     std::vector<DracoInput> inputs = {{"POSITION", positions.data(), true}, {"NORMAL", normals.data(), false}};
     if (mesh.has_colors()) inputs.push_back({"COLOR_0", colors.data(), false});

@@ -127,7 +127,12 @@ StatusOr<model::MorphableModel> read_model(const std::string& path);
 /// missing vertex with a non-finite position takes the first observed vertex's (accessors must be
 /// finite); colours are clamped to [0, 1]; with no triangle left the primitive is a point list.
 /// Errors: mesh::validate's (kInvalidData), kInvalidArgument for meters_per_unit not finite and > 0.
-/// With `options.draco` the triangles are Draco-compressed (a point list is written plain).
+/// With `options.draco` the triangles are Draco-compressed (a point list is written plain). A textured
+/// mesh (without draco) is written with its texture: one primitive per image with TEXCOORD_0 and a
+/// material whose base colour texture is the image as an embedded PNG (times its factor), one vertex per
+/// distinct (vertex, texture coordinate) in vertex order (a mesh whose vertices have one coordinate each
+/// keeps its vertices, less those no drawn triangle uses), no COLOR_0 on them; untextured triangles in a
+/// primitive of their own with COLOR_0. With draco the texture is dropped (vertex colours only).
 StatusOr<std::vector<std::uint8_t>> mesh_to_glb(const mesh::Mesh& mesh, double meters_per_unit = 1.0,
                                                 const GlbWriteOptions& options = {});
 Status write_mesh_glb(const std::string& path, const mesh::Mesh& mesh, double meters_per_unit = 1.0,
