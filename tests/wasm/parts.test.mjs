@@ -179,15 +179,21 @@ for (const [folder, file] of [['marble-bust', 'marble_bust_01_1k.gltf'], ['james
     const got = rm.readScan(main, file, related);
     assert.ok(got.colors !== null);
     assert.deepEqual(got.related.missing, []);
-    // The CLI's reading of the folder, written as OBJ (sRGB colours with 9 significant digits).
+    // The CLI's reading of the folder, written as OBJ: a textured scan as OBJ + MTL + PNG (texture
+    // coordinates with 9 significant digits, the texels lossless), read back here with those parts.
     const tmp = mkdtempSync(join(tmpdir(), 'rmorph-parts-'));
     try {
       execFileSync(rmorphCli, ['convert', path, join(tmp, 'cli.obj')]);
-      const cli = rm.readScan(new Uint8Array(readFileSync(join(tmp, 'cli.obj'))), 'cli.obj');
+      const written = Object.fromEntries(readdirSync(tmp).filter((n) => n !== 'cli.obj')
+        .map((n) => [n, new Uint8Array(readFileSync(join(tmp, n)))]));
+      assert.ok('cli.mtl' in written && 'cli_0.png' in written, `the texture is written beside: ${Object.keys(written)}`);
+      const cli = rm.readScan(new Uint8Array(readFileSync(join(tmp, 'cli.obj'))), 'cli.obj', written);
       assert.equal(cli.colors.length, got.colors.length);
       let worst = 0;
       for (let i = 0; i < got.colors.length; i++) worst = Math.max(worst, Math.abs(cli.colors[i] - got.colors[i]));
-      assert.ok(worst < 1e-6, `largest colour difference from the CLI's ${worst}`);
+      // OBJ's v is written as 1 − v and read back as 1 − that, which may differ from v by an ulp: the
+      // bilinear read then moves by up to about 1e-7 of the image's size in texels.
+      assert.ok(worst < 1e-4, `largest colour difference from the CLI's ${worst}`);
     } finally {
       rmSync(tmp, { recursive: true, force: true });
     }
