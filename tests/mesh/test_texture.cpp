@@ -275,3 +275,28 @@ TEST_CASE("cylindrical image of a textured patch: the texture's detail between t
     CHECK(hi < 0.51f);
   }
 }
+
+TEST_CASE("texture: the pyramid's sRGB bytes are the nearest ones, as round(255 · linear_to_srgb(v))",
+          "[mesh][texture]") {
+  // A 2 × 1 image of bytes (a, b) has a 1 × 1 level 1 whose byte is that of the mean of their linear
+  // values; checked against the closed form for every pair on a grid of byte values.
+  for (int a = 0; a < 256; a += 5) {
+    for (int b = 0; b < 256; b += 7) {
+      TextureImage im;
+      im.width = 2;
+      im.height = 1;
+      im.rgb = {static_cast<std::uint8_t>(a), static_cast<std::uint8_t>(a), static_cast<std::uint8_t>(a),
+                static_cast<std::uint8_t>(b), static_cast<std::uint8_t>(b), static_cast<std::uint8_t>(b)};
+      auto s = TextureSampler::build(one_image(im, 1));
+      REQUIRE(s.ok());
+      const double mean = 0.5 * (mesh::srgb_to_linear(a / 255.0) + mesh::srgb_to_linear(b / 255.0));
+      const auto want = static_cast<int>(std::lround(255.0 * mesh::linear_to_srgb(mean)));
+      const double got = s->sample(0, Eigen::Vector2d(0.5, 0.5), 2.0).x();
+      // An exact tie (the mean on a threshold, as for a = 0, b = 7 in the linear segment) may go either
+      // way: the pyramid sums float32 texel values.
+      const double tie = 255.0 * mesh::linear_to_srgb(mean) - std::floor(255.0 * mesh::linear_to_srgb(mean));
+      if (std::abs(tie - 0.5) < 1e-6) continue;
+      CHECK(got == Approx(mesh::srgb_to_linear(want / 255.0)).margin(1e-6));
+    }
+  }
+}

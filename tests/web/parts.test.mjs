@@ -85,10 +85,10 @@ function glbAsParts(glb, uri) {
 
 const srgbToLinear = (c) => (c <= 0.04045 ? c / 12.92 : ((c + 0.055) / 1.055) ** 2.4);
 
-/** Mean linear RGB of the vertices of an OBJ that `rmorph convert` wrote (`v x y z r g b`, sRGB). */
+/** Mean linear RGB of the vertices of an OBJ that `rmorph convert --vertex-colors` wrote (`v x y z r g b`, sRGB). */
 function cliColorMean(input, dir) {
   const out = path.join(dir, `cli-${path.basename(input)}.obj`);
-  execFileSync(cli, ['convert', input, out]);
+  execFileSync(cli, ['convert', input, out, '--vertex-colors']);
   const sum = [0, 0, 0];
   let n = 0;
   for (const line of fs.readFileSync(out, 'utf8').split('\n')) {

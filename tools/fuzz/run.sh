@@ -24,7 +24,7 @@ common=(-std=c++20 -O1 -g -fno-omit-frame-pointer -Icore/include -Icore/src/io -
 hdf5_libs=(-L/usr/lib/x86_64-linux-gnu/hdf5/serial -lhdf5 -lmeshoptimizer)
 lib_flags=("${common[@]}" -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined)
 bin_flags=("${common[@]}" -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined)
-srcs=(core/src/common/status.cpp core/src/mesh/mesh.cpp core/src/model/linear_model.cpp
+srcs=(core/src/common/status.cpp core/src/mesh/mesh.cpp core/src/mesh/texture.cpp core/src/model/linear_model.cpp
       core/src/model/morphable_model.cpp core/src/model/ppca.cpp core/src/model/synthesizer.cpp
       core/src/io/file.cpp core/src/io/ply.cpp
       core/src/io/obj.cpp core/src/io/stl.cpp core/src/io/gltf_mesh.cpp core/src/io/mesh_io.cpp

@@ -61,16 +61,30 @@ Vector3f bilinear_rgb8(int w, int h, const std::uint8_t* rgb, double u, double v
   return out;
 }
 
-/// The sRGB byte nearest to a linear value, round(255 · linear_to_srgb(v)), by binary search over the
-/// linear values halfway between bytes (a pow per texel made the pyramid of a 4-Mtexel scan texture slow).
-std::uint8_t to_srgb8(double linear) {
-  static const std::array<double, 255> upper = [] {  // upper[b]: the linear value of sRGB byte b + 0.5
-    std::array<double, 255> u{};
-    for (int b = 0; b < 255; ++b) u[static_cast<std::size_t>(b)] = srgb_to_linear((b + 0.5) / 255.0);
-    return u;
-  }();
-  return static_cast<std::uint8_t>(std::upper_bound(upper.begin(), upper.end(), linear) - upper.begin());
-}
+/// The tables that turn linear values into the nearest sRGB byte, round(255 · linear_to_srgb(v)): the
+/// linear value of every byte + 0.5 (`upper`, the last +inf), and for each of 4096 bins of v the answer
+/// at the bin's lower edge (`start`), from which a step or two up `upper` finds it (a pow per texel made
+/// the pyramid of a 4-Mtexel scan texture slow).
+struct ToSrgb8 {
+  std::array<double, 256> upper{};
+  std::array<std::uint8_t, 4097> start{};
+  ToSrgb8() {
+    for (int b = 0; b < 255; ++b) upper[static_cast<std::size_t>(b)] = srgb_to_linear((b + 0.5) / 255.0);
+    upper[255] = std::numeric_limits<double>::infinity();
+    int b = 0;
+    for (int i = 0; i <= 4096; ++i) {
+      while (upper[static_cast<std::size_t>(b)] <= i / 4096.0) ++b;
+      start[static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(b);
+    }
+  }
+  [[nodiscard]] std::uint8_t operator()(double linear) const {
+    if (!(linear > 0.0)) return 0;  // also NaN
+    if (linear >= 1.0) return 255;
+    std::size_t b = start[static_cast<std::size_t>(linear * 4096.0)];
+    while (upper[b] <= linear) ++b;
+    return static_cast<std::uint8_t>(b);
+  }
+};
 
 }  // namespace
 
@@ -120,6 +134,8 @@ StatusOr<TextureSampler> TextureSampler::build(std::shared_ptr<const SurfaceText
   RMORPH_RETURN_IF_ERROR(validate(*texture, texture->num_triangles()));
   TextureSampler s;
   s.texture_ = std::move(texture);
+  static const ToSrgb8 to_srgb8;
+  const std::array<float, 256>& lut = srgb8_table();
   s.levels_.resize(s.texture_->images.size());
   for (std::size_t i = 0; i < s.texture_->images.size(); ++i) {
     const TextureImage& im = *s.texture_->images[i];
@@ -140,7 +156,7 @@ StatusOr<TextureSampler> TextureSampler::build(std::shared_ptr<const SurfaceText
           for (int yy = ya; yy < yb; ++yy) {
             for (int xx = xa; xx < xb; ++xx) {
               const std::uint8_t* p = src + 3 * (static_cast<std::size_t>(yy) * static_cast<std::size_t>(w) + static_cast<std::size_t>(xx));
-              for (int c = 0; c < 3; ++c) sum[c] += srgb8_to_linear(p[c]);
+              for (int c = 0; c < 3; ++c) sum[c] += lut[p[c]];
             }
           }
           const double count = static_cast<double>((yb - ya) * (xb - xa));
