@@ -271,7 +271,9 @@ Eigen::Matrix2Xd project_vertices(const mesh::Mesh& mesh, const CylinderFrame& f
 namespace {
 
 /// Draws every drawable triangle into `out` (triangle ids, barycentrics) with a max-r buffer, then fills
-/// the channels. `drawable` receives one flag per triangle.
+/// the channels. `drawable` receives one flag per triangle. With `sampler` (mesh.texture's, or null) a
+/// textured triangle's pixels take the texture's colour and `texels_per_pixel` receives every triangle's
+/// texels per image pixel (0 for those not drawn or untextured).
 void draw(const mesh::Mesh& mesh, const Eigen::Matrix3Xd& cc, const RasterOptions& options,
           const mesh::TextureSampler* sampler, CylImage& out, std::vector<std::uint8_t>* drawable,
           std::vector<float>* texels_per_pixel) {
