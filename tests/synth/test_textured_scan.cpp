@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
+#include <memory>
 #include <vector>
 
 #include "rmorph/io/file.hpp"
@@ -173,4 +175,37 @@ TEST_CASE("textured data set: OBJ + MTL + PNG read back as the scan, and a grey 
   CHECK((from_glb->colors - scan->mesh.colors).cwiseAbs().maxCoeff() < 1e-6f);  // the texture at the vertices
   // Without a texture the OBJ writer refuses the textured form.
   CHECK(io::textured_obj_files(*grey, "x").status().code() == StatusCode::kInvalidArgument);
+}
+
+TEST_CASE("textured OBJ and GLB writers: texture coordinates that are not finite are written as 0",
+          "[texture][io]") {
+  // A triangle whose corner coordinates are NaN and ∞ (a reader keeps what the file says): both writers
+  // give (0, 0) there and a file that reads back.
+  mesh::Mesh m;
+  m.positions.resize(3, 3);
+  m.positions << 0, 1, 0, 0, 0, 1, 0, 0, 0;
+  m.triangles.resize(3, 1);
+  m.triangles << 0, 1, 2;
+  auto t = std::make_shared<mesh::SurfaceTexture>();
+  auto im = std::make_shared<mesh::TextureImage>();
+  im->width = im->height = 1;
+  im->rgb = {10, 20, 30};
+  t->images.push_back(im);
+  t->uv.resize(2, 3);
+  t->uv << std::nanf(""), 0.5f, 1.0f, 0.25f, std::numeric_limits<float>::infinity(), 0.0f;
+  t->image = Eigen::VectorXi::Zero(1);
+  m.texture = t;
+  auto files = io::textured_obj_files(m, "q");
+  REQUIRE(files.ok());
+  REQUIRE(files->back().name == "q.obj");
+  const std::string text(files->back().bytes.begin(), files->back().bytes.end());
+  CHECK(text.find("vt 0 1\n") != std::string::npos);  // NaN, 0.25 → (0, 0) → OBJ's v = 1
+  CHECK(text.find("nan") == std::string::npos);
+  CHECK(text.find("inf") == std::string::npos);
+  auto glb = io::mesh_to_glb(m);
+  REQUIRE(glb.ok());
+  const auto back = io::read_gltf_mesh_bytes(*glb, "q.glb");
+  REQUIRE(back.ok());
+  REQUIRE(back->has_texture());
+  CHECK(back->texture->uv.allFinite());
 }

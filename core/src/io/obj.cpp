@@ -574,14 +574,15 @@ StatusOr<std::vector<NamedFile>> textured_obj_files(const mesh::Mesh& mesh, cons
   for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
     if (tex.image[t] < 0) continue;
     for (int k = 0; k < 3; ++k) {
-      const Eigen::Vector2f uv = tex.uv.col(3 * t + k);
+      Eigen::Vector2f uv = tex.uv.col(3 * t + k);
+      if (!uv.allFinite()) uv.setZero();  // (a NaN key would break the map's ordering)
       const auto key = std::make_tuple(mesh.triangles(k, t), uv.x(), uv.y());
       auto [it, inserted] = vt_of.try_emplace(key, static_cast<std::int64_t>(vt_of.size()) + 1);
       if (inserted) {
         out += "vt ";
-        text_detail::append_float(out, std::isfinite(uv.x()) ? uv.x() : 0.0f);
+        text_detail::append_float(out, uv.x());
         out += ' ';
-        text_detail::append_float(out, std::isfinite(uv.y()) ? 1.0f - uv.y() : 0.0f);
+        text_detail::append_float(out, 1.0f - uv.y());
         out += '\n';
       }
       corner_vt[static_cast<std::size_t>(3 * t + k)] = it->second;
