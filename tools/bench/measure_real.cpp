@@ -39,7 +39,6 @@
 namespace {
 
 using namespace rmorph;
-using bench::read_json;
 using Clock = std::chrono::steady_clock;
 
 /// Renders meshes (model frame, model units) side by side, front and turned 0.6 rad about +Y, grey shaded
@@ -217,12 +216,11 @@ int main(int argc, char** argv) {
   const double model_mm = 1000.0 * fit::meters_per_unit(model->unit);  // mm per model unit
   std::vector<int> lm_vertices;
   if (!model_landmarks.empty()) {
-    auto j = read_json(model_landmarks);
-    if (!j.ok() || !j->contains("landmarks_68_multipie")) {
+    lm_vertices = bench::model_landmark_vertices(model_landmarks);
+    if (lm_vertices.empty()) {
       std::fprintf(stderr, "%s: no landmarks_68_multipie\n", model_landmarks.c_str());
       return 1;
     }
-    lm_vertices = (*j)["landmarks_68_multipie"].get<std::vector<int>>();
   }
   auto prepared = fit::PreparedModel::create(*model);
   if (!prepared.ok()) {
@@ -288,25 +286,23 @@ int main(int argc, char** argv) {
     double lm51 = NAN, lm68 = NAN;
     const Eigen::Matrix3Xd scan_lm = bench::scan_landmarks(path);
     if (!lm_vertices.empty() && scan_lm.cols() == 68) {
-      {
-        double s51 = 0.0, s68 = 0.0;
-        int n51 = 0, n68 = 0;
-        for (int k = 0; k < 68 && k < static_cast<int>(lm_vertices.size()); ++k) {
-          const int v = lm_vertices[static_cast<std::size_t>(k)];
-          if (v < 0 || v >= fitted.num_vertices() || !scan_lm.col(k).allFinite()) continue;
-          const double e = (fitted.positions.col(v).cast<double>() - scan_lm.col(k)).norm() * mm_per_scan_unit;
-          s68 += e;
-          ++n68;
-          if (k >= 17) {
-            s51 += e;
-            ++n51;
-          }
+      double s51 = 0.0, s68 = 0.0;
+      int n51 = 0, n68 = 0;
+      for (int k = 0; k < 68 && k < static_cast<int>(lm_vertices.size()); ++k) {
+        const int v = lm_vertices[static_cast<std::size_t>(k)];
+        if (v < 0 || v >= fitted.num_vertices() || !scan_lm.col(k).allFinite()) continue;
+        const double e = (fitted.positions.col(v).cast<double>() - scan_lm.col(k)).norm() * mm_per_scan_unit;
+        s68 += e;
+        ++n68;
+        if (k >= 17) {
+          s51 += e;
+          ++n51;
         }
-        if (n51 > 0) lm51 = s51 / n51;
-        if (n68 > 0) lm68 = s68 / n68;
-        row["landmarks51_mm"] = lm51;
-        row["landmarks68_mm"] = lm68;
       }
+      if (n51 > 0) lm51 = s51 / n51;
+      if (n68 > 0) lm68 = s68 / n68;
+      row["landmarks51_mm"] = lm51;
+      row["landmarks68_mm"] = lm68;
     }
     // --face-crop MM: the scan cut to a sphere of MM about the nose tip that this fit found (iBUG 30 of the
     // model's landmarks), as a face-only scan in its own tessellation, fitted again from nothing (its own

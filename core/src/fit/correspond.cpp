@@ -112,12 +112,16 @@ StatusOr<Correspondence> correspond(std::shared_ptr<const PreparedModel> prepare
   const mesh::Mesh scan_m = out.pose.inverse().apply(scan);  // the scan in the model's frame and unit
   auto scan_param = param::Parameterization::build(scan_m, frame);
   if (!scan_param.ok()) return scan_param.status().with_context(scan_name);
-  mesh::Mesh target = out.fit.approximation;  // kReferenceFlow: α = 0, the mean (with β)
+  const mesh::Mesh* approximation = &out.fit.approximation;  // kReferenceFlow: α = 0, the mean (with β)
+  mesh::Mesh textured;  // the approximation with options.approximation_texture, when given
   if (options.approximation_texture) {
-    RMORPH_RETURN_IF_ERROR(mesh::validate(*options.approximation_texture, target.num_triangles()).with_context(
+    RMORPH_RETURN_IF_ERROR(mesh::validate(*options.approximation_texture, approximation->num_triangles()).with_context(
         "correspond: the approximation's texture"));
-    target.texture = options.approximation_texture;
+    textured = *approximation;
+    textured.texture = options.approximation_texture;
+    approximation = &textured;
   }
+  const mesh::Mesh& target = *approximation;
   RMORPH_ASSIGN_OR_RETURN(const param::CylImage target_image, param::rasterize(target, frame));
   report_progress(progress, "flow", 0.0, "cylindrical images");
 

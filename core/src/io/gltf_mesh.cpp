@@ -446,8 +446,10 @@ Status add_primitive(const tinygltf::Model& g, const AccessorReader& reader, con
   if (!uv.empty()) {
     const auto key = std::make_pair(image.get(), std::array<float, 3>{factor[0], factor[1], factor[2]});
     const auto [it, inserted] = b->image_index.try_emplace(key, static_cast<int>(b->images.size()));
-    if (inserted) {
-      auto im = std::make_shared<mesh::TextureImage>(*image);  // (texels copied once per factor)
+    if (inserted && factor == image->factor) {
+      b->images.push_back(image);  // the decoded image itself
+    } else if (inserted) {
+      auto im = std::make_shared<mesh::TextureImage>(*image);  // (texels copied once per other factor)
       im->factor = factor;
       b->images.push_back(std::move(im));
     }

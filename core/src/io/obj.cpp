@@ -473,8 +473,11 @@ StatusOr<mesh::Mesh> read_obj(const std::string& path, const MeshReadOptions& op
   return read_obj_bytes(bytes, file_name(path), with_files);
 }
 
-StatusOr<std::string> write_obj_text(const mesh::Mesh& mesh) {
-  RMORPH_RETURN_IF_ERROR(mesh::validate(mesh));
+namespace {
+
+/// The `v` lines of every vertex (a non-finite position written as the first observed vertex's, so the
+/// file stays readable), with the vertex colours as sRGB when `colors`.
+void append_vertex_lines(std::string& out, const mesh::Mesh& mesh, bool colors) {
   const Eigen::Index n = mesh.num_vertices();
   Vector3f fill = Vector3f::Zero();
   for (Eigen::Index i = 0; i < n; ++i) {
@@ -483,12 +486,6 @@ StatusOr<std::string> write_obj_text(const mesh::Mesh& mesh) {
       break;
     }
   }
-  std::string out;
-  out.reserve(static_cast<std::size_t>(n) * (mesh.has_colors() ? 72 : 40) +
-              static_cast<std::size_t>(mesh.num_triangles()) * 24 + 64);
-  out += "# rmorph OBJ: ";
-  out += std::to_string(n) + " vertices, " + std::to_string(mesh.num_triangles()) + " triangles";
-  out += mesh.has_colors() ? "; vertex colours are sRGB 0..1\n" : "\n";
   for (Eigen::Index i = 0; i < n; ++i) {
     const bool finite = mesh.positions.col(i).allFinite();
     out += "v";
@@ -496,7 +493,7 @@ StatusOr<std::string> write_obj_text(const mesh::Mesh& mesh) {
       out += ' ';
       text_detail::append_float(out, finite ? mesh.positions(c, i) : fill[c]);
     }
-    if (mesh.has_colors()) {
+    if (colors) {
       for (int c = 0; c < 3; ++c) {
         const float lin = mesh.colors(c, i);
         out += ' ';
@@ -505,6 +502,20 @@ StatusOr<std::string> write_obj_text(const mesh::Mesh& mesh) {
     }
     out += '\n';
   }
+}
+
+}  // namespace
+
+StatusOr<std::string> write_obj_text(const mesh::Mesh& mesh) {
+  RMORPH_RETURN_IF_ERROR(mesh::validate(mesh));
+  const Eigen::Index n = mesh.num_vertices();
+  std::string out;
+  out.reserve(static_cast<std::size_t>(n) * (mesh.has_colors() ? 72 : 40) +
+              static_cast<std::size_t>(mesh.num_triangles()) * 24 + 64);
+  out += "# rmorph OBJ: ";
+  out += std::to_string(n) + " vertices, " + std::to_string(mesh.num_triangles()) + " triangles";
+  out += mesh.has_colors() ? "; vertex colours are sRGB 0..1\n" : "\n";
+  append_vertex_lines(out, mesh, mesh.has_colors());
   for (Eigen::Index t = 0; t < mesh.num_triangles(); ++t) {
     const auto a = mesh.triangles(0, t);
     const auto b = mesh.triangles(1, t);
@@ -549,25 +560,10 @@ StatusOr<std::vector<NamedFile>> textured_obj_files(const mesh::Mesh& mesh, cons
   mtl += "newmtl untextured\nKd 1 1 1\n";
   files.push_back({stem + ".mtl", std::vector<std::uint8_t>(mtl.begin(), mtl.end())});
 
-  const Eigen::Index n = mesh.num_vertices();
-  Vector3f fill = Vector3f::Zero();
-  for (Eigen::Index i = 0; i < n; ++i) {
-    if (mesh.is_valid(i) && mesh.positions.col(i).allFinite()) {
-      fill = mesh.positions.col(i);
-      break;
-    }
-  }
-  std::string out = "# rmorph OBJ: " + std::to_string(n) + " vertices, " + std::to_string(mesh.num_triangles()) +
-                    " triangles, textured (" + stem + ".mtl)\nmtllib " + stem + ".mtl\n";
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const bool finite = mesh.positions.col(i).allFinite();
-    out += "v";
-    for (int c = 0; c < 3; ++c) {
-      out += ' ';
-      text_detail::append_float(out, finite ? mesh.positions(c, i) : fill[c]);
-    }
-    out += '\n';
-  }
+  std::string out = "# rmorph OBJ: " + std::to_string(mesh.num_vertices()) + " vertices, " +
+                    std::to_string(mesh.num_triangles()) + " triangles, textured (" + stem + ".mtl)\nmtllib " + stem +
+                    ".mtl\n";
+  append_vertex_lines(out, mesh, false);  // no vertex colours: a reader would take them over the texture
   // One vt per distinct (vertex, texture coordinate): a vertex on a seam of the texture gets several.
   std::map<std::tuple<std::int32_t, float, float>, std::int64_t> vt_of;
   std::vector<std::int64_t> corner_vt(static_cast<std::size_t>(3 * mesh.num_triangles()), 0);
